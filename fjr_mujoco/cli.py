@@ -1,0 +1,173 @@
+"""Command line: ``fjr run``, ``fjr models``.
+
+Exit codes: 0 success, 2 bad input (one-line message, no traceback), 3 the simulation diverged (the partial
+result is kept), 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from fjr_mujoco.errors import ConfigError, FjrError
+
+EXIT_OK, EXIT_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
+CONTROLLERS = ("dsc",)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit code 2
+        self.exit(EXIT_INPUT, f"fjr: error: {message} (see 'fjr {self.prog.split()[-1]} --help')\n"
+                  if " " in self.prog else f"fjr: error: {message} (see 'fjr --help')\n")
+
+
+def _gain_pairs(items: list[str]) -> dict[str, float]:
+    out = {}
+    for it in items:
+        key, sep, val = it.partition("=")
+        if not sep:
+            raise ConfigError(f"--gain expects NAME=VALUE, got '{it}'")
+        try:
+            out[key.strip()] = float(val)
+        except ValueError:
+            raise ConfigError(f"--gain {key}: value must be a number, got '{val}'") from None
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="fjr", description="MuJoCo testbed for adaptive tracking control of flexible-joint robots.")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    r = sub.add_parser("run", help="simulate one closed-loop run", description=(
+        "Simulate MODEL (a name under models/ or a path to an MJCF file) under a controller and write "
+        "DIR/result.npz, DIR/metrics.json and DIR/tracking.png."))
+    r.add_argument("model", help="model name (see 'fjr models') or path to an MJCF file")
+    r.add_argument("--controller", default="dsc", help=f"controller: {', '.join(CONTROLLERS)} (default dsc)")
+    r.add_argument("--case", default=None, help="the paper's single-link case a or b (single-link models only)")
+    r.add_argument("--duration", type=float, default=20.0, help="simulated time [s] (default 20)")
+    r.add_argument("--dt", type=float, default=None, help="physics time step [s] (default: the model's)")
+    r.add_argument("--control-every", type=int, default=1,
+                   help="control period as a whole number of physics steps (zero-order hold; default 1)")
+    r.add_argument("--initial", default="reference", help="initial state: reference (default) or rest")
+    r.add_argument("--filter-init", default="eq37", help="DSC filter initial values: eq37 (default) or printed")
+    r.add_argument("--theta-bounds", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+                   help="project theta-hat onto [LO, HI] (a robustification, not the printed law)")
+    r.add_argument("--bounds", default="printed",
+                   help="single-link cases: printed (the paper's phi) or assumption3 (phi covering f1, f2)")
+    r.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a gain, e.g. --gain c1=2 --gain delta1=0.01")
+    r.add_argument("--transient", type=float, default=5.0, help="metrics window starts here [s] (default 5)")
+    r.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
+    r.add_argument("--allow-large-dt", action="store_true", help="run even if dt is too large for the springs")
+
+    sub.add_parser("models", help="list the shipped models")
+    return p
+
+
+def _cmd_run(a: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from fjr_mujoco.controllers import DSCController, DSCGains, DSCOptions
+    from fjr_mujoco.paper import CASES, paper_bounds, paper_case
+    from fjr_mujoco.plots import plot_tracking
+    from fjr_mujoco.reference import Sinusoid
+    from fjr_mujoco.result import metrics, write_json
+    from fjr_mujoco.robot import load_robot
+    from fjr_mujoco.simulate import check_timestep, simulate
+
+    if a.controller not in CONTROLLERS:
+        raise ConfigError(f"controller '{a.controller}' is unknown; choose one of {', '.join(CONTROLLERS)}")
+    robot = load_robot(a.model)
+    disturbance = None
+    if a.case is not None:
+        if a.case not in CASES:
+            raise ConfigError(f"case '{a.case}' is unknown; choose one of {', '.join(CASES)}")
+        pc = paper_case(a.case, robot)
+        robot, disturbance = pc.robot, pc.disturbance
+        bounds = paper_bounds(a.case, a.bounds)
+    else:
+        from fjr_mujoco.paper import BOUND_CHOICES
+        if a.bounds not in BOUND_CHOICES:
+            raise ConfigError(f"bounds '{a.bounds}' is unknown; choose one of {', '.join(BOUND_CHOICES)}")
+        bounds = default_bounds(robot)
+    if a.dt is not None:
+        if not (np.isfinite(a.dt) and a.dt > 0):
+            raise ConfigError(f"--dt must be > 0, got {a.dt}")
+        m = copy.deepcopy(robot.model)
+        m.opt.timestep = a.dt
+        robot = robot.with_model(m)
+    if not a.allow_large_dt:
+        check_timestep(robot)
+    gains = replace(DSCGains(), **_checked_gains(_gain_pairs(a.gain)))
+    options = DSCOptions(filter_init=a.filter_init,
+                         theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None)
+    controller = DSCController(robot.n, bounds, gains, options)
+    reference = Sinusoid(robot.n, phase=np.arange(robot.n) * np.pi / 4)
+    result = simulate(robot, controller, reference, duration=a.duration, initial=a.initial,
+                      control_every=a.control_every, disturbance=disturbance,
+                      meta={"case": a.case, "command": " ".join(sys.argv)})
+    out = Path(a.out)
+    result.save(out / "result.npz")
+    met = metrics(result, t_transient=a.transient)
+    write_json(out / "metrics.json", met)
+    plot_tracking(result, out / "tracking.png")
+    print(f"fjr: {robot.source}: {robot.n} flexible joint(s), controller {a.controller}, "
+          f"{result.time.size} steps of {robot.model.opt.timestep:g} s")
+    print(f"  max |z1| (t >= {a.transient:g} s) = {met['max_abs_error']:.4g} rad, RMS = {met['rms_error']:.4g} rad, "
+          f"peak |u| = {met['peak_torque']:.4g} N m, theta-hat final = {met['theta_hat_final']:.4g}")
+    if result.meta["mujoco_warnings"]:
+        print(f"  MuJoCo warnings: {result.meta['mujoco_warnings']}")
+    print(f"  wrote {out / 'result.npz'}, {out / 'metrics.json'}, {out / 'tracking.png'}")
+    if result.diverged:
+        dv = result.meta["divergence"]
+        print(f"fjr: DIVERGED at t = {dv['time']:.6g} s: {dv['signal']} {dv['reason']}; partial result kept",
+              file=sys.stderr)
+        return EXIT_DIVERGED
+    return EXIT_OK
+
+
+def _checked_gains(g: dict[str, float]) -> dict[str, float]:
+    from dataclasses import fields
+
+    from fjr_mujoco.controllers import DSCGains
+    names = [f.name for f in fields(DSCGains)]
+    for k in g:
+        if k not in names:
+            raise ConfigError(f"--gain: unknown gain '{k}'; gains of dsc: {', '.join(names)}")
+    return g
+
+
+def default_bounds(robot):
+    """Bounding functions for a model without a paper case."""
+    from fjr_mujoco.bounds import paper_single_link_bounds
+    return paper_single_link_bounds()
+
+
+def _cmd_models(a: argparse.Namespace) -> int:
+    from fjr_mujoco.robot import MODELS_DIR, available_models
+    print(f"models in {MODELS_DIR}:")
+    for nm in available_models():
+        print(f"  {nm}")
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    a = parser.parse_args(argv)
+    try:
+        return {"run": _cmd_run, "models": _cmd_models}[a.command](a)
+    except FjrError as exc:
+        print(f"fjr: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("fjr: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

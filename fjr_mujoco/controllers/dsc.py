@@ -1,0 +1,174 @@
+"""Modified adaptive dynamic surface controller of Theorem 2 (eqs. 36-37, 41, 45, 54; single link eqs. 59-62).
+
+For n joints, with x1 = q1, x2 = q1', x3 = q2, x4 = q2' and one scalar estimate theta-hat:
+
+    z1 = x1 - qd,  z2 = z1' + (c1 + 1) z1                                        (36)
+    omega1 = (phi0 + phi1) / delta1 + 1/(2 delta2) + c1 + (c1 + 1)^4 / 2 + 2     (16)
+    x3* = -(c2 + 1/2 + omega1 theta-hat) z2                                      (41)
+    tau3 x3bar' + x3bar = x3*,   rho1 = x3bar - x3*,   z3 = x3 - x3bar           (37)
+    x4* = -(3/2 + c3) z3 - rho1 / tau3                                           (45)
+    tau4 x4bar' + x4bar = x4*,   rho2 = x4bar - x4*,   z4 = x4 - x4bar           (37)
+    omega2 = |x1 - x3|^2 / (2 eps1) + phi2 / (2 eps2)                             (51)
+    u = -(1/2 + 1/(eps3 tau4^2) + c4 + omega2 theta-hat) z4                       (54)
+    theta-hat' = gamma (omega1 |z2|^2 + omega2 |z4|^2) - sigma theta-hat          (54), Lambda of (53)
+
+Checked against the derivation: -rho1/tau3 = x3bar' (so x4* carries the filtered derivative, the DSC
+feed-forward); theta-hat' = Lambda - sigma theta-hat with Lambda = gamma omega1 |z2|^2 + gamma omega2 |z4|^2 is
+the single-link law (62). Neither M, C, h nor B enter the law; phi0, phi1, phi2 are inputs.
+
+Departures from the printed law are options (:class:`DSCOptions`), all off by default except where the
+printed text is ambiguous (the filter initial values, see ``filter_init``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from fjr_mujoco.bounds import BoundingFunctions
+from fjr_mujoco.controllers.base import Controller, ControlOutput, Measurement, validate_positive
+from fjr_mujoco.errors import GainError
+from fjr_mujoco.reference import RefSample
+
+
+@dataclass(frozen=True)
+class DSCGains:
+    """Design parameters of Theorem 2; defaults are the paper's Sec. 5 values."""
+
+    c1: float = 1.5
+    c2: float = 3.0
+    c3: float = 2.5
+    c4: float = 3.0
+    delta1: float = 0.005
+    delta2: float = 0.04
+    tau3: float = 0.001
+    tau4: float = 0.03
+    eps1: float = 0.1
+    eps2: float = 0.01
+    eps3: float = 8.5
+    sigma: float = 0.0004
+    gamma: float = 0.00055
+    theta_hat0: float = 0.1
+
+    def __post_init__(self):
+        validate_positive(self)
+
+
+FILTER_INITS = ("eq37", "printed")
+
+
+@dataclass(frozen=True)
+class DSCOptions:
+    """Named choices where the paper is silent or ambiguous, and departures from the printed law.
+
+    filter_init: ``"eq37"`` sets x3bar(0) = x3*(0), x4bar(0) = x4*(0) as eq. (37) prescribes; ``"printed"``
+        uses the Sec. 5 values as OCR'd ("x3bar(0) = 1.5 and x3bar(0) = 3.5", read as x3bar(0) = 1.5,
+        x4bar(0) = 3.5).
+    theta_bounds: ``None`` (printed law) or ``(lo, hi)``: projection of theta-hat onto [lo, hi] after each
+        update, a standard robustification (not in the paper).
+    """
+
+    filter_init: str = "eq37"
+    theta_bounds: tuple[float, float] | None = None
+
+    def __post_init__(self):
+        if self.filter_init not in FILTER_INITS:
+            raise GainError(f"DSCOptions: filter_init must be one of {FILTER_INITS}, got {self.filter_init!r}")
+        if self.theta_bounds is not None:
+            lo, hi = self.theta_bounds
+            if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+                raise GainError(f"DSCOptions: theta_bounds must satisfy 0 < lo < hi, got {self.theta_bounds}")
+
+
+class DSCController(Controller):
+    """Adaptive DSC for n flexible joints. State: x3bar, x4bar (n,), theta_hat (scalar)."""
+
+    name = "dsc"
+
+    def __init__(self, n: int, bounds: BoundingFunctions, gains: DSCGains | None = None,
+                 options: DSCOptions | None = None):
+        super().__init__(n)
+        self.gains = gains if gains is not None else DSCGains()
+        self.options = options if options is not None else DSCOptions()
+        self.bounds = bounds
+        g = self.gains
+        self._k_omega1 = 1.0 / (2 * g.delta2) + g.c1 + (g.c1 + 1) ** 4 / 2 + 2
+        self._k_u = 0.5 + 1.0 / (g.eps3 * g.tau4**2) + g.c4
+        self.x3bar = np.zeros(self.n)
+        self.x4bar = np.zeros(self.n)
+        self.theta_hat = g.theta_hat0
+        self._pending: tuple[np.ndarray, np.ndarray, float] | None = None
+
+    # -- the law ---------------------------------------------------------------------------------
+    def _first_stage(self, meas: Measurement, ref: RefSample, theta_hat: float):
+        g = self.gains
+        z1 = meas.q1 - ref.qd
+        z2 = (meas.dq1 - ref.dqd) + (g.c1 + 1) * z1
+        omega1 = (self.bounds.phi0(meas.q1, meas.dq1) + self.bounds.phi1(meas.q1, meas.dq1)) / g.delta1 \
+            + self._k_omega1
+        x3s = -(g.c2 + 0.5 + omega1 * theta_hat) * z2
+        return z1, z2, omega1, x3s
+
+    def _x4_star(self, meas: Measurement, x3s: np.ndarray, x3bar: np.ndarray):
+        g = self.gains
+        rho1 = x3bar - x3s
+        z3 = meas.q2 - x3bar
+        return rho1, z3, -(1.5 + g.c3) * z3 - rho1 / g.tau3
+
+    def reset(self, t: float, meas: Measurement, ref: RefSample) -> None:
+        self.theta_hat = float(self.gains.theta_hat0)
+        self._pending = None
+        if self.options.filter_init == "printed":
+            self.x3bar = np.full(self.n, 1.5)
+            self.x4bar = np.full(self.n, 3.5)
+            return
+        _, _, _, x3s = self._first_stage(meas, ref, self.theta_hat)
+        self.x3bar = x3s.copy()
+        _, _, x4s = self._x4_star(meas, x3s, self.x3bar)
+        self.x4bar = x4s.copy()
+
+    def compute(self, t: float, meas: Measurement, ref: RefSample) -> ControlOutput:
+        g = self.gains
+        th = self.theta_hat
+        z1, z2, omega1, x3s = self._first_stage(meas, ref, th)
+        rho1, z3, x4s = self._x4_star(meas, x3s, self.x3bar)
+        rho2 = self.x4bar - x4s
+        z4 = meas.dq2 - self.x4bar
+        e = meas.q1 - meas.q2
+        omega2 = float(e @ e) / (2 * g.eps1) + self.bounds.phi2(meas.q2, meas.dq2) / (2 * g.eps2)
+        u = -(self._k_u + omega2 * th) * z4
+        lam = g.gamma * (omega1 * float(z2 @ z2) + omega2 * float(z4 @ z4))
+        self._pending = (x3s, x4s, lam)
+        return ControlOutput(u, {
+            "z1": z1, "z2": z2, "z3": z3, "z4": z4, "x3_star": x3s, "x4_star": x4s,
+            "x3_bar": self.x3bar.copy(), "x4_bar": self.x4bar.copy(), "rho1": rho1, "rho2": rho2,
+            "omega1": omega1, "omega2": omega2, "theta_hat": th,
+        })
+
+    def advance(self, dt: float) -> None:
+        """Exact integration over dt with x3*, x4* and Lambda held (zero-order hold).
+
+        The filters are linear, so x_bar(t + dt) = x* + (x_bar - x*) exp(-dt/tau) is exact and stable for any
+        dt (forward Euler would need dt < 2 tau3 = 2 ms); likewise theta-hat' = Lambda - sigma theta-hat.
+        """
+        if self._pending is None:
+            raise RuntimeError("advance() called before compute()")
+        g = self.gains
+        x3s, x4s, lam = self._pending
+        self.x3bar = x3s + (self.x3bar - x3s) * np.exp(-dt / g.tau3)
+        self.x4bar = x4s + (self.x4bar - x4s) * np.exp(-dt / g.tau4)
+        decay = np.exp(-g.sigma * dt)
+        self.theta_hat = float(self.theta_hat * decay + lam * (1 - decay) / g.sigma)
+        if self.options.theta_bounds is not None:
+            lo, hi = self.options.theta_bounds
+            self.theta_hat = min(max(self.theta_hat, lo), hi)
+        self._pending = None
+
+    @property
+    def state(self) -> dict[str, np.ndarray]:
+        return {"x3_bar": self.x3bar.copy(), "x4_bar": self.x4bar.copy(), "theta_hat": np.array(self.theta_hat)}
+
+    def describe(self) -> dict:
+        return {"name": self.name, "gains": asdict(self.gains), "options": asdict(self.options),
+                "bounds": self.bounds.description}

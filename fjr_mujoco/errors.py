@@ -1,0 +1,36 @@
+"""Exception tree of fjr_mujoco.
+
+Every error the package raises on bad input derives from :class:`FjrError`, and also from the builtin
+exception a caller would expect (``ValueError`` for bad values, ``FileNotFoundError`` for missing files), so
+``except ValueError`` keeps working. Messages name the file, element or parameter and what was expected.
+"""
+
+from __future__ import annotations
+
+
+class FjrError(Exception):
+    """Root of all fjr_mujoco errors."""
+
+
+class ModelError(FjrError, ValueError):
+    """An MJCF model cannot be loaded or is not a valid flexible-joint robot."""
+
+
+class ModelNotFoundError(ModelError, FileNotFoundError):
+    """Neither a model name under ``models/`` nor an existing file."""
+
+
+class ConventionError(ModelError):
+    """The MJCF breaks the flexible-joint convention (see ``models/README.md``)."""
+
+
+class GainError(FjrError, ValueError):
+    """A controller gain or option is out of range."""
+
+
+class ConfigError(FjrError, ValueError):
+    """A configuration value (case, reference, perturbation spec, option) is invalid."""
+
+
+class SimulationError(FjrError, RuntimeError):
+    """The simulation cannot be run as asked (e.g. time step too large for the model)."""

@@ -1,0 +1,99 @@
+"""Figures: pure functions of results (matplotlib, Agg backend)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from fjr_mujoco.result import Result  # noqa: E402
+
+
+def _save(fig, path: str | os.PathLike[str]) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    fig.savefig(tmp, dpi=110, metadata={"Software": None})
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def _mark_divergence(ax, r: Result) -> None:
+    if r.diverged:
+        ax.axvline(r.time[-1] if r.time.size else 0.0, color="r", ls=":", lw=1)
+
+
+def plot_tracking(r: Result, path: str | os.PathLike[str], *, title: str = "") -> Path:
+    """Per joint: q1 against qd, tracking error z1, motor torque u; and theta-hat."""
+    n = r["q1"].shape[1]
+    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+    t = r.time
+    for j in range(n):
+        name = r.meta.get("joint_names", [f"joint{j + 1}"] * n)[j]
+        axes[0].plot(t, r["q1"][:, j], label=f"q1 {name}")
+        axes[0].plot(t, r["qd"][:, j], "--", color="k", lw=0.8)
+        axes[1].plot(t, r["q1"][:, j] - r["qd"][:, j], label=name)
+        axes[2].plot(t, r["u"][:, j], label=name)
+    if "theta_hat" in r.signals:
+        axes[3].plot(t, r["theta_hat"])
+    axes[0].set_ylabel("q1, qd [rad]")
+    axes[1].set_ylabel("z1 = q1 - qd [rad]")
+    axes[2].set_ylabel("u [N m]")
+    axes[3].set_ylabel("theta-hat [-]")
+    axes[3].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        _mark_divergence(ax, r)
+    if n <= 8:
+        axes[1].legend(fontsize=7, ncol=min(n, 4))
+    status = " — DIVERGED at t = %.4g s (%s)" % (r.time[-1], r.meta["divergence"]["signal"]) if r.diverged else ""
+    fig.suptitle((title or r.meta.get("model", "")) + status, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_paper_figures(results: dict[str, Result], out_dir: str | os.PathLike[str]) -> list[Path]:
+    """The paper's Figs. 1-3 for cases a and b: q1 against qd, theta-hat, u."""
+    out_dir = Path(out_dir)
+    paths = []
+    specs = [("fig1_position.png", "q1", "link position q1 [rad]", True),
+             ("fig2_theta_hat.png", "theta_hat", "parameter estimate theta-hat [-]", False),
+             ("fig3_input.png", "u", "control input u [N m]", False)]
+    for fname, sig, ylabel, with_ref in specs:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for case, r in results.items():
+            y = r[sig]
+            y = y[:, 0] if y.ndim == 2 else y
+            lbl = f"case {case}" + (" (diverged at %.3g s)" % r.time[-1] if r.diverged else "")
+            ax.plot(r.time, y, label=f"{sig} {lbl}")
+        if with_ref:
+            longest = max(results.values(), key=lambda r: r.time.size)
+            ax.plot(longest.time, longest["qd"][:, 0], "k--", lw=1, label="qd = 0.5 sin(0.5 t)")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        paths.append(_save(fig, out_dir / fname))
+    return paths
+
+
+def plot_errors(results: Sequence[tuple[str, Result]], path: str | os.PathLike[str]) -> Path:
+    """Tracking error of several runs on one axis (log scale of |z1|)."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for label, r in results:
+        e = np.max(np.abs(r["q1"] - r["qd"]), axis=1)
+        ax.semilogy(r.time, np.maximum(e, 1e-12), label=label)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("max_j |z1| [rad]")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)

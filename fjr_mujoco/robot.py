@@ -1,0 +1,258 @@
+"""Robot model: an MJCF flexible-joint robot, its joint index and validation.
+
+Convention (``models/README.md``): every flexible joint ``<j>`` is a link hinge ``<j>`` coupled by a fixed
+tendon ``<j>_spring`` (coefficients +1 on ``<j>``, -1 on ``<j>_rotor``, ``stiffness`` = K, zero spring length)
+to a co-axial rotor hinge ``<j>_rotor`` that carries the rotor inertia as ``armature``; a motor ``<j>_motor``
+acts on ``<j>_rotor`` only; sensors ``<j>_pos``, ``<j>_vel``, ``<j>_rotor_pos``, ``<j>_rotor_vel``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from fjr_mujoco.errors import ConventionError, ModelError, ModelNotFoundError
+
+ROTOR_SUFFIX = "_rotor"
+_AXIS_TOL = 1e-6
+
+#: Folder holding the shipped models (``models/<robot>/scene.xml``); ``FJR_MODELS_DIR`` overrides it.
+MODELS_DIR = Path(os.environ.get("FJR_MODELS_DIR", Path(__file__).resolve().parents[1] / "models"))
+
+
+def available_models() -> list[str]:
+    """Names of the shipped models (folders of ``MODELS_DIR`` holding a ``scene.xml``)."""
+    if not MODELS_DIR.is_dir():
+        return []
+    return sorted(p.parent.name for p in MODELS_DIR.glob("*/scene.xml"))
+
+
+def resolve_model_path(name_or_path: str | os.PathLike[str]) -> Path:
+    """Map a model name under ``models/`` or a path to an MJCF file to an existing file path."""
+    p = Path(name_or_path)
+    if p.is_file():
+        return p.resolve()
+    if p.is_dir() and (p / "scene.xml").is_file():
+        return (p / "scene.xml").resolve()
+    candidate = MODELS_DIR / str(name_or_path) / "scene.xml"
+    if candidate.is_file():
+        return candidate.resolve()
+    raise ModelNotFoundError(
+        f"model '{name_or_path}' is neither an MJCF file nor a model under {MODELS_DIR}; "
+        f"available models: {', '.join(available_models()) or '(none)'}"
+    )
+
+
+def _name(model: mujoco.MjModel, obj: mujoco.mjtObj, i: int) -> str:
+    return mujoco.mj_id2name(model, obj, i) or ""
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """A compiled flexible-joint robot and the index of its n flexible joints, in kinematic order.
+
+    Index arrays have shape (n,). ``model`` holds the constants; a simulation makes its own ``MjData``.
+    """
+
+    path: Path | None
+    model: mujoco.MjModel
+    joint_names: tuple[str, ...]
+    link_qpos: np.ndarray
+    link_dof: np.ndarray
+    rotor_qpos: np.ndarray
+    rotor_dof: np.ndarray
+    tendon_id: np.ndarray
+    actuator_id: np.ndarray
+    sensor_q1: np.ndarray
+    sensor_dq1: np.ndarray
+    sensor_q2: np.ndarray
+    sensor_dq2: np.ndarray
+    link_body: np.ndarray = field(repr=False)
+
+    @property
+    def n(self) -> int:
+        """Number of flexible joints."""
+        return len(self.joint_names)
+
+    @property
+    def source(self) -> str:
+        return str(self.path) if self.path is not None else "<string>"
+
+    # --- drive parameters, read from the compiled model (so perturbed copies report their own values) ---
+    @property
+    def stiffness(self) -> np.ndarray:
+        """(n,) joint stiffness K [N m/rad]."""
+        return self.model.tendon_stiffness[self.tendon_id].copy()
+
+    @property
+    def rotor_inertia(self) -> np.ndarray:
+        """(n,) rotor inertia about its axis, armature plus rotor-body inertia [kg m^2]."""
+        d = mujoco.MjData(self.model)
+        mujoco.mj_forward(self.model, d)
+        full = np.zeros((self.model.nv, self.model.nv))
+        mujoco.mj_fullM(self.model, d, full)
+        return full[self.rotor_dof, self.rotor_dof].copy()
+
+    @property
+    def motor_damping(self) -> np.ndarray:
+        """(n,) viscous damping on the rotor joints [N m s/rad]."""
+        return self.model.dof_damping[self.rotor_dof].copy()
+
+    def with_model(self, model: mujoco.MjModel) -> RobotModel:
+        """The same joint index on another compiled model of identical structure (a perturbed copy)."""
+        if model.nq != self.model.nq or model.nu != self.model.nu or model.nsensordata != self.model.nsensordata:
+            raise ModelError(f"{self.source}: perturbed model has a different structure than the original")
+        return RobotModel(**{**self.__dict__, "model": model})
+
+    def link_mass_matrix(self, q1: np.ndarray) -> np.ndarray:
+        """(n, n) link-side mass matrix M(q1) from MuJoCo (rotors at q2 = q1, rotor armature excluded)."""
+        d = mujoco.MjData(self.model)
+        d.qpos[self.link_qpos] = q1
+        d.qpos[self.rotor_qpos] = q1
+        mujoco.mj_forward(self.model, d)
+        full = np.zeros((self.model.nv, self.model.nv))
+        mujoco.mj_fullM(self.model, d, full)
+        return full[np.ix_(self.link_dof, self.link_dof)]
+
+    def fastest_mode(self) -> float:
+        """Estimate of the fastest spring mode omega = max_i sqrt(K_i (1/J_i + 1/M_ii(q0))) [rad/s]."""
+        m_diag = np.diag(self.link_mass_matrix(np.zeros(self.n)))
+        return float(np.max(np.sqrt(self.stiffness * (1.0 / self.rotor_inertia + 1.0 / m_diag))))
+
+
+def load_robot(name_or_path: str | os.PathLike[str]) -> RobotModel:
+    """Load a model by name (``models/<name>/scene.xml``) or path and check the flexible-joint convention."""
+    path = resolve_model_path(name_or_path)
+    try:
+        model = mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as exc:  # MuJoCo's parser / compiler errors
+        msg = " ".join(str(exc).split())
+        raise ModelError(f"{path}: MuJoCo could not load the model: {msg}") from None
+    return index_robot(model, path)
+
+
+def robot_from_xml_string(xml: str) -> RobotModel:
+    """Compile an MJCF string and check the convention (for tests and generated models)."""
+    try:
+        model = mujoco.MjModel.from_xml_string(xml)
+    except ValueError as exc:
+        raise ModelError(f"<string>: MuJoCo could not load the model: {' '.join(str(exc).split())}") from None
+    return index_robot(model, None)
+
+
+def index_robot(model: mujoco.MjModel, path: Path | None) -> RobotModel:
+    """Discover the flexible joints of a compiled model and validate the convention."""
+    src = str(path) if path is not None else "<string>"
+    J, T, A, S = (mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_TENDON, mujoco.mjtObj.mjOBJ_ACTUATOR,
+                  mujoco.mjtObj.mjOBJ_SENSOR)
+    jnames = [_name(model, J, i) for i in range(model.njnt)]
+    for i, nm in enumerate(jnames):
+        if not nm:
+            raise ConventionError(f"{src}: joint #{i} has no name; every joint must be named")
+        if model.jnt_type[i] != mujoco.mjtJoint.mjJNT_HINGE:
+            kind = mujoco.mjtJoint(model.jnt_type[i]).name.removeprefix("mjJNT_").lower()
+            raise ConventionError(f"{src}: joint '{nm}' is a {kind} joint; only hinge link/rotor joints are supported")
+    links = [i for i, nm in enumerate(jnames) if not nm.endswith(ROTOR_SUFFIX)]
+    rotors = {nm: i for i, nm in enumerate(jnames) if nm.endswith(ROTOR_SUFFIX)}
+    if not links:
+        raise ConventionError(f"{src}: no flexible joints found (expected link hinges '<j>' with rotors '<j>_rotor')")
+    for nm in rotors:
+        if nm.removesuffix(ROTOR_SUFFIX) not in jnames:
+            raise ConventionError(f"{src}: rotor joint '{nm}' has no link joint '{nm.removesuffix(ROTOR_SUFFIX)}'")
+
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    tnames = {_name(model, T, i): i for i in range(model.ntendon)}
+    anames = {_name(model, A, i): i for i in range(model.nu)}
+    snames = {_name(model, S, i): i for i in range(model.nsensor)}
+    rotor_ids = set(rotors.values())
+
+    # no actuator may act on a link joint
+    for a in range(model.nu):
+        if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[a, 0] not in rotor_ids:
+            jn = jnames[model.actuator_trnid[a, 0]]
+            raise ConventionError(
+                f"{src}: actuator '{_name(model, A, a)}' acts on link joint '{jn}'; the motor must act on "
+                f"'{jn}{ROTOR_SUFFIX}' only (the flexible joint is underactuated)"
+            )
+
+    cols: dict[str, list[int]] = {k: [] for k in
+                                  ("lq", "ld", "rq", "rd", "ten", "act", "s1", "s2", "s3", "s4", "body")}
+    for li in links:
+        j = jnames[li]
+        rn = j + ROTOR_SUFFIX
+        if rn not in rotors:
+            raise ConventionError(f"{src}: joint '{j}': missing rotor joint '{rn}'")
+        ri = rotors[rn]
+        # co-axial at qpos0
+        ax_l, ax_r = data.xaxis[li], data.xaxis[ri]
+        offset = data.xanchor[ri] - data.xanchor[li]
+        if abs(abs(float(ax_l @ ax_r)) - 1.0) > _AXIS_TOL or np.linalg.norm(np.cross(offset, ax_l)) > _AXIS_TOL:
+            raise ConventionError(f"{src}: joint '{j}': rotor joint '{rn}' is not co-axial with the link joint")
+        ld, rd = int(model.jnt_dofadr[li]), int(model.jnt_dofadr[ri])
+        # tendon
+        tn = j + "_spring"
+        if tn not in tnames:
+            raise ConventionError(f"{src}: joint '{j}': missing fixed tendon '{tn}' (+1 on '{j}', -1 on '{rn}')")
+        t = tnames[tn]
+        adr, num = model.tendon_adr[t], model.tendon_num[t]
+        wraps = {(int(model.wrap_type[k]), int(model.wrap_objid[k])): float(model.wrap_prm[k])
+                 for k in range(adr, adr + num)}
+        jt = int(mujoco.mjtWrap.mjWRAP_JOINT)
+        if num != 2 or wraps.get((jt, li)) != 1.0 or wraps.get((jt, ri)) != -1.0:
+            raise ConventionError(
+                f"{src}: tendon '{tn}' must be a fixed tendon with coef +1 on '{j}' and -1 on '{rn}'"
+            )
+        if not model.tendon_stiffness[t] > 0:
+            raise ConventionError(
+                f"{src}: tendon '{tn}': stiffness must be > 0 (the joint stiffness K), got {model.tendon_stiffness[t]}"
+            )
+        if np.any(np.abs(model.tendon_lengthspring[t]) > 1e-12):
+            raise ConventionError(
+                f"{src}: tendon '{tn}': springlength must be 0 (tau_c = K (q1 - q2)), "
+                f"got {model.tendon_lengthspring[t].tolist()}"
+            )
+        if not model.dof_armature[rd] > 0:
+            raise ConventionError(
+                f"{src}: rotor joint '{rn}': rotor inertia (armature) must be > 0, got {model.dof_armature[rd]}"
+            )
+        # motor
+        an = j + "_motor"
+        if an not in anames:
+            raise ConventionError(f"{src}: joint '{j}': missing motor actuator '{an}' on '{rn}'")
+        a = anames[an]
+        if model.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT or model.actuator_trnid[a, 0] != ri:
+            raise ConventionError(f"{src}: actuator '{an}' must act on joint '{rn}'")
+        if model.actuator_gaintype[a] != mujoco.mjtGain.mjGAIN_FIXED or model.actuator_biastype[a] != 0 \
+                or model.actuator_gear[a, 0] != 1.0 or model.actuator_gainprm[a, 0] != 1.0:
+            raise ConventionError(f"{src}: actuator '{an}' must be a plain <motor> with gear 1 (torque = ctrl)")
+        # sensors
+        ids = []
+        for suffix, stype, jid in (("_pos", mujoco.mjtSensor.mjSENS_JOINTPOS, li),
+                                   ("_vel", mujoco.mjtSensor.mjSENS_JOINTVEL, li),
+                                   ("_rotor_pos", mujoco.mjtSensor.mjSENS_JOINTPOS, ri),
+                                   ("_rotor_vel", mujoco.mjtSensor.mjSENS_JOINTVEL, ri)):
+            sn = j + suffix
+            if sn not in snames:
+                raise ConventionError(f"{src}: joint '{j}': missing sensor '{sn}'")
+            s = snames[sn]
+            if model.sensor_type[s] != stype or model.sensor_objid[s] != jid:
+                want = "jointpos" if stype == mujoco.mjtSensor.mjSENS_JOINTPOS else "jointvel"
+                raise ConventionError(f"{src}: sensor '{sn}' must be a {want} sensor of joint '{jnames[jid]}'")
+            ids.append(int(model.sensor_adr[s]))
+        for key, val in zip(("lq", "ld", "rq", "rd", "ten", "act", "s1", "s2", "s3", "s4", "body"),
+                            (int(model.jnt_qposadr[li]), ld, int(model.jnt_qposadr[ri]), rd, t, a, *ids,
+                             int(model.jnt_bodyid[li])), strict=True):
+            cols[key].append(val)
+
+    arr = {k: np.asarray(v, dtype=np.intp) for k, v in cols.items()}
+    return RobotModel(
+        path=path, model=model, joint_names=tuple(jnames[i] for i in links),
+        link_qpos=arr["lq"], link_dof=arr["ld"], rotor_qpos=arr["rq"], rotor_dof=arr["rd"],
+        tendon_id=arr["ten"], actuator_id=arr["act"], sensor_q1=arr["s1"], sensor_dq1=arr["s2"],
+        sensor_q2=arr["s3"], sensor_dq2=arr["s4"], link_body=arr["body"],
+    )

@@ -1,0 +1,238 @@
+"""The simulation loop: owns MjData, gives the controller fresh sensor data, applies torques and disturbances.
+
+Per physics step of length dt (``model.opt.timestep``):
+  1. positions, velocities and sensors of the current state are computed (``mj_step1`` for the Euler family,
+     ``mj_forward`` before ``mj_step`` for RK4, whose split step would not be RK4);
+  2. every ``control_every`` steps the controller computes u from those sensors and integrates its own states
+     over the control period (zero-order hold);
+  3. u goes to the motors, the disturbances -f1(q1, q1'), -f2(q2, q2') to ``qfrc_applied`` (the paper writes
+     f1, f2 on the left-hand side of eqs. 1-2);
+  4. the state is integrated (``mj_step2`` / ``mj_step``).
+A run stops at the first non-finite or runaway value (or a MuJoCo bad-acceleration warning, after which
+MuJoCo would silently reset the state) and keeps everything recorded before it.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import mujoco
+import numpy as np
+
+from fjr_mujoco.controllers.base import Controller, Measurement
+from fjr_mujoco.errors import ConfigError, SimulationError
+from fjr_mujoco.reference import Reference
+from fjr_mujoco.result import Result
+from fjr_mujoco.robot import RobotModel
+
+DisturbanceFn = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+INITIAL_MODES = ("rest", "reference")
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """External torques of eqs. (1)-(2): f1(t, q1, q1') on the links, f2(t, q2, q2') on the rotors, (n,) each.
+
+    They enter as in the paper, on the left-hand side: M q1'' + ... + f1 = 0, B q2'' + ... + f2 = u.
+    """
+
+    f1: DisturbanceFn | None = None
+    f2: DisturbanceFn | None = None
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class DivergenceLimits:
+    """A run is stopped as diverged when any |q| [rad], |q'| [rad/s] or |u| [N m] exceeds these."""
+
+    angle: float = 1e3
+    rate: float = 1e5
+    torque: float = 1e8
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Plant state at t = 0, each (n,)."""
+
+    q1: np.ndarray
+    dq1: np.ndarray
+    q2: np.ndarray
+    dq2: np.ndarray
+
+    def as_dict(self) -> dict:
+        return {k: np.asarray(v).tolist() for k, v in asdict(self).items()}
+
+
+def initial_state(robot: RobotModel, reference: Reference, mode: str = "reference") -> InitialState:
+    """A documented initial state (the paper does not give one).
+
+    ``"rest"``: every angle and rate zero (the link hangs at q1 = 0, rotor aligned, all at rest).
+    ``"reference"``: the link on the reference, q1 = qd(0), q1' = qd'(0); the rotor at the spring deflection
+    that holds the link statically, q2 = q1 + K^-1 g(q1) (g: MuJoCo's gravity torque), and at rest, q2' = 0.
+    """
+    n = robot.n
+    if mode == "rest":
+        z = np.zeros(n)
+        return InitialState(z, z.copy(), z.copy(), z.copy())
+    if mode != "reference":
+        raise ConfigError(f"initial state '{mode}' is unknown; choose one of {INITIAL_MODES}")
+    ref = reference(0.0)
+    d = mujoco.MjData(robot.model)
+    d.qpos[robot.link_qpos] = ref.qd
+    d.qpos[robot.rotor_qpos] = ref.qd
+    mujoco.mj_forward(robot.model, d)
+    grav = d.qfrc_bias[robot.link_dof]
+    q2 = ref.qd + grav / robot.stiffness
+    return InitialState(ref.qd.copy(), ref.dqd.copy(), q2, np.zeros(n))
+
+
+def simulate(
+    robot: RobotModel,
+    controller: Controller,
+    reference: Reference,
+    *,
+    duration: float,
+    initial: InitialState | str = "reference",
+    control_every: int = 1,
+    disturbance: Disturbance | None = None,
+    limits: DivergenceLimits | None = None,
+    meta: dict | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> Result:
+    """Run the closed loop for ``duration`` seconds; returns a :class:`Result` (partial if it diverged)."""
+    m = robot.model
+    dt = float(m.opt.timestep)
+    n = robot.n
+    if controller.n != n or reference.n != n:
+        raise ConfigError(f"{robot.source}: model has {n} flexible joints but the controller has "
+                          f"{controller.n} and the reference {reference.n}")
+    if not (np.isfinite(duration) and duration > 0):
+        raise ConfigError(f"duration must be > 0 s, got {duration}")
+    if int(control_every) != control_every or control_every < 1:
+        raise ConfigError(f"control_every must be a whole number >= 1 of physics steps, got {control_every}")
+    control_every = int(control_every)
+    limits = limits or DivergenceLimits()
+    x0 = initial_state(robot, reference, initial) if isinstance(initial, str) else initial
+    steps = int(round(duration / dt))
+
+    d = mujoco.MjData(m)
+    d.qpos[robot.link_qpos] = x0.q1
+    d.qvel[robot.link_dof] = x0.dq1
+    d.qpos[robot.rotor_qpos] = x0.q2
+    d.qvel[robot.rotor_dof] = x0.dq2
+    split = m.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
+    sens = d.sensordata
+    s1, s2, s3, s4 = robot.sensor_q1, robot.sensor_dq1, robot.sensor_q2, robot.sensor_dq2
+    act, ldof, rdof = robot.actuator_id, robot.link_dof, robot.rotor_dof
+    f1 = disturbance.f1 if disturbance else None
+    f2 = disturbance.f2 if disturbance else None
+    badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+    time_arr = np.empty(steps)
+    base = {k: np.empty((steps, n)) for k in ("q1", "dq1", "q2", "dq2", "qd", "dqd", "ddqd", "u")}
+    ctrl_log: dict[str, np.ndarray] = {}
+    divergence = None
+    u = np.zeros(n)
+    signals: dict = {}
+    keep = steps
+    wall0 = _time.perf_counter()
+    for k in range(steps):
+        if split:
+            mujoco.mj_step1(m, d)
+        else:
+            mujoco.mj_forward(m, d)
+        t = float(d.time)
+        meas = Measurement(sens[s1].copy(), sens[s2].copy(), sens[s3].copy(), sens[s4].copy())
+        ref = reference(t)
+        if k == 0:
+            controller.reset(t, meas, ref)
+        if k % control_every == 0:
+            out = controller.compute(t, meas, ref)
+            u = np.asarray(out.u, dtype=float)
+            signals = out.signals
+            controller.advance(control_every * dt)
+            if not ctrl_log:
+                ctrl_log = {key: np.empty((steps, *np.shape(v))) for key, v in signals.items()}
+        # record
+        time_arr[k] = t
+        for key, v in (("q1", meas.q1), ("dq1", meas.dq1), ("q2", meas.q2), ("dq2", meas.dq2),
+                       ("qd", ref.qd), ("dqd", ref.dqd), ("ddqd", ref.ddqd), ("u", u)):
+            base[key][k] = v
+        for key, v in signals.items():
+            ctrl_log[key][k] = v
+        divergence = _check(t, meas, u, signals, limits, robot)
+        if divergence is not None:
+            keep = k + 1 if divergence.pop("finite_row") else k  # drop a non-finite row
+            break
+        d.ctrl[act] = u
+        if f1 is not None:
+            d.qfrc_applied[ldof] = -np.asarray(f1(t, meas.q1, meas.dq1))
+        if f2 is not None:
+            d.qfrc_applied[rdof] = -np.asarray(f2(t, meas.q2, meas.dq2))
+        before = d.warning[badqacc].number
+        if split:
+            mujoco.mj_step2(m, d)
+        else:
+            mujoco.mj_step(m, d)
+        if d.warning[badqacc].number > before:
+            divergence = {"time": float(d.time), "signal": "qacc",
+                          "reason": "MuJoCo reported a bad (non-finite or huge) acceleration and would reset "
+                                    "the state", "value": None}
+            keep = k + 1
+            break
+        if progress is not None and k % 1000 == 0:
+            progress(t)
+    warnings = {mujoco.mjtWarning(i).name: int(d.warning[i].number) for i in range(len(d.warning))
+                if d.warning[i].number > 0}
+    result_meta = {
+        "model": robot.source, "joint_names": list(robot.joint_names), "n": n, "dt": dt,
+        "integrator": mujoco.mjtIntegrator(m.opt.integrator).name.removeprefix("mjINT_"),
+        "control_every": control_every, "control_period": control_every * dt, "duration": duration,
+        "controller": controller.describe(), "reference": reference.describe(),
+        "initial_state": x0.as_dict() | ({"mode": initial} if isinstance(initial, str) else {}),
+        "disturbance": disturbance.description if disturbance else "none",
+        "divergence": divergence, "mujoco_warnings": warnings, "mujoco_version": mujoco.__version__,
+        "wall_time_s": _time.perf_counter() - wall0,
+        **(meta or {}),
+    }
+    sig = {key: v[:keep] for key, v in base.items()}
+    sig.update({key: v[:keep] for key, v in ctrl_log.items()})
+    return Result(time=time_arr[:keep], signals=sig, meta=result_meta)
+
+
+def _check(t, meas: Measurement, u, signals, limits: DivergenceLimits, robot: RobotModel) -> dict | None:
+    """Divergence test on the current row; None when everything is finite and within limits."""
+    for name, v, lim in (("q1", meas.q1, limits.angle), ("q2", meas.q2, limits.angle),
+                         ("dq1", meas.dq1, limits.rate), ("dq2", meas.dq2, limits.rate), ("u", u, limits.torque)):
+        bad = ~np.isfinite(v) | (np.abs(v) > lim)
+        if np.any(bad):
+            j = int(np.argmax(bad))
+            finite = bool(np.all(np.isfinite(v)))
+            what = "non-finite" if not np.isfinite(v[j]) else f"|{name}| = {abs(v[j]):.3g} > {lim:.3g}"
+            return {"time": t, "signal": name, "joint": robot.joint_names[j], "value": float(v[j]),
+                    "reason": what, "finite_row": finite and all(
+                        np.all(np.isfinite(s)) for s in signals.values())}
+    th = signals.get("theta_hat")
+    if th is not None and not np.isfinite(th):
+        return {"time": t, "signal": "theta_hat", "joint": None, "value": float(th), "reason": "non-finite",
+                "finite_row": False}
+    return None
+
+
+def check_timestep(robot: RobotModel, *, max_ratio: float = 0.2) -> float:
+    """Refuse a time step too large for the fastest spring mode: requires dt * omega_max <= max_ratio.
+
+    Explicit integration of the spring (MuJoCo integrates position stiffness explicitly even with the
+    implicit integrators) needs dt * omega well below 2; 0.2 keeps the per-step phase error small.
+    Returns dt * omega.
+    """
+    omega = robot.fastest_mode()
+    ratio = float(robot.model.opt.timestep) * omega
+    if ratio > max_ratio:
+        raise SimulationError(
+            f"{robot.source}: time step {robot.model.opt.timestep:g} s is too large for the fastest spring mode "
+            f"omega = {omega:.3g} rad/s (dt*omega = {ratio:.3g} > {max_ratio}); use dt <= {max_ratio / omega:.3g} s"
+        )
+    return ratio
