@@ -53,7 +53,7 @@ def plot_tracking(r: Result, path: str | os.PathLike[str], *, title: str = "") -
         _mark_divergence(ax, r)
     if n <= 8:
         axes[1].legend(fontsize=7, ncol=min(n, 4))
-    status = " — DIVERGED at t = %.4g s (%s)" % (r.time[-1], r.meta["divergence"]["signal"]) if r.diverged else ""
+    status = " — DIVERGED at t = {:.4g} s ({})".format(r.time[-1], r.meta["divergence"]["signal"]) if r.diverged else ""
     fig.suptitle((title or r.meta.get("model", "")) + status, fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
@@ -71,7 +71,7 @@ def plot_paper_figures(results: dict[str, Result], out_dir: str | os.PathLike[st
         for case, r in results.items():
             y = r[sig]
             y = y[:, 0] if y.ndim == 2 else y
-            lbl = f"case {case}" + (" (diverged at %.3g s)" % r.time[-1] if r.diverged else "")
+            lbl = f"case {case}" + (f" (diverged at {r.time[-1]:.3g} s)" if r.diverged else "")
             ax.plot(r.time, y, label=f"{sig} {lbl}")
         if with_ref:
             longest = max(results.values(), key=lambda r: r.time.size)

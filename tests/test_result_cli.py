@@ -1,0 +1,93 @@
+"""Result save/load, determinism, and the command line end to end."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fjr_mujoco.cli import main
+from fjr_mujoco.controllers import DSCController
+from fjr_mujoco.paper import paper_bounds, paper_case
+from fjr_mujoco.reference import Sinusoid
+from fjr_mujoco.result import Result
+from fjr_mujoco.simulate import simulate
+
+
+def short_run(duration=0.5):
+    pc = paper_case("b")
+    return simulate(pc.robot, DSCController(1, paper_bounds("b")), Sinusoid(1), duration=duration,
+                    disturbance=pc.disturbance)
+
+
+def test_save_load_roundtrip(tmp_path):
+    r = short_run()
+    p = r.save(tmp_path / "r.npz")
+    back = Result.load(p)
+    np.testing.assert_array_equal(back.time, r.time)
+    assert set(back.signals) == set(r.signals)
+    for k in r.signals:
+        np.testing.assert_array_equal(back[k], r[k])
+    assert back.meta["model"] == r.meta["model"]
+
+
+def test_same_inputs_give_bit_identical_files(tmp_path):
+    a = short_run().save(tmp_path / "a.npz").read_bytes()
+    b = short_run().save(tmp_path / "b.npz")
+    r = Result.load(b)
+    r.meta.pop("wall_time_s")
+    # wall time is the only non-deterministic field: compare the files without it
+    ra = Result.load(tmp_path / "a.npz")
+    ra.meta.pop("wall_time_s")
+    assert ra.save(tmp_path / "a2.npz").read_bytes() == r.save(tmp_path / "b2.npz").read_bytes()
+    assert len(a) > 0
+
+
+def test_cli_run_end_to_end(tmp_path, capsys):
+    rc = main(["run", "single_link", "--case", "a", "--duration", "6", "--out", str(tmp_path)])
+    assert rc == 0
+    met = json.loads((tmp_path / "metrics.json").read_text())
+    for key in ("max_abs_error", "rms_error", "peak_torque", "theta_hat_final", "diverged"):
+        assert key in met
+    assert met["diverged"] is False and met["max_abs_error"] < 0.05
+    assert (tmp_path / "tracking.png").stat().st_size > 10_000
+    assert Result.load(tmp_path / "result.npz").time.size == 6000
+
+
+def test_cli_divergence_exits_3_and_keeps_result(tmp_path, capsys):
+    rc = main(["run", "single_link", "--initial", "rest", "--duration", "1", "--out", str(tmp_path)])
+    assert rc == 3
+    assert "DIVERGED at t =" in capsys.readouterr().err
+    assert json.loads((tmp_path / "metrics.json").read_text())["diverged"] is True
+    assert Result.load(tmp_path / "result.npz").time.size > 0
+
+
+@pytest.mark.parametrize("argv,match", [
+    (["run", "no_such_model"], "model 'no_such_model' is neither"),
+    (["run", "single_link", "--case", "c"], "case 'c' is unknown"),
+    (["run", "single_link", "--controller", "pid"], "controller 'pid' is unknown"),
+    (["run", "single_link", "--gain", "c1=-1"], "c1 must be a finite number > 0"),
+    (["run", "single_link", "--gain", "zeta=1"], "unknown gain 'zeta'"),
+    (["run", "single_link", "--gain", "c1"], "--gain expects NAME=VALUE"),
+    (["run", "single_link", "--initial", "upside_down"], "initial state 'upside_down' is unknown"),
+    (["run", "single_link", "--dt", "0.5"], "time step 0.5 s is too large"),
+])
+def test_cli_bad_input_one_line_exit_2(argv, match, capsys, tmp_path):
+    rc = main([*argv, "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert match in err and "Traceback" not in err and err.count("\n") == 1
+
+
+def test_cli_malformed_mjcf(tmp_path, capsys):
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco><worldbody><body>")
+    assert main(["run", str(bad), "--out", str(tmp_path)]) == 2
+    assert str(bad) in capsys.readouterr().err
+
+
+def test_console_script_unknown_option():
+    p = subprocess.run([sys.executable, "-m", "fjr_mujoco.cli", "run", "single_link", "--bogus"],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "unrecognized arguments: --bogus" in p.stderr and "Traceback" not in p.stderr
