@@ -1,0 +1,19 @@
+<mujoco model="panda_flex scene">
+  <include file="panda_flex.xml"/>
+  <statistic center="0.2 0 0.5" extent="1.2"/>
+  <visual>
+    <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
+    <global offwidth="1280" offheight="960"/>
+  </visual>
+  <asset>
+    <texture type="skybox" builtin="gradient" rgb1="0.3 0.5 0.7" rgb2="0 0 0" width="512" height="512"/>
+    <texture type="2d" name="groundplane" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3" markrgb="0.8 0.8 0.8" width="300" height="300"/>
+    <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5" reflectance="0.2"/>
+  </asset>
+  <worldbody>
+    <light pos="0 -2 3" dir="0 0.6 -1" directional="true"/>
+    <geom name="floor" size="0 0 0.05" type="plane" material="groundplane" contype="0" conaffinity="0"/>
+    <!-- reach about 0.86 m from the shoulder at z = 0.333 m: look at (0, 0, 0.55) from the front-right -->
+    <camera name="front" pos="2.2 -2.2 1.5" xyaxes="0.707 0.707 0 -0.19 0.19 0.963" fovy="45"/>
+  </worldbody>
+</mujoco>
