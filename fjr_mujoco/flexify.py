@@ -183,7 +183,7 @@ def _select_joints(model: mujoco.MjModel, path: Path, joints: Iterable[str] | No
             jtype = model.jnt_type[jid]
             if jtype != mujoco.mjtJoint.mjJNT_HINGE:
                 raise ValueError(
-                    f"flexify: joint '{n}' in '{path}' is a {_JOINT_TYPE_NAMES[jtype]} joint; "
+                    f"flexify: joint '{n}' in '{path}' is a {_JOINT_TYPE_NAMES[mujoco.mjtJoint(int(jtype))]} joint; "
                     "only hinge joints can be made flexible"
                 )
     for n in names:

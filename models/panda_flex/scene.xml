@@ -14,6 +14,6 @@
     <light pos="0 -2 3" dir="0 0.6 -1" directional="true"/>
     <geom name="floor" size="0 0 0.05" type="plane" material="groundplane" contype="0" conaffinity="0"/>
     <!-- reach about 0.86 m from the shoulder at z = 0.333 m: look at (0, 0, 0.55) from the front-right -->
-    <camera name="front" pos="2.2 -2.2 1.5" xyaxes="0.707 0.707 0 -0.19 0.19 0.963" fovy="45"/>
+    <camera name="front" pos="2.2 -2.2 1.5" xyaxes="0.7071 0.7071 0 -0.211 0.211 0.954" fovy="45"/>
   </worldbody>
 </mujoco>

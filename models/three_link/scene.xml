@@ -14,6 +14,6 @@
     <light pos="0 -2 3" dir="0 0.6 -1" directional="true"/>
     <geom name="floor" size="0 0 0.05" type="plane" material="groundplane" contype="0" conaffinity="0"/>
     <!-- workspace: a sphere of radius 0.75 m around the shoulder at z = 0.5 m; view it from the front-left -->
-    <camera name="front" pos="1.6 -2.4 1.6" xyaxes="0.832 0.555 0 -0.22 0.33 0.918" fovy="45"/>
+    <camera name="front" pos="1.6 -2.4 1.6" xyaxes="0.832 0.555 0 -0.198 0.296 0.934" fovy="45"/>
   </worldbody>
 </mujoco>
