@@ -346,7 +346,7 @@ def _extend_keys(
 ) -> None:
     """Re-lay keyframes for the new joint order: rotors start at their link's position and velocity."""
     source = {f"{n}_rotor": n for n in names}
-    for key, (qpos_old, qvel_old) in zip(spec.keys, old_keys):
+    for key, (qpos_old, qvel_old) in zip(spec.keys, old_keys, strict=True):
         qpos_old = qpos_old if qpos_old.size == rigid.nq else rigid.qpos0.copy()
         qvel_old = qvel_old if qvel_old.size == rigid.nv else np.zeros(rigid.nv)
         qpos = flex.qpos0.copy()

@@ -244,7 +244,10 @@ def test_mjcf_that_does_not_load(tmp_path: Path) -> None:
         ({"stiffness": 1.0, "rotor_inertia": 1.0, "motor_damping": -0.1}, r"motor_damping for joint 'j1'.*>= 0"),
         ({"stiffness": "100", "rotor_inertia": 1.0}, r"stiffness for joint 'j1' must be a number"),
         ({"stiffness": {"j1": 1.0}, "rotor_inertia": 1.0}, r"stiffness has no value for joint\(s\) \['j2'\]"),
-        ({"stiffness": {"j1": 1.0, "j2": 1.0, "j9": 1.0}, "rotor_inertia": 1.0}, r"stiffness names joint\(s\) \['j9'\]"),
+        (
+            {"stiffness": {"j1": 1.0, "j2": 1.0, "j9": 1.0}, "rotor_inertia": 1.0},
+            r"stiffness names joint\(s\) \['j9'\]",
+        ),
         ({"stiffness": 1.0, "rotor_inertia": 1.0, "joints": ["j3"]}, r"no joint named 'j3'; hinge joints are: j1, j2"),
         ({"stiffness": 1.0, "rotor_inertia": 1.0, "joints": ["j1", "j1"]}, r"joint 'j1' is listed twice"),
         ({"stiffness": 1.0, "rotor_inertia": 1.0, "joints": []}, r"joints is empty"),

@@ -116,7 +116,7 @@ def test_convention_complete(model: mujoco.MjModel) -> None:
         assert model.tendon_num[t] == 2
         adr = model.tendon_adr[t]
         assert list(model.wrap_type[adr : adr + 2]) == [mujoco.mjtWrap.mjWRAP_JOINT] * 2
-        wraps = dict(zip(model.wrap_objid[adr : adr + 2].tolist(), model.wrap_prm[adr : adr + 2].tolist()))
+        wraps = dict(zip(model.wrap_objid[adr : adr + 2].tolist(), model.wrap_prm[adr : adr + 2].tolist(), strict=True))
         assert wraps == {jl: 1.0, jr: -1.0}
         assert model.tendon_stiffness[t] > 0
         np.testing.assert_array_equal(model.tendon_lengthspring[t], [0.0, 0.0])
