@@ -125,9 +125,13 @@ def _cmd_run(a: argparse.Namespace) -> int:
     print(f"  wrote {out / 'result.npz'}, {out / 'metrics.json'}, {out / 'tracking.png'}")
     if result.diverged:
         dv = result.meta["divergence"]
-        print(f"fjr: DIVERGED at t = {dv['time']:.6g} s: {dv['signal']} {dv['reason']}; partial result kept",
-              file=sys.stderr)
+        print(f"fjr: DIVERGED at t = {dv['time']:.6g} s: {dv['signal']} {dv['reason']}; likely cause: "
+              f"{dv['likely_cause']}; partial result kept in {out}", file=sys.stderr)
         return EXIT_DIVERGED
+    if result.meta["interrupted"]:
+        print(f"fjr: interrupted at t = {result.time[-1] if result.time.size else 0:.6g} s; partial result kept "
+              f"in {out}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return EXIT_OK
 
 

@@ -137,53 +137,59 @@ def simulate(
     u = np.zeros(n)
     signals: dict = {}
     keep = steps
+    k = 0
     wall0 = _time.perf_counter()
-    for k in range(steps):
-        if split:
-            mujoco.mj_step1(m, d)
-        else:
-            mujoco.mj_forward(m, d)
-        t = float(d.time)
-        meas = Measurement(sens[s1].copy(), sens[s2].copy(), sens[s3].copy(), sens[s4].copy())
-        ref = reference(t)
-        if k == 0:
-            controller.reset(t, meas, ref)
-        if k % control_every == 0:
-            out = controller.compute(t, meas, ref)
-            u = np.asarray(out.u, dtype=float)
-            signals = out.signals
-            controller.advance(control_every * dt)
-            if not ctrl_log:
-                ctrl_log = {key: np.empty((steps, *np.shape(v))) for key, v in signals.items()}
-        # record
-        time_arr[k] = t
-        for key, v in (("q1", meas.q1), ("dq1", meas.dq1), ("q2", meas.q2), ("dq2", meas.dq2),
-                       ("qd", ref.qd), ("dqd", ref.dqd), ("ddqd", ref.ddqd), ("u", u)):
-            base[key][k] = v
-        for key, v in signals.items():
-            ctrl_log[key][k] = v
-        divergence = _check(t, meas, u, signals, limits, robot)
-        if divergence is not None:
-            keep = k + 1 if divergence.pop("finite_row") else k  # drop a non-finite row
-            break
-        d.ctrl[act] = u
-        if f1 is not None:
-            d.qfrc_applied[ldof] = -np.asarray(f1(t, meas.q1, meas.dq1))
-        if f2 is not None:
-            d.qfrc_applied[rdof] = -np.asarray(f2(t, meas.q2, meas.dq2))
-        before = d.warning[badqacc].number
-        if split:
-            mujoco.mj_step2(m, d)
-        else:
-            mujoco.mj_step(m, d)
-        if d.warning[badqacc].number > before:
-            divergence = {"time": float(d.time), "signal": "qacc",
-                          "reason": "MuJoCo reported a bad (non-finite or huge) acceleration and would reset "
-                                    "the state", "value": None}
-            keep = k + 1
-            break
-        if progress is not None and k % 1000 == 0:
-            progress(t)
+    interrupted = False
+    try:
+        for k in range(steps):
+            if split:
+                mujoco.mj_step1(m, d)
+            else:
+                mujoco.mj_forward(m, d)
+            t = float(d.time)
+            meas = Measurement(sens[s1].copy(), sens[s2].copy(), sens[s3].copy(), sens[s4].copy())
+            ref = reference(t)
+            if k == 0:
+                controller.reset(t, meas, ref)
+            if k % control_every == 0:
+                out = controller.compute(t, meas, ref)
+                u = np.asarray(out.u, dtype=float)
+                signals = out.signals
+                controller.advance(control_every * dt)
+                if not ctrl_log:
+                    ctrl_log = {key: np.empty((steps, *np.shape(v))) for key, v in signals.items()}
+            # record
+            time_arr[k] = t
+            for key, v in (("q1", meas.q1), ("dq1", meas.dq1), ("q2", meas.q2), ("dq2", meas.dq2),
+                           ("qd", ref.qd), ("dqd", ref.dqd), ("ddqd", ref.ddqd), ("u", u)):
+                base[key][k] = v
+            for key, v in signals.items():
+                ctrl_log[key][k] = v
+            divergence = _check(t, meas, u, signals, limits, robot)
+            if divergence is not None:
+                keep = k + 1 if divergence.pop("finite_row") else k  # drop a non-finite row
+                break
+            d.ctrl[act] = u
+            if f1 is not None:
+                d.qfrc_applied[ldof] = -np.asarray(f1(t, meas.q1, meas.dq1))
+            if f2 is not None:
+                d.qfrc_applied[rdof] = -np.asarray(f2(t, meas.q2, meas.dq2))
+            before = d.warning[badqacc].number
+            if split:
+                mujoco.mj_step2(m, d)
+            else:
+                mujoco.mj_step(m, d)
+            if d.warning[badqacc].number > before:
+                divergence = {"time": t + dt, "signal": "qacc",
+                              "reason": "MuJoCo reported a bad (non-finite or huge) acceleration and would reset "
+                                        "the state", "value": None}
+                keep = k + 1
+                break
+            if progress is not None and k % 1000 == 0:
+                progress(t)
+    except KeyboardInterrupt:  # keep what was recorded; the caller decides what to do
+        interrupted = True
+        keep = k
     warnings = {mujoco.mjtWarning(i).name: int(d.warning[i].number) for i in range(len(d.warning))
                 if d.warning[i].number > 0}
     result_meta = {
@@ -193,13 +199,40 @@ def simulate(
         "controller": controller.describe(), "reference": reference.describe(),
         "initial_state": x0.as_dict() | ({"mode": initial} if isinstance(initial, str) else {}),
         "disturbance": disturbance.description if disturbance else "none",
-        "divergence": divergence, "mujoco_warnings": warnings, "mujoco_version": mujoco.__version__,
+        "divergence": divergence, "interrupted": interrupted, "mujoco_warnings": warnings, "mujoco_version": mujoco.__version__,
         "wall_time_s": _time.perf_counter() - wall0,
         **(meta or {}),
     }
     sig = {key: v[:keep] for key, v in base.items()}
     sig.update({key: v[:keep] for key, v in ctrl_log.items()})
+    if divergence is not None:
+        divergence["likely_cause"] = diagnose_divergence(time_arr[:keep], sig, dt * control_every)
     return Result(time=time_arr[:keep], signals=sig, meta=result_meta)
+
+
+def diagnose_divergence(t: np.ndarray, sig: dict[str, np.ndarray], control_period: float) -> str:
+    """A heuristic reading of the last recorded samples before a divergence (a hint, not a proof).
+
+    - torque that alternates in sign from one control period to the next: the loop gain is too high for the
+      sampling (time step / control period);
+    - theta-hat grown by more than a factor 10: the adaptation drove the gains up (adaptive finite escape);
+    - otherwise the gains or the initial state (a large initial error through high-gain stages).
+    """
+    u = sig.get("u")
+    if u is None or len(u) < 2:
+        return "diverged at the first step: initial state or gains (a torque burst from a large initial error)"
+    tail = u[-min(len(u), 12):]
+    du = np.sign(tail[1:]) * np.sign(tail[:-1])
+    th = sig.get("theta_hat")
+    parts = []
+    if len(tail) >= 6 and np.mean(du < 0) > 0.8:
+        parts.append(f"time step / control period ({control_period:g} s) too large for the loop gain: the torque "
+                     "alternates in sign every period")
+    if th is not None and len(th) and th[0] > 0 and th[-1] / th[0] > 10:
+        parts.append(f"adaptation: theta-hat grew from {th[0]:.3g} to {th[-1]:.3g} in {t[-1] - t[0]:.3g} s")
+    if not parts:
+        parts.append("gains or initial state: the error grew through the high-gain stages")
+    return "; ".join(parts)
 
 
 def _check(t, meas: Measurement, u, signals, limits: DivergenceLimits, robot: RobotModel) -> dict | None:

@@ -1,0 +1,121 @@
+"""Reliability: bad input, divergence diagnosis, interruption, MuJoCo warnings, random inputs (hypothesis)."""
+
+import copy
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from fjr_mujoco.controllers import DSCController, DSCGains
+from fjr_mujoco.errors import ConfigError, FjrError, SimulationError
+from fjr_mujoco.paper import paper_bounds, paper_case
+from fjr_mujoco.perturb import apply_changes
+from fjr_mujoco.reference import PointToPoint, Sinusoid
+from fjr_mujoco.result import metrics
+from fjr_mujoco.simulate import check_timestep, simulate
+
+
+def robot_dt(robot, dt):
+    m = copy.deepcopy(robot.model)
+    m.opt.timestep = dt
+    return robot.with_model(m)
+
+
+def test_time_step_too_large_for_the_spring_is_refused(single_link):
+    stiff = apply_changes(single_link, {"joint1.stiffness": 5e6})  # omega = sqrt(5e6 * 2) = 3162 rad/s
+    with pytest.raises(SimulationError, match=r"time step 0.001 s is too large .* omega = 3.16e\+03 rad/s"):
+        check_timestep(stiff)
+    assert check_timestep(single_link) == pytest.approx(1e-3 * math.sqrt(10))
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -1.0, 0.0])
+def test_bad_duration(single_link, bad):
+    with pytest.raises(ConfigError, match="duration must be > 0"):
+        simulate(single_link, DSCController(1, paper_bounds("a")), Sinusoid(1), duration=bad)
+
+
+def test_bad_reference_values():
+    with pytest.raises(ConfigError, match="reference parameter 'amplitude' must be finite"):
+        Sinusoid(1, amplitude=float("nan"))
+    with pytest.raises(ConfigError, match="duration must be > 0"):
+        PointToPoint([0.0], [1.0], duration=0.0)
+
+
+def test_mismatched_sizes(single_link):
+    with pytest.raises(ConfigError, match="1 flexible joints but the controller has 2"):
+        simulate(single_link, DSCController(2, paper_bounds("a")), Sinusoid(2), duration=1.0)
+
+
+@pytest.mark.parametrize("changes,match", [
+    ({"joint9.stiffness": 1.0}, "unknown joint 'joint9'"),
+    ({"joint1.colour": 1.0}, "unknown parameter 'colour'"),
+    ({"joint1.stiffness": -1.0}, "must be > 0"),
+    ({"joint1.motor_damping": float("nan")}, "must be finite"),
+])
+def test_bad_perturbations(single_link, changes, match):
+    with pytest.raises(ConfigError, match=match):
+        apply_changes(single_link, changes)
+
+
+def test_divergence_reports_time_signal_and_cause(single_link):
+    r = simulate(single_link, DSCController(1, paper_bounds("a")), Sinusoid(1), duration=1.0, initial="rest")
+    dv = r.meta["divergence"]
+    assert r.diverged and set(dv) >= {"time", "signal", "reason", "likely_cause"}
+    assert "adaptation: theta-hat grew" in dv["likely_cause"]
+    # every recorded value is finite: the run stopped before the non-finite/runaway row entered the record
+    assert all(np.all(np.isfinite(v)) for v in r.signals.values())
+    assert r.time[-1] == pytest.approx(dv["time"], abs=2e-3)
+
+
+def test_keyboard_interrupt_keeps_partial_result(single_link):
+    calls = {"n": 0}
+
+    def progress(t):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+
+    r = simulate(single_link, DSCController(1, paper_bounds("a")), Sinusoid(1), duration=10.0, progress=progress)
+    assert r.meta["interrupted"] and not r.diverged
+    assert 2000 <= r.time.size <= 3001 and np.all(np.isfinite(r["q1"]))
+
+
+def test_mujoco_warnings_are_surfaced():
+    # a huge disturbance torque makes MuJoCo's acceleration blow up: that must stop the run and be reported,
+    # not be silently reset by MuJoCo (mjWARN_BADQACC)
+    from fjr_mujoco.simulate import DivergenceLimits, Disturbance
+
+    pc = paper_case("a")
+    r = simulate(pc.robot, DSCController(1, paper_bounds("a")), Sinusoid(1), duration=0.5,
+                 disturbance=Disturbance(f1=lambda t, q, v: np.array([1e300 if t > 0.1 else 0.0])),
+                 limits=DivergenceLimits(angle=1e300, rate=1e300, torque=1e300))
+    assert r.diverged and r.meta["divergence"]["signal"] == "qacc"
+    assert r.meta["mujoco_warnings"] == {"mjWARN_BADQACC": 1}
+    assert r.meta["divergence"]["time"] == pytest.approx(0.101, abs=1.5e-3)  # first step with t > 0.1, not 0
+    assert np.all(np.isfinite(r["q1"])) and r.time[-1] == pytest.approx(0.1, abs=1.5e-3)
+
+
+gains_strategy = st.fixed_dictionaries({
+    k: st.one_of(st.floats(min_value=-10, max_value=10), st.just(float("nan")), st.just(float("inf")),
+                 st.floats(min_value=1e-4, max_value=20))
+    for k in ("c1", "c2", "delta1", "tau3", "tau4", "eps2", "gamma", "sigma")
+})
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(gains=gains_strategy, k_scale=st.one_of(st.floats(min_value=-2, max_value=10), st.just(float("nan"))))
+def test_random_inputs_are_refused_or_run_finite(single_link, gains, k_scale):
+    """Every input is either refused with an FjrError message, or accepted and the run's record is finite."""
+    try:
+        g = DSCGains(**gains)
+        robot = apply_changes(single_link, {"joint1.stiffness": 5.0 * k_scale})
+        check_timestep(robot)
+    except FjrError as exc:
+        assert str(exc)  # a message, naming the parameter
+        return
+    r = simulate(robot, DSCController(1, paper_bounds("a"), g), Sinusoid(1), duration=0.3)
+    assert all(np.all(np.isfinite(v)) for v in r.signals.values())
+    m = metrics(r, t_transient=0.0)
+    assert m["diverged"] or np.isfinite(m["max_abs_error"])
