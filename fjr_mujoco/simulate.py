@@ -199,7 +199,8 @@ def simulate(
         "controller": controller.describe(), "reference": reference.describe(),
         "initial_state": x0.as_dict() | ({"mode": initial} if isinstance(initial, str) else {}),
         "disturbance": disturbance.description if disturbance else "none",
-        "divergence": divergence, "interrupted": interrupted, "mujoco_warnings": warnings, "mujoco_version": mujoco.__version__,
+        "divergence": divergence, "interrupted": interrupted, "mujoco_warnings": warnings,
+        "mujoco_version": mujoco.__version__,
         "wall_time_s": _time.perf_counter() - wall0,
         **(meta or {}),
     }

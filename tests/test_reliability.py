@@ -85,7 +85,7 @@ def test_keyboard_interrupt_keeps_partial_result(single_link):
 def test_mujoco_warnings_are_surfaced():
     # a huge disturbance torque makes MuJoCo's acceleration blow up: that must stop the run and be reported,
     # not be silently reset by MuJoCo (mjWARN_BADQACC)
-    from fjr_mujoco.simulate import DivergenceLimits, Disturbance
+    from fjr_mujoco.simulate import Disturbance, DivergenceLimits
 
     pc = paper_case("a")
     r = simulate(pc.robot, DSCController(1, paper_bounds("a")), Sinusoid(1), duration=0.5,
