@@ -90,6 +90,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
         pc = paper_case(a.case, robot)
         robot, disturbance = pc.robot, pc.disturbance
         bounds = paper_bounds(a.case, a.bounds)
+        print(f"fjr: bounds: the paper's Sec. 5 phi_i ({a.bounds}), not designed")
     else:
         from fjr_mujoco.paper import BOUND_CHOICES
         if a.bounds not in BOUND_CHOICES:
@@ -143,9 +144,11 @@ def _checked_gains(g: dict[str, float]) -> dict[str, float]:
 
 
 def default_bounds(robot):
-    """Bounding functions for a model without a paper case."""
-    from fjr_mujoco.bounds import paper_single_link_bounds
-    return paper_single_link_bounds()
+    """Bounding functions for a model without a paper case: the automatic design of Assumptions 2-3."""
+    from fjr_mujoco.design import design_bounds
+    design = design_bounds(robot)
+    print(f"fjr: {design.summary()}")
+    return design.bounding_functions()
 
 
 def _cmd_models(a: argparse.Namespace) -> int:
