@@ -17,7 +17,9 @@ The phi_i are in the :class:`fjr_mujoco.bounds.PolynomialBounds` family
 phi = a + b |q|^2 + s |sin q|^2 + c |q'|^2 + e |q'|^4 (C q' is quadratic in q', h is bounded, K q is linear).
 ``method="lp"`` (default) fits the coefficients by a linear programme: minimise the mean relative excess
 sum_s (theta phi(x_s) - g(x_s)) / (g(x_s) + eps) subject to theta phi(x_s) >= g(x_s) on every sample and
-coefficients >= 0; this is tight on the box. ``method="split"`` uses the structural bound
+coefficients >= 0; this is tight on the box, and certified on the box only (e.g. the |q'|^4 coefficient may come
+out 0 when |q'|^2 covers C q' up to v_max; states outside the box are not covered).
+``method="split"`` uses the structural bound
 |C q' + h + K q|^2 <= 3 (max|C(q,u)u|^2 |q'|^4 + max|h|^2 + k2^2 |q|^2) (valid for all q' and, for revolute
 joints, all q; looser). The scale is split as theta_i * phi_i with the largest phi_i coefficient equal to 1.
 

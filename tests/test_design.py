@@ -11,6 +11,7 @@ from _models import INLINE
 from fjr_mujoco.controllers import DSCController
 from fjr_mujoco.controllers.base import Controller, ControlOutput
 from fjr_mujoco.design import check_bounds, design_bounds, paper_theta
+from fjr_mujoco.dynamics import LinkDynamics
 from fjr_mujoco.errors import ConfigError
 from fjr_mujoco.paper import paper_case
 from fjr_mujoco.perturb import apply_changes
@@ -65,17 +66,45 @@ def _open_loop(n: int):
     return OpenLoop(n)
 
 
+def _excitation(robot):
+    """Rotor PD to r(t) = 0.6 sin(1.1 t + i) + 0.3 sin(2.9 t) with link-gravity feed-forward h(q1).
+
+    Not the controller under test: a model-independent way to sweep every joint over a sizeable part of the
+    box at moderate rates (kp = K, kd = 2 sqrt(K B), critically damped rotor) on any arm, heavy or light.
+    """
+    dyn = LinkDynamics(robot)
+    kp, B = robot.stiffness, robot.rotor_inertia
+    kd = 2.0 * np.sqrt(kp * B)
+    n = robot.n
+
+    class Excite(Controller):
+        name = "excitation"
+
+        def reset(self, t, meas, ref):
+            pass
+
+        def compute(self, t, meas, ref):
+            r = 0.6 * np.sin(1.1 * t + np.arange(n)) + 0.3 * np.sin(2.9 * t)
+            return ControlOutput(dyn.h(meas.q1) + kp * (r - meas.q2) - kd * meas.dq2, {})
+
+        def advance(self, dt):
+            pass
+
+    return Excite(n)
+
+
 def _states(r):
     return r["q1"], r["dq1"], r["q2"], r["dq2"]
 
 
 def test_open_loop_trajectory_within_bounds(designed):
-    """2 s of open-loop excitation: the inequalities hold on every recorded state inside the design box."""
+    """2 s of excitation: the inequalities hold on every recorded state inside the design box."""
     robot, d = designed
-    res = simulate(robot, _open_loop(robot.n), Sinusoid(robot.n), duration=2.0, initial="rest")
+    res = simulate(robot, _excitation(robot), Sinusoid(robot.n), duration=2.0, initial="rest")
     assert not res.diverged
     worst = check_bounds(d, robot, _states(res))
-    assert worst["n_link"] > 200 and worst["n_rotor"] > 200  # the check is not vacuous
+    assert worst["n_link"] > 1000 and worst["n_rotor"] > 1000  # most of the 2000 states count: not vacuous
+    assert np.ptp(res["q1"], axis=0).min() > 0.2  # every joint moves (single link: 0.28 rad in 2 s)
     for key in INEQUALITIES:
         assert worst[key] <= 1.0, (key, worst)
 
