@@ -71,7 +71,12 @@ class DesignBox:
                 & np.all(np.abs(v) <= vm + tol, axis=1))
 
     def sample(self, n_samples: int, rng: np.random.Generator, *, rotor: bool = False):
-        """(q, v) each (N, n): half uniform, a quarter with rates at box vertices, a quarter at full corners."""
+        """(q, v) each (N, n): half uniform (the first eighth of them at rest, the very first at q = 0 clipped to
+        the box), a quarter with rates at box vertices, a quarter at full corners.
+
+        The rest states matter: gravity makes |h(q)|^2 > 0 at v = 0 (and at q = 0 for an arm that starts
+        horizontal), which the constant and sin^2 terms must cover; pure random sampling may miss them.
+        """
         lo, hi = np.asarray(self.q_lo), np.asarray(self.q_hi)
         vm = np.asarray(self.rotor_v_max if rotor else self.v_max)
         n = lo.size
@@ -80,6 +85,8 @@ class DesignBox:
         k1, k2 = n_samples // 2, (3 * n_samples) // 4
         v[k1:] = vm * rng.choice([-1.0, 1.0], (n_samples - k1, n))
         q[k2:] = np.where(rng.random((n_samples - k2, n)) < 0.5, lo, hi)
+        v[: max(1, n_samples // 8)] = 0.0
+        q[0] = np.clip(0.0, lo, hi)
         return q, v
 
 
