@@ -7,6 +7,7 @@ from fjr_mujoco.errors import (
     GainError,
     ModelError,
     ModelNotFoundError,
+    RenderError,
     SimulationError,
 )
 
@@ -19,6 +20,7 @@ __all__ = [
     "GainError",
     "ModelError",
     "ModelNotFoundError",
+    "RenderError",
     "SimulationError",
     "__version__",
 ]

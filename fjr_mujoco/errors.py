@@ -34,3 +34,7 @@ class ConfigError(FjrError, ValueError):
 
 class SimulationError(FjrError, RuntimeError):
     """The simulation cannot be run as asked (e.g. time step too large for the model)."""
+
+
+class RenderError(FjrError, RuntimeError):
+    """A video cannot be rendered or encoded (no OpenGL backend, no video encoder)."""
