@@ -64,6 +64,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--transient", type=float, default=5.0, help="metrics window starts here [s] (default 5)")
     r.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
     r.add_argument("--allow-large-dt", action="store_true", help="run even if dt is too large for the springs")
+    v = r.add_argument_group("video (needs PyAV, the 'video' extra; headless: MUJOCO_GL=egl)")
+    v.add_argument("--video", default=None, metavar="FILE.mp4", help="also render the run to this MP4 file")
+    v.add_argument("--fps", type=float, default=30.0, help="video frames per second (default 30)")
+    v.add_argument("--width", type=int, default=640, help="video width [px] (default 640)")
+    v.add_argument("--height", type=int, default=480, help="video height [px] (default 480)")
+    v.add_argument("--camera", default=None, metavar="NAME",
+                   help="model camera (default: 'front' if the model has it, else a free camera)")
 
     sub.add_parser("models", help="list the shipped models")
     return p
@@ -95,6 +102,9 @@ def _cmd_run(a: argparse.Namespace) -> int:
         if a.bounds not in BOUND_CHOICES:
             raise ConfigError(f"bounds '{a.bounds}' is unknown; choose one of {', '.join(BOUND_CHOICES)}")
         bounds = default_bounds(robot)
+    if a.video is not None:  # refuse bad video options before the run, not after it
+        from fjr_mujoco.render import check_options
+        check_options(robot, fps=a.fps, width=a.width, height=a.height, camera=a.camera)
     if a.dt is not None:
         if not (np.isfinite(a.dt) and a.dt > 0):
             raise ConfigError(f"--dt must be > 0, got {a.dt}")
@@ -123,6 +133,10 @@ def _cmd_run(a: argparse.Namespace) -> int:
     if result.meta["mujoco_warnings"]:
         print(f"  MuJoCo warnings: {result.meta['mujoco_warnings']}")
     print(f"  wrote {out / 'result.npz'}, {out / 'metrics.json'}, {out / 'tracking.png'}")
+    if a.video is not None:  # also for a diverged run: renders what was kept
+        from fjr_mujoco.render import render
+        video = render(result, robot, a.video, fps=a.fps, width=a.width, height=a.height, camera=a.camera)
+        print(f"  wrote {video}")
     if result.diverged:
         dv = result.meta["divergence"]
         print(f"fjr: DIVERGED at t = {dv['time']:.6g} s: {dv['signal']} {dv['reason']}; partial result kept",

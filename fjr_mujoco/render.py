@@ -262,7 +262,8 @@ class ReplayRenderer:
         if self.overlay is None:
             return rgb
         z1 = float(np.max(np.abs(q1 - qd)))
-        lines = [f"t = {t:6.2f} s", f"max|z1| = {z1:.3g} rad", f"max|u| = {float(np.max(np.abs(u))):.3g} N m"]
+        shown = min(max(t, float(self._t[0])), float(self._t[-1]))  # the time of the state drawn
+        lines = [f"t = {shown:6.2f} s", f"max|z1| = {z1:.3g} rad", f"max|u| = {float(np.max(np.abs(u))):.3g} N m"]
         if self._diverged_at is not None and t >= self._t[-1]:
             lines.append(f"DIVERGED at {self._diverged_at:.4g} s")
         return self.overlay.draw(rgb, "\n".join(lines), self.label)
@@ -275,6 +276,14 @@ class ReplayRenderer:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def check_options(robot: RobotModel, *, fps: float = 30, width: int = 640, height: int = 480,
+                  camera: str | None = None) -> None:
+    """Raise :class:`ConfigError` for video options that :func:`render` would refuse (before a long run)."""
+    _fps(fps)
+    _check_size(width, height)
+    _camera(robot.model, camera)
 
 
 def _check_size(width: int, height: int) -> None:
@@ -295,9 +304,10 @@ def _fps(fps: float) -> Fraction:
 
 
 def frame_times(duration: float, fps: float, t0: float = 0.0) -> np.ndarray:
-    """Times [s] of the ``round(duration * fps)`` frames of a video: t0 + k / fps."""
+    """Times [s] of the ``round(duration * fps)`` frames of a video, t0 + k / fps; at least one frame (a run
+    shorter than half a frame period, e.g. one that diverged at once, still gives a one-frame video)."""
     rate = _fps(fps)
-    count = int(round(duration * rate))
+    count = max(1, int(round(duration * rate)))
     return t0 + np.arange(count) / float(rate)
 
 
@@ -352,7 +362,7 @@ def render(result: Result, robot: RobotModel, path: str | os.PathLike[str], *, f
 
     result: the run (a diverged run renders what was kept; its last frames say so); robot: the model it ran
     on (the perturbed one for a perturbed run); fps: frames per second, ``round(duration * fps)`` frames of
-    the recorded span; width, height: pixels (even); camera: a camera name of the model, None for 'front'
+    the recorded span (at least 1); width, height: pixels (even); camera: a camera name of the model, None for 'front'
     when the model has it, else a free camera framing ``model.stat``; ghost: draw the reference pose qd
     translucent; overlay: burn in time, max|z1| [rad] and max|u| [N m].
     Raises RenderError when no OpenGL backend or no PyAV is available, ConfigError on bad options.
@@ -381,8 +391,6 @@ def render_side_by_side(panels: Sequence[tuple[str, Result, RobotModel]], path: 
         t0 = min(float(rr.result.time[0]) for rr in rends)
         duration = max(float(rr.result.time[0]) + rr.duration for rr in rends) - t0
         times = frame_times(duration, rate, t0)
-        if times.size == 0:
-            raise ConfigError(f"the run is {duration:.3g} s long: less than one frame at {float(rate):g} fps")
 
         def frames():
             for t in times:
