@@ -346,6 +346,9 @@ def _encode(frames, path: str | os.PathLike[str], *, fps: float, width: int, hei
                 vf = av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb), format="rgb24")
                 container.mux(stream.encode(vf))
             container.mux(stream.encode())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would make the video private
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
