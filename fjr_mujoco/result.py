@@ -29,6 +29,13 @@ UNITS = {
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
+def _umask_mode() -> int:
+    """0o666 less the process umask: the mode a plain open() would give (mkstemp gives 0o600)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 @dataclass
 class Result:
     """A (possibly partial) simulation run."""
@@ -67,6 +74,7 @@ class Result:
                                 compress_type=zipfile.ZIP_DEFLATED)
                 meta = json.dumps(_jsonable(self.meta), sort_keys=True).encode()
                 zf.writestr(zipfile.ZipInfo("__meta__.json", date_time=_ZIP_DATE), meta)
+            os.chmod(tmp, _umask_mode())
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
@@ -139,6 +147,7 @@ def write_json(path: str | os.PathLike[str], obj) -> Path:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     with os.fdopen(fd, "w") as fh:
         fh.write(text)
+    os.chmod(tmp, _umask_mode())
     os.replace(tmp, path)
     return path
 
