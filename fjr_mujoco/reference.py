@@ -31,6 +31,13 @@ class Reference(ABC):
     def describe(self) -> dict:
         return {"type": type(self).__name__}
 
+    def derivatives(self, t: float, order: int) -> tuple[np.ndarray, ...]:
+        """(q_d and its derivatives up to 'order') at t, each (n,). Controllers that need more than q_d'' (the
+        backstepping law needs the jerk) call this; a reference that cannot provide it raises ConfigError."""
+        raise ConfigError(f"reference {type(self).__name__} does not provide derivatives of order {order} "
+                          "(it implements only q_d and two derivatives); use Sinusoid or PointToPoint or implement "
+                          "Reference.derivatives")
+
 
 def _vec(name: str, v, n: int) -> np.ndarray:
     a = np.broadcast_to(np.asarray(v, dtype=float), (n,)).copy()
@@ -61,6 +68,12 @@ class Sinusoid(Reference):
         s, c = np.sin(arg), np.cos(arg)
         return RefSample(self.offset + self.amplitude * s, self.amplitude * self.omega * c,
                          -self.amplitude * self.omega**2 * s)
+
+    def derivatives(self, t: float, order: int) -> tuple[np.ndarray, ...]:
+        """k-th derivative: amplitude omega^k sin(omega t + phase + k pi/2) (plus the offset for k = 0)."""
+        arg = self.omega * t + self.phase
+        return tuple((self.offset if k == 0 else 0.0) + self.amplitude * self.omega**k * np.sin(arg + k * np.pi / 2)
+                     for k in range(int(order) + 1))
 
     def describe(self) -> dict:
         return {"type": "Sinusoid", "amplitude": self.amplitude.tolist(), "omega": self.omega.tolist(),
@@ -98,6 +111,20 @@ class PointToPoint(Reference):
         dp = (30 * s**2 - 60 * s**3 + 30 * s**4) / self.duration
         ddp = (60 * s - 180 * s**2 + 120 * s**3) / self.duration**2
         return RefSample(self.q_start + dq * p, dq * dp, dq * ddp)
+
+    def derivatives(self, t: float, order: int) -> tuple[np.ndarray, ...]:
+        """Up to order 5 (the quintic); the jerk (order 3) jumps at t0 and t0 + T (60 dq / T^3 at both ends)."""
+        if order > 5:
+            raise ConfigError(f"PointToPoint: derivatives up to order 5 exist, asked for {order}")
+        inside = self.t0 <= t <= self.t0 + self.duration
+        s = min(max((t - self.t0) / self.duration, 0.0), 1.0)
+        dq, T = self.q_end - self.q_start, self.duration
+        polys = [10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4,
+                 60 * s - 180 * s**2 + 120 * s**3, 60 - 360 * s + 360 * s**2, -360 + 720 * s, 720.0]
+        out = [self.q_start + dq * polys[0]]
+        for k in range(1, int(order) + 1):
+            out.append(dq * polys[k] / T**k if (inside or k < 3) else np.zeros(self.n))
+        return tuple(out)
 
     def describe(self) -> dict:
         return {"type": "PointToPoint", "q_start": self.q_start.tolist(), "q_end": self.q_end.tolist(),

@@ -1,0 +1,117 @@
+"""Generate the backstepping controller's expressions (Theorem 1, corrected) with sympy.
+
+Run with a Python that has sympy (the project venv does not need it):
+
+    python3 tools/gen_backstepping.py 1 2 3 > fjr_mujoco/controllers/_bs_generated.py
+
+For n joints it builds, symbolically, z1, z2, omega1, x3* (19), its Jacobians, psi1, psi2 (Lemma 2, eq. 9,
+constructed explicitly, see docs/derivations.md), Psi2, x4* (26, with the tuning-function sign as a parameter
+``s``: s = +1 corrected, s = -1 printed), dx4*/dtheta-hat and the Jacobians of x4* that make up F3. Everything
+is emitted as plain ``math`` code after common-subexpression elimination; the operation counts (sympy
+count_ops of the expression trees before and after CSE) are emitted too: the "explosion of complexity" measured.
+
+Inputs of the generated function ``bs_n<n>(x1, x2, x3, x4, r0, r1, r2, r3, th, p)``: sequences of length n
+(link angle/rate, rotor angle/rate, qd, qd', qd'', qd'''), theta-hat, and the parameter tuple
+p = (c1, c2, c3, delta1, k_omega1, gamma, sigma, nu, s, a0, aq2, asin2, av2, av4), where phi0 + phi1 =
+a0 + aq2 |x1|^2 + asin2 |sin x1|^2 + av2 |x2|^2 + av4 |x2|^4.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import sympy as sp
+
+PARAMS = ("c1", "c2", "c3", "delta1", "k_omega1", "gamma", "sigma", "nu", "s",
+          "a0", "aq2", "asin2", "av2", "av4")
+OUTPUTS = ("z1", "z2", "omega1", "x3s", "dx3s_dth", "J3_x1", "J3_x2", "J3_r0", "J3_r1", "A2", "psi1", "psi2",
+           "Psi2", "z3", "x4s", "dx4s_dth", "J4_x1", "J4_x2", "J4_x3", "J4_r0", "J4_r1", "J4_r2", "A3", "Phi")
+
+
+def build(n: int):
+    vec = lambda nm: sp.Matrix(sp.symbols(f"{nm}_0:{n}", real=True))  # noqa: E731
+    x1, x2, x3, x4, r0, r1, r2, r3 = (vec(k) for k in ("x1", "x2", "x3", "x4", "r0", "r1", "r2", "r3"))
+    th = sp.Symbol("th", real=True)
+    c1, c2, c3, delta1, kw1, gamma, sigma, nu, s, a0, aq2, asin2, av2, av4 = sp.symbols(PARAMS, real=True)
+    sq = lambda v: (v.T * v)[0, 0]  # noqa: E731
+    frob2 = lambda J: sum(e**2 for e in J)  # noqa: E731
+    z1 = x1 - r0
+    z2 = x2 - r1 + (c1 + 1) * z1
+    Phi = a0 + aq2 * sq(x1) + asin2 * sum(sp.sin(e) ** 2 for e in x1) + av2 * sq(x2) + av4 * sq(x2) ** 2
+    omega1 = Phi / delta1 + kw1
+    x3s = -(c2 + sp.Rational(1, 2) + omega1 * th) * z2                                   # (19)
+    J3 = {k: x3s.jacobian(v) for k, v in (("x1", x1), ("x2", x2), ("r0", r0), ("r1", r1))}
+    dx3 = x3s.diff(th)
+    A2 = J3["x1"] * x2 + J3["r0"] * r1 + J3["r1"] * r2         # known part of F2; F2 = A2 + J3_x2 x2'
+    psi1 = frob2(J3["x2"]) * (sq(x3) + Phi) / (2 * nu)
+    psi2 = sq(A2) / (2 * nu)
+    z3 = x3 - x3s
+    Psi2 = gamma * omega1 * sq(z2) + gamma * psi1 * sq(z3)
+    x4s = -(c3 + 1 + psi2 + psi1 * th) * z3 + s * dx3 * (Psi2 - sigma * th)               # (26), corrected: s=+1
+    J4 = {k: x4s.jacobian(v) for k, v in (("x1", x1), ("x2", x2), ("x3", x3), ("r0", r0), ("r1", r1),
+                                          ("r2", r2))}
+    dx4 = x4s.diff(th)
+    A3 = J4["x1"] * x2 + J4["x3"] * x4 + J4["r0"] * r1 + J4["r1"] * r2 + J4["r2"] * r3  # F3 = A3 + J4_x2 x2'
+    out = {"z1": z1, "z2": z2, "omega1": omega1, "x3s": x3s, "dx3s_dth": dx3, "J3_x1": J3["x1"],
+           "J3_x2": J3["x2"], "J3_r0": J3["r0"], "J3_r1": J3["r1"], "A2": A2, "psi1": psi1, "psi2": psi2,
+           "Psi2": Psi2, "z3": z3, "x4s": x4s, "dx4s_dth": dx4, "J4_x1": J4["x1"], "J4_x2": J4["x2"],
+           "J4_x3": J4["x3"], "J4_r0": J4["r0"], "J4_r1": J4["r1"], "J4_r2": J4["r2"], "A3": A3, "Phi": Phi}
+    args = (x1, x2, x3, x4, r0, r1, r2, r3, th)
+    return args, out
+
+
+def flat(e):
+    return list(e) if isinstance(e, sp.MatrixBase) else [e]
+
+
+def emit(n: int) -> tuple[str, dict]:
+    t0 = time.perf_counter()
+    args, out = build(n)
+    names, exprs, shapes = [], [], {}
+    for k in OUTPUTS:
+        e = out[k]
+        shapes[k] = tuple(e.shape) if isinstance(e, sp.MatrixBase) else ()
+        fl = flat(e)
+        exprs.extend(fl)
+        names.append((k, len(fl)))
+    # op counts of the control-law pieces (the "explosion of complexity")
+    ops = {}
+    for k in ("x3s", "x4s", "dx4s_dth", "A3", "J4_x2"):
+        ops[k] = int(sum(sp.count_ops(e) for e in flat(out[k])))
+    ops["all_raw"] = int(sum(sp.count_ops(e) for e in exprs))
+    repl, red = sp.cse(exprs, symbols=sp.numbered_symbols("t"), optimizations="basic")
+    ops["all_cse"] = int(sum(sp.count_ops(v) for _, v in repl) + sum(sp.count_ops(e) for e in red))
+    ops["cse_temporaries"] = len(repl)
+    lines = [f"def bs_n{n}(x1, x2, x3, x4, r0, r1, r2, r3, th, p):"]
+    lines.append(f"    {', '.join(PARAMS)} = p")
+    for nm in ("x1", "x2", "x3", "x4", "r0", "r1", "r2", "r3"):
+        lines.append(f"    {', '.join(f'{nm}_{i}' for i in range(n))}, = {nm}")
+    pr = sp.printing.pycode
+    for sym, val in repl:
+        lines.append(f"    {sym} = {pr(val, fully_qualified_modules=True)}")
+    lines.append("    return (")
+    lines.extend(f"        {pr(e, fully_qualified_modules=True)}," for e in red)
+    lines.append("    )")
+    ops["generation_s"] = round(time.perf_counter() - t0, 3)
+    return "\n".join(lines) + "\n", {"ops": ops, "layout": names, "shapes": shapes}
+
+
+def main(ns: list[int]) -> None:
+    print('"""GENERATED by tools/gen_backstepping.py with sympy ' + sp.__version__ + ' -- do not edit."""')
+    print("# ruff: noqa")
+    print("import math\n")
+    meta = {}
+    for n in ns:
+        code, m = emit(n)
+        print(code)
+        meta[n] = m
+        print(f"generated n={n}: {m['ops']}", file=sys.stderr)
+    print(f"PARAMS = {PARAMS!r}")
+    print(f"OUTPUTS = {OUTPUTS!r}")
+    print(f"META = {meta!r}")
+    print(f"FUNCTIONS = {{{', '.join(f'{n}: bs_n{n}' for n in ns)}}}")
+
+
+if __name__ == "__main__":
+    main([int(a) for a in sys.argv[1:]] or [1])
