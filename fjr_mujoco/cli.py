@@ -16,7 +16,7 @@ import numpy as np
 from fjr_mujoco.errors import ConfigError, FjrError
 
 EXIT_OK, EXIT_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
-CONTROLLERS = ("dsc",)
+CONTROLLERS = ("dsc", "backstepping")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -57,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--filter-init", default="eq37", help="DSC filter initial values: eq37 (default) or printed")
     r.add_argument("--theta-bounds", type=float, nargs=2, metavar=("LO", "HI"), default=None,
                    help="project theta-hat onto [LO, HI] (a robustification, not the printed law)")
+    r.add_argument("--law", default="corrected", help="backstepping: corrected (default) or printed")
     r.add_argument("--bounds", default="printed",
                    help="single-link cases: printed (the paper's phi) or assumption3 (phi covering f1, f2)")
     r.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
@@ -103,11 +104,14 @@ def _cmd_run(a: argparse.Namespace) -> int:
         robot = robot.with_model(m)
     if not a.allow_large_dt:
         check_timestep(robot)
-    gains = replace(DSCGains(), **_checked_gains(_gain_pairs(a.gain)))
-    options = DSCOptions(filter_init=a.filter_init,
-                         theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None)
-    controller = DSCController(robot.n, bounds, gains, options)
     reference = Sinusoid(robot.n, phase=np.arange(robot.n) * np.pi / 4)
+    if a.controller == "backstepping":
+        controller = _backstepping(a, robot, bounds, reference)
+    else:
+        gains = replace(DSCGains(), **_checked_gains(_gain_pairs(a.gain)))
+        options = DSCOptions(filter_init=a.filter_init,
+                             theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None)
+        controller = DSCController(robot.n, bounds, gains, options)
     result = simulate(robot, controller, reference, duration=a.duration, initial=a.initial,
                       control_every=a.control_every, disturbance=disturbance,
                       meta={"case": a.case, "command": " ".join(sys.argv)})
@@ -140,6 +144,22 @@ def _checked_gains(g: dict[str, float]) -> dict[str, float]:
         if k not in names:
             raise ConfigError(f"--gain: unknown gain '{k}'; gains of dsc: {', '.join(names)}")
     return g
+
+
+def _backstepping(a: argparse.Namespace, robot, bounds, reference):
+    """Theorem 1's controller; b2 (the only constant it uses) from the paper case or the model's rotor inertia."""
+    from dataclasses import fields, replace
+
+    from fjr_mujoco.controllers.backstepping import (BacksteppingBounds, BacksteppingController,
+                                                     BacksteppingGains, paper_case_constants)
+    g = _gain_pairs(a.gain)
+    names = [f.name for f in fields(BacksteppingGains)]
+    for k in g:
+        if k not in names:
+            raise ConfigError(f"--gain: unknown gain '{k}'; gains of backstepping: {', '.join(names)}")
+    constants = paper_case_constants(a.case) if a.case else BacksteppingBounds(b2=float(max(robot.rotor_inertia)))
+    return BacksteppingController(robot.n, bounds, constants, replace(BacksteppingGains(), **g),
+                                  reference=reference, law=a.law)
 
 
 def default_bounds(robot):
