@@ -150,8 +150,12 @@ def _backstepping(a: argparse.Namespace, robot, bounds, reference):
     """Theorem 1's controller; b2 (the only constant it uses) from the paper case or the model's rotor inertia."""
     from dataclasses import fields, replace
 
-    from fjr_mujoco.controllers.backstepping import (BacksteppingBounds, BacksteppingController,
-                                                     BacksteppingGains, paper_case_constants)
+    from fjr_mujoco.controllers.backstepping import (
+        BacksteppingBounds,
+        BacksteppingController,
+        BacksteppingGains,
+        paper_case_constants,
+    )
     g = _gain_pairs(a.gain)
     names = [f.name for f in fields(BacksteppingGains)]
     for k in g:

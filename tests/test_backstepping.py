@@ -5,11 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fjr_mujoco.bounds import BoundingFunctions, paper_single_link_bounds, polynomial_bounds, PolynomialBounds
-from fjr_mujoco.controllers.backstepping import (BacksteppingBounds, BacksteppingController, BacksteppingGains,
-                                                 BacksteppingLaw, paper_case_constants)
+from fjr_mujoco.bounds import BoundingFunctions, PolynomialBounds, paper_single_link_bounds, polynomial_bounds
+from fjr_mujoco.controllers.backstepping import (
+    BacksteppingBounds,
+    BacksteppingController,
+    BacksteppingGains,
+    BacksteppingLaw,
+    paper_case_constants,
+)
 from fjr_mujoco.errors import ConfigError, GainError
-from fjr_mujoco.reference import PointToPoint, RefSample, Reference, Sinusoid
+from fjr_mujoco.reference import PointToPoint, Reference, RefSample, Sinusoid
 
 ARGS = ("x1", "x2", "x3", "x4", "r0", "r1", "r2", "r3")
 
