@@ -20,7 +20,7 @@ Lemma 2's functions, constructed explicitly (x2' = M^-1 (K x3 - C x2 - h - K x1 
 signal; |x2'|^2 <= kappa (|x3|^2 + phi0 + phi1), kappa = 3 max(k2^2, theta0, theta1)/m1^2 <= theta):
 
     F2 = A2 + J3 x2',  J3 = dx3*/dx2,  A2 = dx3*/dx1 x2 + dx3*/dqd qd' + dx3*/dqd' qd''
-    psi1 = |J3|_F^2 (|x3|^2 + phi0 + phi1)/(2 nu),  psi2 = |A2|^2/(2 nu)      =>  -z3^T F2 <= |z3|^2 (psi1 theta + psi2) + nu
+    psi1 = |J3|_F^2 (|x3|^2 + phi0 + phi1)/(2 nu),  psi2 = |A2|^2/(2 nu) => -z3^T F2 <= |z3|^2 (psi1 th + psi2) + nu
     F3 = A3 + J4 x2',  J4 = dx4*/dx2,  A3 = dx4*/dx1 x2 + dx4*/dx3 x4 + dx4*/dqd qd' + dx4*/dqd' qd'' + dx4*/dqd'' qd'''
     psi3 = b2^2 |J4|_F^2 (|x3|^2 + phi0 + phi1)/(2 nu),
     psi4 = b2^2 |A3 + dx4*/dtheta-hat (Psi - sigma theta-hat)|^2/(2 nu)
@@ -197,7 +197,7 @@ class BacksteppingLaw:
         g, b2 = self.gains, self.constants.b2
         x1, x2, x3, x4 = (np.asarray(v, float) for v in meas)
         P = self.pieces(x1, x2, x3, x4, *r, th)
-        z2, z3, dx3 = P["z2"], P["z3"], P["dx3s_dth"]
+        z3, dx3 = P["z3"], P["dx3s_dth"]
         z4 = x4 - P["x4s"]
         e = x1 - x3
         psi3 = b2**2 * float(np.sum(P["J4_x2"] ** 2)) * (float(x3 @ x3) + P["Phi"]) / (2 * g.nu)

@@ -1,0 +1,119 @@
+"""Complexity and performance of the backstepping (Theorem 1) and DSC (Theorem 2) controllers.
+
+For the paper's single-link cases (and any multi-link model under models/, bounds from cli.default_bounds):
+tracking (max and RMS |z1| over t >= T_TRANSIENT), peak/RMS torque, theta-hat, the controller's compute time
+per step (perf_counter around compute) and, for backstepping, the operation count of its generated expressions
+(sympy count_ops, before and after CSE, from tools/gen_backstepping.py) as n grows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fjr_mujoco.controllers import DSCController, DSCGains
+from fjr_mujoco.controllers import _bs_generated as gen
+from fjr_mujoco.controllers.backstepping import BacksteppingController, BacksteppingGains, paper_case_constants
+from fjr_mujoco.paper import paper_bounds, paper_case
+from fjr_mujoco.reference import Sinusoid
+from fjr_mujoco.result import metrics, write_json
+from fjr_mujoco.simulate import simulate
+
+DURATION = 20.0  # s
+T_TRANSIENT = 5.0  # s
+
+
+class Timed:
+    """Wraps a controller; accumulates the wall time spent in compute()."""
+
+    def __init__(self, c):
+        self.c, self.n, self.total, self.calls = c, c.n, 0.0, 0
+
+    def reset(self, *a):
+        self.c.reset(*a)
+
+    def compute(self, *a):
+        t0 = time.perf_counter()
+        out = self.c.compute(*a)
+        self.total += time.perf_counter() - t0
+        self.calls += 1
+        return out
+
+    def advance(self, dt):
+        self.c.advance(dt)
+
+    def describe(self):
+        return self.c.describe()
+
+
+def run(case: str, name: str, nu: float) -> dict:
+    pc = paper_case(case)
+    ref = Sinusoid(1)
+    bounds = paper_bounds(case, "printed")
+    if name == "dsc":
+        c = DSCController(1, bounds, DSCGains())
+    else:
+        c = BacksteppingController(1, bounds, paper_case_constants(case), BacksteppingGains(nu=nu), reference=ref)
+    tc = Timed(c)
+    r = simulate(pc.robot, tc, ref, duration=DURATION, disturbance=pc.disturbance)
+    m = metrics(r, t_transient=T_TRANSIENT)
+    return {"case": case, "controller": name, "nu": nu if name != "dsc" else None,
+            "max_abs_error": m["max_abs_error"], "rms_error": m["rms_error"], "peak_torque": m["peak_torque"],
+            "rms_torque": m["rms_torque"], "theta_hat_final": m["theta_hat_final"], "diverged": m["diverged"],
+            "t_end": m["t_end"], "compute_us": 1e6 * tc.total / max(tc.calls, 1)}
+
+
+def compute_time_vs_n(reps: int = 2000) -> dict:
+    """Per-call time of the generated backstepping law at a random point, n = 1, 2, 3."""
+    from fjr_mujoco.bounds import paper_single_link_bounds
+    from fjr_mujoco.controllers.backstepping import BacksteppingBounds, BacksteppingLaw
+    from fjr_mujoco.controllers.base import Measurement
+    out = {}
+    rng = np.random.default_rng(0)
+    for n in sorted(gen.FUNCTIONS):
+        law = BacksteppingLaw(n, paper_single_link_bounds(), BacksteppingBounds(b2=1.0), BacksteppingGains())
+        meas = Measurement(*(rng.uniform(-0.5, 0.5, n) for _ in range(4)))
+        r = tuple(rng.uniform(-0.5, 0.5, n) for _ in range(4))
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            law.evaluate(meas, r, 0.2)
+        out[n] = 1e6 * (time.perf_counter() - t0) / reps
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--out", default="out/controller_complexity")
+    a = ap.parse_args()
+    rows = []
+    for case in ("a", "b"):
+        rows.append(run(case, "dsc", 0.0))
+        for nu in (1.0, 1e2, 1e4):
+            rows.append(run(case, "backstepping", nu))
+    ops = {n: gen.META[n]["ops"] for n in sorted(gen.FUNCTIONS)}
+    times = compute_time_vs_n()
+    out = Path(a.out)
+    write_json(out / "results.json", {"runs": rows, "ops_vs_n": ops, "compute_us_vs_n": times,
+                                      "duration_s": DURATION, "t_transient_s": T_TRANSIENT})
+    lines = ["| case | controller | nu | max abs z1 [rad] | RMS z1 [rad] | peak u [N m] | RMS u [N m] | theta-hat end "
+             "| diverged (t_end s) | compute [us/step] |", "|" + "---|" * 10]
+    for r in rows:
+        lines.append(f"| {r['case']} | {r['controller']} | {r['nu'] if r['nu'] is not None else '-'} | "
+                     f"{r['max_abs_error']:.4g} | {r['rms_error']:.4g} | {r['peak_torque']:.3g} | "
+                     f"{r['rms_torque']:.3g} | {r['theta_hat_final']:.4g} | {r['diverged']} ({r['t_end']:.3f}) | "
+                     f"{r['compute_us']:.1f} |")
+    lines += ["", "| n | ops x3* | ops x4* | ops dx4*/dth | ops A3 | ops dx4*/dx2 | ops all (raw) | ops all (CSE) "
+              "| CSE temporaries | sympy time [s] | law eval [us] |", "|" + "---|" * 11]
+    for n, o in ops.items():
+        lines.append(f"| {n} | {o['x3s']} | {o['x4s']} | {o['dx4s_dth']} | {o['A3']} | {o['J4_x2']} | "
+                     f"{o['all_raw']} | {o['all_cse']} | {o['cse_temporaries']} | {o['generation_s']} | "
+                     f"{times[n]:.1f} |")
+    (out / "results.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
