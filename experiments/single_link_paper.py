@@ -8,7 +8,9 @@ model) and case b (produced by perturbing case a), and writes to OUT (default ou
   report.md                                               what happens with the printed law and why
   results/<variant>_<case>.npz                            every run's full result
 
-Usage: python experiments/single_link_paper.py [--out DIR] [--duration S] [--quick]
+  (with --video FILE.mp4) cases a and b of the default side by side, with the reference as a ghost
+
+Usage: python experiments/single_link_paper.py [--out DIR] [--duration S] [--quick] [--video FILE.mp4 [--fps F]]
 """
 
 from __future__ import annotations
@@ -90,6 +92,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="out/single_link_paper", help="output folder")
     ap.add_argument("--duration", type=float, default=DURATION, help="simulated time per run [s]")
     ap.add_argument("--quick", action="store_true", help="skip the dt = 1e-4 s variants (10x slower)")
+    ap.add_argument("--video", default=None, metavar="FILE.mp4",
+                    help="render cases a and b of the default side by side (EGL, headless)")
+    ap.add_argument("--fps", type=float, default=30.0, help="video frames per second (default 30)")
     a = ap.parse_args(argv)
     out = Path(a.out)
     rows, results = [], {}
@@ -115,6 +120,11 @@ def main(argv: list[str] | None = None) -> int:
     write_json(out / "metrics.json", {"rows": rows, "default_variant": DEFAULT, "t_transient": T_TRANSIENT,
                                       "duration": a.duration, "mujoco_version": mujoco.__version__})
     (out / "report.md").write_text(report(rows, results, a.duration))
+    if a.video:
+        from fjr_mujoco.render import render_side_by_side
+
+        panels = [(f"case {c}", default[c], paper_case(c).robot) for c in ("a", "b")]
+        print(f"wrote {render_side_by_side(panels, a.video, fps=a.fps, width=480, height=360)}")
     print(f"wrote {out}/report.md, fig1-3, variants.png, metrics.json")
     # exit non-zero only if the documented default does not track
     return 0 if not any(default[c].diverged for c in default) else 3
