@@ -1,4 +1,4 @@
-"""Command line: ``fjr run``, ``fjr models``.
+"""Command line: ``fjr run``, ``fjr models``, ``fjr sweep``.
 
 Exit codes: 0 success, 2 bad input (one-line message, no traceback), 3 the simulation diverged (the partial
 result is kept), 130 interrupted.
@@ -66,7 +66,50 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--allow-large-dt", action="store_true", help="run even if dt is too large for the springs")
 
     sub.add_parser("models", help="list the shipped models")
+    _add_sweep_parser(sub)
     return p
+
+
+def _add_sweep_parser(sub) -> None:
+    s = sub.add_parser("sweep", help="Monte Carlo / gain study over a perturbation spec", description=(
+        "Run --samples samples of SPEC (TOML, see fjr_mujoco/sweep.py) on MODEL, resumably, and write "
+        "DIR/table.csv, DIR/summary.json, DIR/figures/. Re-running the same command resumes."))
+    s.add_argument("spec", help="perturbation spec (TOML)")
+    s.add_argument("--model", required=True, help="model name (see 'fjr models') or path to an MJCF file")
+    s.add_argument("--controller", default="dsc", help=f"controller: {', '.join(CONTROLLERS)} (default dsc)")
+    s.add_argument("--samples", type=int, default=100, help="number of samples (default 100)")
+    s.add_argument("--seed", type=int, default=0, help="seed; sample i uses default_rng([seed, i]) (default 0)")
+    s.add_argument("--out", default="runs/sweep", help="output folder (default runs/sweep)")
+    s.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores)")
+    s.add_argument("--duration", type=float, default=20.0, help="simulated time per sample [s] (default 20)")
+    s.add_argument("--initial", default="reference", help="initial state: reference (default) or rest")
+    s.add_argument("--transient", type=float, default=5.0, help="metrics window starts here [s] (default 5)")
+    s.add_argument("--theta-bounds", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+                   help="project theta-hat onto [LO, HI] (a robustification, not the printed law)")
+    s.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask distributed scheduler address (e.g. tcp://host:8786) instead of local processes")
+    s.add_argument("--no-figures", action="store_true", help="skip the figures")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _cmd_sweep(a: argparse.Namespace) -> int:
+    from fjr_mujoco.sweep import SweepConfig, load_spec, run_sweep
+
+    if a.controller not in CONTROLLERS:
+        raise ConfigError(f"controller '{a.controller}' is unknown; choose one of {', '.join(CONTROLLERS)}")
+    if a.workers is not None and a.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {a.workers}")
+    cfg = SweepConfig(model=a.model, spec=load_spec(a.spec), seed=a.seed, controller=a.controller,
+                      duration=a.duration, initial=a.initial, transient=a.transient,
+                      theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None)
+    s = run_sweep(cfg, a.samples, a.out, workers=a.workers, scheduler=a.scheduler, progress=not a.no_progress,
+                  figures=not a.no_figures)
+    err = s["max_abs_error_total"] or {}
+    print(f"fjr sweep: {s['samples']} samples: {s['ok']} ok, {s['diverged']} diverged, {s['invalid']} invalid "
+          f"(success rate {s['success_rate']:.3g}); median max|z1| = {err.get('p50', float('nan')):.4g} rad, "
+          f"worst {err.get('max', float('nan')):.4g} rad")
+    print(f"  wrote {Path(a.out) / 'table.csv'}, {Path(a.out) / 'summary.json'}, {Path(a.out) / 'figures'}")
+    return EXIT_OK
 
 
 def _cmd_run(a: argparse.Namespace) -> int:
@@ -160,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     a = parser.parse_args(argv)
     try:
-        return {"run": _cmd_run, "models": _cmd_models}[a.command](a)
+        return {"run": _cmd_run, "models": _cmd_models, "sweep": _cmd_sweep}[a.command](a)
     except FjrError as exc:
         print(f"fjr: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
