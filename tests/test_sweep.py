@@ -1,0 +1,175 @@
+"""Sweeps: specs, reproducibility, the paper's case b as a spec, boundedness, resume after SIGKILL, Dask."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fjr_mujoco.controllers import DSCController
+from fjr_mujoco.errors import ConfigError
+from fjr_mujoco.paper import paper_bounds, paper_case
+from fjr_mujoco.reference import Sinusoid
+from fjr_mujoco.robot import MODELS_DIR, load_robot
+from fjr_mujoco.simulate import simulate
+from fjr_mujoco.sweep import SweepConfig, load_spec, parse_spec, resolve, run_sweep, sample, simulate_sample
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).parent))
+from two_link_inline import TWO_LINK_XML  # noqa: E402
+
+REL10 = {"dist": "uniform_rel", "range": 0.1}
+MODERATE = {"parameters": {
+    "joint1": {"stiffness": REL10, "link_mass_scale": REL10, "motor_damping": REL10,
+               "link_damping": {"dist": "uniform", "low": 0.0, "high": 0.1}},
+    "joint2": {"stiffness": REL10, "link_mass_scale": REL10, "rotor_inertia": REL10,
+               "f1_cos": {"dist": "normal", "mean": 0.0, "std": 0.05}},
+    "payload": {"mass": {"dist": "uniform", "low": 0.0, "high": 0.1}},
+}}
+
+
+@pytest.fixture(scope="module")
+def two_link_path(tmp_path_factory):
+    p = tmp_path_factory.mktemp("model") / "two_link_inline.xml"
+    p.write_text(TWO_LINK_XML)
+    return str(p)
+
+
+def test_case_b_spec_equals_paper_case_b():
+    cfg = SweepConfig(model="single_link", spec=resolve(load_spec(ROOT / "examples/specs/paper_case_b.toml"),
+                                                        load_robot("single_link")), duration=2.0)
+    r = simulate_sample(cfg, 0)
+    pc = paper_case("b")
+    ref = simulate(pc.robot, DSCController(1, paper_bounds("b")), Sinusoid(1, phase=np.zeros(1)), duration=2.0,
+                   disturbance=pc.disturbance)
+    assert r.time.size == ref.time.size == 2000
+    for k in ref.signals:  # the same model, disturbance and law: equal to round-off (1e-12, the issue's bound)
+        np.testing.assert_allclose(r[k], ref[k], rtol=0, atol=1e-12, err_msg=k)
+
+
+def test_samples_reproducible_and_in_range(two_link_path):
+    spec = resolve(parse_spec(MODERATE), load_robot(two_link_path))
+    a, b, c = sample(spec, 7, 3), sample(spec, 7, 3), sample(spec, 7, 4)
+    assert a == b and a != c
+    k0 = spec.parameters["joint1.stiffness"].args["nominal"]
+    assert k0 == 5.0  # nominal read from the model
+    xs = [sample(spec, 7, i)["joint1.stiffness"] for i in range(50)]
+    assert min(xs) >= 4.5 and max(xs) <= 5.5  # uniform_rel 0.1 of K = 5
+
+
+@pytest.mark.parametrize(("data", "match"), [
+    ({"parameters": {"joint1.stiffnes": 1.0}}, r"unknown parameter 'stiffnes'"),
+    ({"parameters": {"gain.c9": 1.0}}, r"unknown gain 'c9'"),
+    ({"parameters": {"joint1.stiffness": {"dist": "uniform_rel", "range": -0.2}}}, r"'range' must be >= 0, got -0.2"),
+    ({"parameters": {"joint1.stiffness": {"dist": "gauss", "std": 1}}}, r"unknown distribution 'gauss'; choose"),
+    ({"parameters": {"joint1.stiffness": {"dist": "normal", "mean": float("nan"), "std": 1}}},
+     r"'mean' must be finite, got nan"),
+    ({"parameters": {"joint1.stiffness": {"dist": "uniform", "low": 1}}}, r"'uniform' needs high"),
+    ({"parameters": {"joint1.stiffness": {"dist": "choice", "values": []}}}, r"non-empty list"),
+    ({"parameter": {}}, r"unknown top-level key\(s\) parameter"),
+])
+def test_invalid_specs_refused(data, match):
+    with pytest.raises(ConfigError, match=match):
+        resolve(parse_spec(data, "bad.toml"), load_robot("single_link"))
+
+
+def test_nan_in_toml_refused(tmp_path):
+    p = tmp_path / "nan.toml"
+    p.write_text('[parameters]\njoint1.stiffness = {dist = "uniform_rel", range = nan}\n')
+    with pytest.raises(ConfigError, match=r"nan.toml: parameter 'joint1.stiffness': 'range' must be finite"):
+        load_spec(p)
+
+
+def test_invalid_sample_recorded(tmp_path):
+    """A sampled value that makes the model unphysical is a row with status 'invalid' naming it, not a crash."""
+    spec = parse_spec({"parameters": {"joint1.link_mass_scale": {"dist": "uniform", "low": -1.0, "high": -0.5}}})
+    cfg = SweepConfig(model="single_link", spec=spec, duration=0.1, transient=0.0)
+    s = run_sweep(cfg, 2, tmp_path, executor=ThreadPoolExecutor(1), progress=False, figures=False)
+    assert s["invalid"] == 2 and s["success_rate"] == 0.0
+    assert "joint1.link_mass_scale" in s["invalid_examples"][0] and "must be > 0, got -" in s["invalid_examples"][0]
+
+
+def _bounded_sweep(model: str, out: Path, n: int = 20):
+    cfg = SweepConfig(model=model, spec=parse_spec(MODERATE), seed=1, duration=3.0, transient=1.0)
+    s = run_sweep(cfg, n, out, workers=2, progress=False, figures=False)
+    return s
+
+
+def test_two_link_inline_sweep_bounded(two_link_path, tmp_path):
+    """20 samples of +-10 % drive/link parameters, a payload and f1 = a cos q1 keep every 3 s run bounded.
+
+    The Sec. 5 gains and placeholder bounds are tuned for the single link; 3 s from initial="reference" is what
+    this test claims, nothing longer.
+    """
+    s = _bounded_sweep(two_link_path, tmp_path)
+    assert s["ok"] == 20 and s["diverged"] == 0
+    assert s["max_abs_error_total"]["max"] < 0.05  # rad; nominal is 0.012 rad, so 4x margin for the perturbations
+    assert s["peak_torque"]["max"] < 1e3  # N m; nominal 240 N m (the DSC's high gain), far from runaway 1e8
+
+
+def test_two_link_planar_sweep_bounded(tmp_path):
+    path = MODELS_DIR / "two_link_planar" / "scene.xml"
+    if not path.is_file():
+        pytest.skip("models/two_link_planar is not in this tree yet")
+    s = _bounded_sweep(str(path), tmp_path)
+    assert s["ok"] == 20 and s["diverged"] == 0
+
+
+def _cli(out: Path, seed: int = 0, samples: int = 10) -> list[str]:
+    return [sys.executable, "-m", "fjr_mujoco.cli", "sweep", str(ROOT / "examples/specs/moderate_uncertainty.toml"),
+            "--model", "single_link", "--samples", str(samples), "--seed", str(seed), "--duration", "1.5",
+            "--transient", "0.5", "--workers", "1", "--out", str(out), "--no-progress"]
+
+
+def _env():
+    return {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+def test_same_seed_same_table_and_figures(tmp_path):
+    for d in ("a", "b"):
+        subprocess.run(_cli(tmp_path / d, samples=4), check=True, env=_env(), capture_output=True)
+    assert (tmp_path / "a/table.csv").read_bytes() == (tmp_path / "b/table.csv").read_bytes()
+    assert (tmp_path / "a/summary.json").read_bytes() == (tmp_path / "b/summary.json").read_bytes()
+    assert len((tmp_path / "a/table.csv").read_text().splitlines()) == 5
+    for f in ("error_distribution.png", "worst_cases.png", "error_vs_parameters.png"):
+        assert (tmp_path / "a/figures" / f).stat().st_size > 1000
+    subprocess.run(_cli(tmp_path / "c", seed=1, samples=4), check=True, env=_env(), capture_output=True)
+    assert (tmp_path / "a/table.csv").read_bytes() != (tmp_path / "c/table.csv").read_bytes()
+
+
+def test_resume_after_sigkill(tmp_path):
+    full, cut = tmp_path / "full", tmp_path / "cut"
+    subprocess.run(_cli(full), check=True, env=_env(), capture_output=True)
+    p = subprocess.Popen(_cli(cut), env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and len(list((cut / "samples").glob("[0-9]*.json"))) < 3:
+        time.sleep(0.02)
+    os.killpg(p.pid, signal.SIGKILL)  # the sweep and its worker process, mid-run
+    p.wait()
+    n_before = len(list((cut / "samples").glob("[0-9]*.json")))
+    assert 3 <= n_before < 10, n_before  # really interrupted midway
+    first = {f.name: f.read_bytes() for f in (cut / "samples").glob("[0-9]*.json")}
+    subprocess.run(_cli(cut), check=True, env=_env(), capture_output=True)
+    # nothing run twice: the records written before the kill are untouched (their wall times would differ)
+    assert all((cut / "samples" / k).read_bytes() == v for k, v in first.items())
+    assert (cut / "table.csv").read_bytes() == (full / "table.csv").read_bytes()
+
+
+def test_dask_local_cluster_equals_local(two_link_path, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec = parse_spec({"parameters": {"joint1.stiffness": REL10, "gain.c1": {"dist": "choice", "values": [1, 2]},
+                                      "nonideal.noise_q1": 1e-5}})
+    cfg = SweepConfig(model=two_link_path, spec=spec, seed=5, duration=1.0, transient=0.5)
+    local = run_sweep(cfg, 4, tmp_path / "local", workers=2, progress=False, figures=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        dask = run_sweep(cfg, 4, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False,
+                         figures=False)
+    assert dask == local
+    assert (tmp_path / "dask/table.csv").read_bytes() == (tmp_path / "local/table.csv").read_bytes()
