@@ -94,6 +94,9 @@ def _add_sweep_parser(sub) -> None:
     s.add_argument("--transient", type=float, default=5.0, help="metrics window starts here [s] (default 5)")
     s.add_argument("--theta-bounds", type=float, nargs=2, metavar=("LO", "HI"), default=None,
                    help="project theta-hat onto [LO, HI] (a robustification, not the printed law)")
+    s.add_argument("--bounds", default="design",
+                   help="controller bounds, designed once on the nominal model: design (default) or paper "
+                        "(the paper's single-link phi0, phi1, phi2)")
     s.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask distributed scheduler address (e.g. tcp://host:8786) instead of local processes")
     s.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -101,15 +104,17 @@ def _add_sweep_parser(sub) -> None:
 
 
 def _cmd_sweep(a: argparse.Namespace) -> int:
-    from fjr_mujoco.sweep import SweepConfig, load_spec, run_sweep
+    from fjr_mujoco.sweep import BOUND_SOURCES, SweepConfig, load_spec, run_sweep
 
-    if a.controller not in CONTROLLERS:
-        raise ConfigError(f"controller '{a.controller}' is unknown; choose one of {', '.join(CONTROLLERS)}")
+    if a.controller != "dsc":
+        raise ConfigError(f"controller '{a.controller}': sweeps support only dsc so far")
+    if a.bounds not in BOUND_SOURCES:
+        raise ConfigError(f"bounds '{a.bounds}' is unknown; choose one of {', '.join(BOUND_SOURCES)}")
     if a.workers is not None and a.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {a.workers}")
     cfg = SweepConfig(model=a.model, spec=load_spec(a.spec), seed=a.seed, controller=a.controller,
                       duration=a.duration, initial=a.initial, transient=a.transient,
-                      theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None)
+                      theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None, bounds=a.bounds)
     s = run_sweep(cfg, a.samples, a.out, workers=a.workers, scheduler=a.scheduler, progress=not a.no_progress,
                   figures=not a.no_figures)
     err = s["max_abs_error_total"] or {}

@@ -236,6 +236,7 @@ class SweepConfig:
     initial: str = "reference"
     transient: float = 5.0
     theta_bounds: tuple[float, float] | None = None
+    bounds: str = "design"
     extra: dict = field(default_factory=dict)
 
     def identity(self) -> dict:
@@ -252,9 +253,29 @@ def _robot(model: str):
     return load_robot(model)
 
 
+BOUND_SOURCES = ("design", "paper")
+
+
+@lru_cache(maxsize=8)
+def nominal_bounds(model: str, source: str = "design"):
+    """The controller's bounding functions, designed ONCE on the nominal (unperturbed) model.
+
+    The controller must not learn the perturbed plant: every sample runs with the bounds designed for the
+    nominal model ("design": fjr_mujoco.design.design_bounds), or the paper's single-link functions ("paper":
+    phi0 = sin^2 q1 + q1^2, phi1 = 0, phi2 = q2'^2). Whether a perturbed plant still satisfies the designed
+    bounds is a question for fjr_mujoco.design.check_bounds, not something the controller adapts to.
+    """
+    if source == "paper":
+        from fjr_mujoco.bounds import paper_single_link_bounds
+        return paper_single_link_bounds()
+    if source != "design":
+        raise ConfigError(f"bounds '{source}' is unknown; choose one of {', '.join(BOUND_SOURCES)}")
+    from fjr_mujoco.design import design_bounds
+    return design_bounds(_robot(model)).bounding_functions()
+
+
 def build_run(cfg: SweepConfig, values: Mapping[str, float], index: int):
     """(robot, controller, reference, simulate kwargs) of one sample; raises ConfigError/GainError if invalid."""
-    from fjr_mujoco.cli import default_bounds  # the one place the placeholder bounds live (see cli.py)
     from fjr_mujoco.controllers import DSCController, DSCGains, DSCOptions
     from fjr_mujoco.controllers.nonideal import NonIdeal, NonIdealController
     from fjr_mujoco.perturb import apply_changes, is_model_parameter, make_disturbance
@@ -272,7 +293,7 @@ def build_run(cfg: SweepConfig, values: Mapping[str, float], index: int):
     robot = apply_changes(base, model_vals) if model_vals else base
     disturbance = make_disturbance(base, dist_vals)
     ni = NonIdeal(**ni_vals)
-    controller = DSCController(robot.n, default_bounds(robot), replace(DSCGains(), **gains),
+    controller = DSCController(robot.n, nominal_bounds(cfg.model, cfg.bounds), replace(DSCGains(), **gains),
                                DSCOptions(theta_bounds=cfg.theta_bounds))
     if not ni.is_ideal:
         controller = NonIdealController(controller, ni, np.random.default_rng([int(cfg.seed), int(index), 1]))

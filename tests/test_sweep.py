@@ -42,7 +42,7 @@ def two_link_path(tmp_path_factory):
 
 def test_case_b_spec_equals_paper_case_b():
     cfg = SweepConfig(model="single_link", spec=resolve(load_spec(ROOT / "examples/specs/paper_case_b.toml"),
-                                                        load_robot("single_link")), duration=2.0)
+                                                        load_robot("single_link")), duration=2.0, bounds="paper")
     r = simulate_sample(cfg, 0)
     pc = paper_case("b")
     ref = simulate(pc.robot, DSCController(1, paper_bounds("b")), Sinusoid(1, phase=np.zeros(1)), duration=2.0,
@@ -112,6 +112,8 @@ def test_two_link_inline_sweep_bounded(two_link_path, tmp_path):
     assert s["peak_torque"]["max"] < 1e3  # N m; nominal 240 N m (the DSC's high gain), far from runaway 1e8
 
 
+@pytest.mark.xfail(reason="the DSC with the printed gains diverges on models/two_link_planar; "
+                   "replaced by the documented multi-link configuration", strict=True)
 def test_two_link_planar_sweep_bounded(tmp_path):
     path = MODELS_DIR / "two_link_planar" / "scene.xml"
     if not path.is_file():
