@@ -28,6 +28,10 @@ UNITS = {
 
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
+#: Metadata that differs between identical runs (wall-clock time); kept in memory, never written to files, so
+#: the same command gives bit-identical result files.
+VOLATILE_META = ("wall_time_s",)
+
 
 def _umask_mode() -> int:
     """0o666 less the process umask: the mode a plain open() would give (mkstemp gives 0o600)."""
@@ -72,7 +76,8 @@ class Result:
                     np.lib.format.write_array(buf, np.ascontiguousarray(arrays[key]), allow_pickle=False)
                     zf.writestr(zipfile.ZipInfo(f"{key}.npy", date_time=_ZIP_DATE), buf.getvalue(),
                                 compress_type=zipfile.ZIP_DEFLATED)
-                meta = json.dumps(_jsonable(self.meta), sort_keys=True).encode()
+                stable = {k: v for k, v in self.meta.items() if k not in VOLATILE_META}
+                meta = json.dumps(_jsonable(stable), sort_keys=True).encode()
                 zf.writestr(zipfile.ZipInfo("__meta__.json", date_time=_ZIP_DATE), meta)
             os.chmod(tmp, _umask_mode())
             os.replace(tmp, path)

@@ -97,15 +97,18 @@ def test_mujoco_warnings_are_surfaced():
     assert np.all(np.isfinite(r["q1"])) and r.time[-1] == pytest.approx(0.1, abs=1.5e-3)
 
 
-gains_strategy = st.fixed_dictionaries({
-    k: st.one_of(st.floats(min_value=-10, max_value=10), st.just(float("nan")), st.just(float("inf")),
-                 st.floats(min_value=1e-4, max_value=20))
-    for k in ("c1", "c2", "delta1", "tau3", "tau4", "eps2", "gamma", "sigma")
-})
+GAIN_NAMES = ("c1", "c2", "delta1", "tau3", "tau4", "eps2", "gamma", "sigma")
+BAD_VALUES = st.one_of(st.floats(max_value=0.0), st.just(float("nan")), st.just(float("inf")), st.just(-float("inf")))
+# valid gains around the paper's values (factor 0.5..2), then at most one entry replaced by a bad value:
+# about half the examples must be accepted and run, the others refused
+gains_strategy = st.tuples(
+    st.fixed_dictionaries({k: st.floats(min_value=0.5, max_value=2.0) for k in GAIN_NAMES}),
+    st.one_of(st.none(), st.tuples(st.sampled_from(GAIN_NAMES), BAD_VALUES)),
+).map(lambda gb: {k: getattr(DSCGains(), k) * v for k, v in gb[0].items()} | (dict([gb[1]]) if gb[1] else {}))
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(gains=gains_strategy, k_scale=st.one_of(st.floats(min_value=-2, max_value=10), st.just(float("nan"))))
+@given(gains=gains_strategy, k_scale=st.one_of(st.floats(min_value=0.2, max_value=10), BAD_VALUES))
 def test_random_inputs_are_refused_or_run_finite(single_link, gains, k_scale):
     """Every input is either refused with an FjrError message, or accepted and the run's record is finite."""
     try:
@@ -119,3 +122,42 @@ def test_random_inputs_are_refused_or_run_finite(single_link, gains, k_scale):
     assert all(np.all(np.isfinite(v)) for v in r.signals.values())
     m = metrics(r, t_transient=0.0)
     assert m["diverged"] or np.isfinite(m["max_abs_error"])
+
+
+dist_strategy = st.one_of(
+    st.fixed_dictionaries({"dist": st.just("uniform_rel"),
+                           "range": st.one_of(st.floats(-1, 2), st.just(float("nan")), st.just(float("inf")))}),
+    st.fixed_dictionaries({"dist": st.just("normal"), "mean": st.floats(-10, 10),
+                           "std": st.one_of(st.floats(-1, 5), st.just(float("nan")))}),
+    st.fixed_dictionaries({"dist": st.just("choice"), "values": st.lists(st.floats(-5, 20), max_size=3)}),
+    st.fixed_dictionaries({"dist": st.sampled_from(["gamma", "", "Uniform"])}),
+    st.floats(-5, 20) | st.just(float("nan")),
+)
+param_strategy = st.sampled_from(["joint1.stiffness", "joint1.rotor_inertia", "joint1.motor_damping",
+                                  "joint1.link_mass_scale", "joint1.link_friction", "joint1.f1_cos",
+                                  "gain.c1", "gain.delta1", "joint9.stiffness", "joint1.colour"])
+
+
+@settings(max_examples=30, deadline=None)
+@given(params=st.dictionaries(param_strategy, dist_strategy, min_size=1, max_size=3),
+       index=st.integers(0, 1000))
+def test_random_specs_are_refused_or_run_finite(params, index):
+    """A random perturbation spec is refused with a message naming the problem, or each sample either is
+    recorded invalid with a message or runs with a finite record (0.2 s of the single link)."""
+    from fjr_mujoco.errors import GainError
+    from fjr_mujoco.robot import load_robot
+    from fjr_mujoco.sweep import SweepConfig, parse_spec, resolve, run_sample, sample
+
+    try:
+        spec = resolve(parse_spec({"parameters": params}), load_robot("single_link"))
+        sample(spec, 0, index)
+    except (ConfigError, GainError) as exc:
+        assert str(exc)
+        return
+    rec = run_sample(SweepConfig(model="single_link", spec=spec, duration=0.2, transient=0.0, bounds="paper"),
+                     index)
+    if rec["status"] == "invalid":
+        assert rec["error"]
+    else:
+        assert rec["status"] in ("ok", "diverged")
+        assert rec["diverged"] or math.isfinite(rec["metrics"]["max_abs_error"])

@@ -33,15 +33,18 @@ def test_save_load_roundtrip(tmp_path):
 
 
 def test_same_inputs_give_bit_identical_files(tmp_path):
+    # wall time is the only non-deterministic field; it stays in memory and is not written
     a = short_run().save(tmp_path / "a.npz").read_bytes()
-    b = short_run().save(tmp_path / "b.npz")
-    r = Result.load(b)
-    r.meta.pop("wall_time_s")
-    # wall time is the only non-deterministic field: compare the files without it
-    ra = Result.load(tmp_path / "a.npz")
-    ra.meta.pop("wall_time_s")
-    assert ra.save(tmp_path / "a2.npz").read_bytes() == r.save(tmp_path / "b2.npz").read_bytes()
-    assert len(a) > 0
+    b = short_run().save(tmp_path / "b.npz").read_bytes()
+    assert a == b and len(a) > 10_000
+
+
+def test_same_command_gives_bit_identical_outputs(tmp_path):
+    argv = ["run", "single_link", "--case", "b", "--duration", "1", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    first = {f: (tmp_path / f).read_bytes() for f in ("result.npz", "metrics.json")}
+    assert main(argv) == 0
+    assert all((tmp_path / f).read_bytes() == first[f] for f in first)
 
 
 def test_cli_run_end_to_end(tmp_path, capsys):

@@ -175,3 +175,14 @@ def test_dask_local_cluster_equals_local(two_link_path, tmp_path):
                          figures=False)
     assert dask == local
     assert (tmp_path / "dask/table.csv").read_bytes() == (tmp_path / "local/table.csv").read_bytes()
+
+
+def test_table_independent_of_worker_count(tmp_path):
+    """Determinism with several workers: 1 and 2 worker processes give byte-identical tables and summaries."""
+    cfg = SweepConfig(model="single_link", spec=load_spec(ROOT / "examples/specs/moderate_uncertainty.toml"),
+                      seed=3, duration=1.0, transient=0.5)
+    one = run_sweep(cfg, 4, tmp_path / "one", workers=1, progress=False, figures=False)
+    two = run_sweep(cfg, 4, tmp_path / "two", workers=2, progress=False, figures=False)
+    assert one == two
+    for f in ("table.csv", "summary.json"):
+        assert (tmp_path / "one" / f).read_bytes() == (tmp_path / "two" / f).read_bytes()
