@@ -218,10 +218,12 @@ def report(rows: list[dict], results: dict, duration: float) -> str:
                      f"({100 * r['max_abs_error'] / 0.5 if r['max_abs_error'] == r['max_abs_error'] else 0:.2g}% of "
                      f"the 0.5 rad amplitude), RMS = {_fmt(r['rms_error'], '.4g')} rad, peak |u| = "
                      f"{_fmt(r['peak_torque'], '.4g')} N m, theta-hat(end) = {_fmt(r['theta_hat_final'], '.4g')}.")
+    change = max(abs(by[(DEFAULT, c)]["theta_hat_max"] / g.theta_hat0 - 1) for c in ("a", "b"))
     lines += [
         "",
-        "theta-hat barely moves from 0.1 in the default runs (gamma = 0.00055 and sigma = 0.0004 make the "
-        "adaptation slow); the tracking comes mostly from the high static gains, not from adaptation.",
+        f"theta-hat moves by at most {100 * change:.2g}% from theta-hat(0) = {g.theta_hat0} in the default runs "
+        f"(gamma = {g.gamma}, sigma = {g.sigma}): the tracking comes mostly from the high static gains of the "
+        "law, not from adaptation.",
         "",
     ]
     return "\n".join(lines) + "\n"
