@@ -6,13 +6,14 @@ Run with a Python that has sympy (the project venv does not need it):
 
 For n joints it builds, symbolically, z1, z2, omega1, x3* (19), its Jacobians, psi1, psi2 (Lemma 2, eq. 9,
 constructed explicitly, see docs/derivations.md), Psi2, x4* (26, with the tuning-function sign as a parameter
-``s``: s = +1 corrected, s = -1 printed), dx4*/dtheta-hat and the Jacobians of x4* that make up F3. Everything
+``s``: s = +1 corrected, s = -1 printed; and ``ca2``: 1 cancels the known part A2 of x3*' in x4* instead of
+dominating it with psi2, a departure from Lemma 2, 0 is Theorem 1), dx4*/dtheta-hat and the Jacobians of x4* that make up F3. Everything
 is emitted as plain ``math`` code after common-subexpression elimination; the operation counts (sympy
 count_ops of the expression trees before and after CSE) are emitted too: the "explosion of complexity" measured.
 
 Inputs of the generated function ``bs_n<n>(x1, x2, x3, x4, r0, r1, r2, r3, th, p)``: sequences of length n
 (link angle/rate, rotor angle/rate, qd, qd', qd'', qd'''), theta-hat, and the parameter tuple
-p = (c1, c2, c3, delta1, k_omega1, gamma, sigma, nu, s, a0, aq2, asin2, av2, av4), where phi0 + phi1 =
+p = (c1, c2, c3, delta1, k_omega1, gamma, sigma, nu, s, ca2, a0, aq2, asin2, av2, av4), where phi0 + phi1 =
 a0 + aq2 |x1|^2 + asin2 |sin x1|^2 + av2 |x2|^2 + av4 |x2|^4.
 """
 
@@ -23,7 +24,7 @@ import time
 
 import sympy as sp
 
-PARAMS = ("c1", "c2", "c3", "delta1", "k_omega1", "gamma", "sigma", "nu", "s",
+PARAMS = ("c1", "c2", "c3", "delta1", "k_omega1", "gamma", "sigma", "nu", "s", "ca2",
           "a0", "aq2", "asin2", "av2", "av4")
 OUTPUTS = ("z1", "z2", "omega1", "x3s", "dx3s_dth", "J3_x1", "J3_x2", "J3_r0", "J3_r1", "A2", "psi1", "psi2",
            "Psi2", "z3", "x4s", "dx4s_dth", "J4_x1", "J4_x2", "J4_x3", "J4_r0", "J4_r1", "J4_r2", "A3", "Phi")
@@ -33,7 +34,7 @@ def build(n: int):
     vec = lambda nm: sp.Matrix(sp.symbols(f"{nm}_0:{n}", real=True))  # noqa: E731
     x1, x2, x3, x4, r0, r1, r2, r3 = (vec(k) for k in ("x1", "x2", "x3", "x4", "r0", "r1", "r2", "r3"))
     th = sp.Symbol("th", real=True)
-    c1, c2, c3, delta1, kw1, gamma, sigma, nu, s, a0, aq2, asin2, av2, av4 = sp.symbols(PARAMS, real=True)
+    c1, c2, c3, delta1, kw1, gamma, sigma, nu, s, ca2, a0, aq2, asin2, av2, av4 = sp.symbols(PARAMS, real=True)
     sq = lambda v: (v.T * v)[0, 0]  # noqa: E731
     frob2 = lambda J: sum(e**2 for e in J)  # noqa: E731
     z1 = x1 - r0
@@ -48,7 +49,8 @@ def build(n: int):
     psi2 = sq(A2) / (2 * nu)
     z3 = x3 - x3s
     Psi2 = gamma * omega1 * sq(z2) + gamma * psi1 * sq(z3)
-    x4s = -(c3 + 1 + psi2 + psi1 * th) * z3 + s * dx3 * (Psi2 - sigma * th)               # (26), corrected: s=+1
+    # (26), corrected: s = +1; ca2 = 1 cancels the known part A2 of x3*' instead of dominating it with psi2
+    x4s = -(c3 + 1 + (1 - ca2) * psi2 + psi1 * th) * z3 + s * dx3 * (Psi2 - sigma * th) + ca2 * A2
     J4 = {k: x4s.jacobian(v) for k, v in (("x1", x1), ("x2", x2), ("x3", x3), ("r0", r0), ("r1", r1),
                                           ("r2", r2))}
     dx4 = x4s.diff(th)

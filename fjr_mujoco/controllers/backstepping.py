@@ -13,6 +13,9 @@ For n joints, x1 = q1, x2 = q1', x3 = q2, x4 = q2', one scalar estimate theta-ha
     printed ("printed", s = -1):
       u = -(c4 + 1/2 + psi3bar + omega2 theta-hat) z4 - (dx4*/dtheta-hat)(Psi - sigma theta-hat),
       psi3bar = psi3 - gamma psi3 z3^T dx3*/dtheta-hat                                                        (32)
+    known B ("knownB", B = J assumed known: a departure from Assumption 2, which gives only b1, b2):
+      u = -(c4 + 1/2 + omega2 theta-hat - gamma omega2 z3^T dx3*/dtheta-hat) z4 + B (A3 + dx4*/dtheta-hat th')
+``BacksteppingOptions`` holds further named departures (cancel A2 in x4*, theta-hat projection).
     theta-hat' = Psi - sigma theta-hat                                                                        (20)
 
 s = +1 in the corrected law (the printed minus sign in (26) adds the theta-hat' term instead of cancelling it).
@@ -44,7 +47,31 @@ from fjr_mujoco.controllers.base import Controller, ControlOutput, Measurement, 
 from fjr_mujoco.errors import ConfigError, GainError
 from fjr_mujoco.reference import Reference, RefSample
 
-LAWS = ("corrected", "printed")
+LAWS = ("corrected", "printed", "knownB")
+
+
+@dataclass(frozen=True)
+class BacksteppingOptions:
+    """Departures from Theorem 1 (all off by default), each reported beside the corrected/printed results.
+
+    cancel_a2: x4* gets ``+ A2`` (the known part of d x3*/dt, eq. 8) and drops psi2, i.e. the known part is
+        cancelled instead of dominated by Lemma 2's psi2 |z3|^2 (standard backstepping; no plant constant needed).
+    theta_bounds: ``None`` or ``(lo, hi)``: projection of theta-hat onto [lo, hi] after each update.
+    rotor_inertia: B (n,) for ``law="knownB"``; None takes B = b2 I, allowed only when b1 == b2 is given.
+    """
+
+    cancel_a2: bool = False
+    theta_bounds: tuple[float, float] | None = None
+    rotor_inertia: tuple[float, ...] | None = None
+
+    def __post_init__(self):
+        if self.theta_bounds is not None:
+            lo, hi = self.theta_bounds
+            if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+                raise GainError(f"BacksteppingOptions: theta_bounds must satisfy 0 < lo < hi, got "
+                                f"{self.theta_bounds}")
+        if self.rotor_inertia is not None and not all(np.isfinite(b) and b > 0 for b in self.rotor_inertia):
+            raise GainError(f"BacksteppingOptions: rotor_inertia must be > 0, got {self.rotor_inertia}")
 
 
 @dataclass(frozen=True)
@@ -168,17 +195,32 @@ class BacksteppingLaw:
     """The pure law: evaluates all generated pieces at one point (used by the controller and by the tests)."""
 
     def __init__(self, n: int, bounds: BoundingFunctions, constants: BacksteppingBounds,
-                 gains: BacksteppingGains, law: str = "corrected"):
+                 gains: BacksteppingGains, law: str = "corrected", options: BacksteppingOptions | None = None):
+        options = options if options is not None else BacksteppingOptions()
         if law not in LAWS:
             raise ConfigError(f"backstepping: law must be one of {LAWS}, got {law!r}")
         if n not in gen.FUNCTIONS:
             raise ConfigError(f"backstepping: expressions are generated for n in {sorted(gen.FUNCTIONS)}, got "
                               f"n = {n}; run tools/gen_backstepping.py {n}")
         self.n, self.bounds, self.constants, self.gains, self.law = n, bounds, constants, gains, law
+        self.options = options
+        self.B = None
+        if law == "knownB":
+            if options.rotor_inertia is not None:
+                if len(options.rotor_inertia) != n:
+                    raise ConfigError(f"backstepping knownB: rotor_inertia has {len(options.rotor_inertia)} "
+                                      f"entries, the robot {n} joints")
+                self.B = np.asarray(options.rotor_inertia, float)
+            elif constants.b1 is not None and constants.b1 == constants.b2:
+                self.B = np.full(n, constants.b2)
+            else:
+                raise ConfigError("backstepping knownB: give BacksteppingOptions(rotor_inertia=...) or constants "
+                                  "with b1 == b2 (B = J known; a departure from Assumption 2)")
         self._fn = gen.FUNCTIONS[n]
         g = gains
         self._p = (g.c1, g.c2, g.c3, g.delta1, g.k_omega1, g.gamma, g.sigma, g.nu,
-                   1.0 if law == "corrected" else -1.0, *_phi_sum_coefficients(bounds))
+                   -1.0 if law == "printed" else 1.0, 1.0 if options.cancel_a2 else 0.0,
+                   *_phi_sum_coefficients(bounds))
         self._layout = gen.META[n]["layout"]
         self._shapes = gen.META[n]["shapes"]
 
@@ -209,6 +251,11 @@ class BacksteppingLaw:
             w = P["A3"] + P["dx4s_dth"] * thdot
             psi4 = b2**2 * float(w @ w) / (2 * g.nu)
             u = -(g.c4 + 0.5 + psi4 + omega2 * th - g.gamma * omega2 * cross) * z4
+        elif self.law == "knownB":
+            # B known: -z4^T B (A3 + dx4*/dth th') is cancelled, only -z4^T B J4 x2' is dominated (psi3 theta)
+            psi4 = 0.0
+            u = -(g.c4 + 0.5 + omega2 * th - g.gamma * omega2 * cross) * z4 \
+                + self.B * (P["A3"] + P["dx4s_dth"] * thdot)
         else:
             psi4 = b2**2 * float(P["A3"] @ P["A3"]) / (2 * g.nu)
             psi3bar = psi3 - g.gamma * psi3 * cross
@@ -225,10 +272,12 @@ class BacksteppingController(Controller):
     name = "backstepping"
 
     def __init__(self, n: int, bounds: BoundingFunctions, constants: BacksteppingBounds,
-                 gains: BacksteppingGains | None = None, *, reference: Reference, law: str = "corrected"):
+                 gains: BacksteppingGains | None = None, *, reference: Reference, law: str = "corrected",
+                 options: BacksteppingOptions | None = None):
         super().__init__(n)
         self.gains = gains if gains is not None else BacksteppingGains()
-        self.law = BacksteppingLaw(self.n, bounds, constants, self.gains, law)
+        self.options = options if options is not None else BacksteppingOptions()
+        self.law = BacksteppingLaw(self.n, bounds, constants, self.gains, law, self.options)
         if reference.n != self.n:
             raise ConfigError(f"backstepping: reference has {reference.n} joints, controller {self.n}")
         try:
@@ -259,6 +308,9 @@ class BacksteppingController(Controller):
         s = self.gains.sigma
         decay = np.exp(-s * dt)
         self.theta_hat = float(self.theta_hat * decay + self._pending * (1 - decay) / s)
+        if self.options.theta_bounds is not None:
+            lo, hi = self.options.theta_bounds
+            self.theta_hat = min(max(self.theta_hat, lo), hi)
         self._pending = None
 
     @property
@@ -266,5 +318,5 @@ class BacksteppingController(Controller):
         return {"theta_hat": np.array(self.theta_hat)}
 
     def describe(self) -> dict:
-        return {"name": self.name, "law": self.law.law, "gains": asdict(self.gains),
+        return {"name": self.name, "law": self.law.law, "options": asdict(self.options), "gains": asdict(self.gains),
                 "constants": asdict(self.law.constants), "bounds": self.law.bounds.description}
