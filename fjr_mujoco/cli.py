@@ -57,7 +57,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--filter-init", default="eq37", help="DSC filter initial values: eq37 (default) or printed")
     r.add_argument("--theta-bounds", type=float, nargs=2, metavar=("LO", "HI"), default=None,
                    help="project theta-hat onto [LO, HI] (a robustification, not the printed law)")
-    r.add_argument("--law", default="corrected", help="backstepping: corrected (default) or printed")
+    r.add_argument("--law", default="corrected",
+                   help="backstepping: corrected (default), printed, or knownB (B = J known: departs from Assumption 2)")
+    r.add_argument("--cancel-a2", action="store_true",
+                   help="backstepping: cancel the known part A2 of x3*' in x4* instead of dominating it (departure)")
     r.add_argument("--bounds", default="printed",
                    help="single-link cases: printed (the paper's phi) or assumption3 (phi covering f1, f2)")
     r.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
@@ -173,6 +176,7 @@ def _backstepping(a: argparse.Namespace, robot, bounds, reference):
         BacksteppingBounds,
         BacksteppingController,
         BacksteppingGains,
+        BacksteppingOptions,
         paper_case_constants,
     )
     g = _gain_pairs(a.gain)
@@ -181,8 +185,11 @@ def _backstepping(a: argparse.Namespace, robot, bounds, reference):
         if k not in names:
             raise ConfigError(f"--gain: unknown gain '{k}'; gains of backstepping: {', '.join(names)}")
     constants = paper_case_constants(a.case) if a.case else BacksteppingBounds(b2=float(max(robot.rotor_inertia)))
+    options = BacksteppingOptions(cancel_a2=a.cancel_a2,
+                                  theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None,
+                                  rotor_inertia=tuple(float(b) for b in robot.rotor_inertia))
     return BacksteppingController(robot.n, bounds, constants, replace(BacksteppingGains(), **g),
-                                  reference=reference, law=a.law)
+                                  reference=reference, law=a.law, options=options)
 
 
 def default_bounds(robot):
