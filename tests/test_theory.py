@@ -90,3 +90,84 @@ def test_remark4_direction_dsc(case):
     base = _max_err(case)
     assert _max_err(case, delta1=0.01) > 1.2 * base
     assert _max_err(case, delta2=0.02) < 0.95 * base
+
+
+# ---- Lyapunov inequalities (35) and (58) along simulated trajectories ------------------------------------------
+
+def _sq(x):
+    x = np.asarray(x, float)
+    return np.sum(x.reshape(x.shape[0], -1) ** 2, axis=1)
+
+
+def _theta_part_rate(thh, theta, gamma, dt):
+    """d/dt (theta-hat - theta)^2/(2 gamma) by differences, written as a product (no cancellation at 1e11)."""
+    tt = thh - theta
+    return np.diff(thh) * (tt[1:] + tt[:-1]) / (2 * gamma * dt)
+
+
+def bs_v3_margins(case: str, duration: float, nu: float = 1.0):
+    """margin_k = (-c V3 + d) - V3' on each step (midpoint of the RHS, forward difference of V3), eq. (35)
+    corrected: c = min{2c1, 2a c2/k2, 2c3, 2c4/b2, sigma}, d = delta1/2 + delta2 sup|qd''|^2/2 + 2 nu
+    + (eps1 + eps2)/2 + sigma theta^2/(2 gamma), a printed (admissible: a <= k1^2/m2), theta = c.theta(a)."""
+    from fjr_mujoco.controllers.backstepping import BacksteppingController
+    pc, ref, c, g = paper_case(case), Sinusoid(1), paper_case_constants(case), BacksteppingGains(nu=nu)
+    r = simulate(pc.robot, BacksteppingController(1, paper_bounds(case, "printed"), c, g, reference=ref), ref,
+                 duration=duration, disturbance=pc.disturbance)
+    a = c.a_printed()
+    theta = c.theta(a)
+    dt = r.time[1] - r.time[0]
+    zp = 0.5 * _sq(r["z1"]) + c.k1 * _sq(r["z2"]) / (2 * a) + 0.5 * _sq(r["z3"]) + c.b2 * _sq(r["z4"]) / 2
+    V = zp + (r["theta_hat"] - theta) ** 2 / (2 * g.gamma)
+    dV = np.diff(zp) / dt + _theta_part_rate(r["theta_hat"], theta, g.gamma, dt)
+    cc = min(2 * g.c1, 2 * a * g.c2 / c.k2, 2 * g.c3, 2 * g.c4 / c.b2, g.sigma)
+    d = g.delta1 / 2 + g.delta2 * 0.125**2 / 2 + 2 * g.nu + (g.eps1 + g.eps2) / 2 + g.sigma * theta**2 / (2 * g.gamma)
+    return r, -cc * 0.5 * (V[1:] + V[:-1]) + d - dV, cc, d
+
+
+@pytest.mark.parametrize("case", ["a", "b"])
+def test_v3_dissipation_backstepping_until_divergence(case):
+    """(35) holds at every step of the backstepping run, up to the step where |u| > 1e8 stops it (0.894 s case a,
+    1.058 s case b): min margin 2.06 (a) / 1.86 (b), at t = 1 ms. The run "diverges" *inside* the theorem's
+    bound: d/c = 2.6e14 (a) / 1.0e12 (b) allows |z4| up to ~2e7 / 1.4e6 (measured max |z4| 4.8e3 / 2.1e3).
+    Tolerance 0: the margin is >= nu-sized slack; rounding of -c V3 + d (~1e11) is ~1e-5."""
+    r, m, cc, d = bs_v3_margins(case, 1.2)
+    assert r.diverged and r.meta["divergence"]["time"] == pytest.approx({"a": 0.894, "b": 1.058}[case], abs=0.01)
+    assert m.min() > 0.0, m.min()
+    assert d / cc > 1e12  # the ultimate bound the theorem gives is vacuous at these gains
+
+
+def dsc_u3(case: str, r, tau3_star: float = 1.0, tau4_star: float = 1.0):
+    """U3 of Theorem 2 and (58) along a DSC run. eta1 = rho1' + rho1/tau3, eta2 = rho2' + rho2/tau4 (eq. 47) by
+    differences; eta-bar = sup over the run; delta3, delta4 (not given in the paper) are the smallest that satisfy
+    the tau conditions for tau3* = tau4* = 1: delta3 = eta1bar^2/(2(1/tau3 - 1/2 - tau3*)), likewise delta4."""
+    c, g = paper_case_constants(case), DSCGains()
+    a = c.a_printed()
+    theta = c.theta_paper(a)
+    dt = r.time[1] - r.time[0]
+    eta1 = np.diff(r["rho1"], axis=0).ravel() / dt + r["rho1"][:-1].ravel() / g.tau3
+    eta2 = np.diff(r["rho2"], axis=0).ravel() / dt + r["rho2"][:-1].ravel() / g.tau4
+    e1, e2 = float(np.max(np.abs(eta1))), float(np.max(np.abs(eta2)))
+    room3 = 1 / g.tau3 - 0.5 - tau3_star
+    room4 = 1 / g.tau4 - 1 - g.eps3 * c.b2**2 / 4 - tau4_star
+    delta3, delta4 = e1**2 / (2 * room3), e2**2 / (2 * room4)
+    zp = (0.5 * _sq(r["z1"]) + c.k1 * _sq(r["z2"]) / (2 * a) + 0.5 * _sq(r["z3"]) + c.b2 * _sq(r["z4"]) / 2
+          + 0.5 * _sq(r["rho1"]) + 0.5 * _sq(r["rho2"]))
+    U = zp + (r["theta_hat"] - theta) ** 2 / (2 * g.gamma)
+    dU = np.diff(zp) / dt + _theta_part_rate(r["theta_hat"], theta, g.gamma, dt)
+    cc = 2 * min(g.c1, a * g.c2 / c.k2, g.c3, g.c4 / c.b2, g.sigma / 2, tau3_star, tau4_star)
+    dbar = (g.delta1 / 2 + g.delta2 * 0.125**2 / 2 + g.eps1 / 2 + g.eps2 / 2 + delta3 / 2 + delta4 / 2
+            + g.sigma * theta**2 / (2 * g.gamma))
+    return {"margin": -cc * 0.5 * (U[1:] + U[:-1]) + dbar - dU, "eta1bar": e1, "eta2bar": e2, "delta3": delta3,
+            "delta4": delta4, "room3": room3, "room4": room4, "c": cc, "d": dbar, "t": r.time[1:]}
+
+
+def test_u3_dissipation_dsc(dsc_run):
+    """(58) along the DSC run (6 s, every step). The tau conditions hold for the printed tau3 = 0.001,
+    tau4 = 0.03 with tau* = 1 once delta3 >= eta1bar^2/(2 room3), delta4 >= eta2bar^2/(2 room4); measured
+    (a / b) eta1bar 0.80 / 11.2, eta2bar 22.4 / 7071, so delta3 = 3.2e-4 / 0.062, delta4 = 8.6 / 8.1e5, which
+    enter d-bar. Min margin 1.71 (a, t = 11 ms) / 3.8e5 (b); tolerance 0 (rounding of -c U3 + d ~ 1e-5)."""
+    case, r, _ = dsc_run
+    u = dsc_u3(case, r)
+    assert u["room3"] > 0 and u["room4"] > 0  # 1/tau3 = 1000 and 1/tau4 = 33.3 leave room for tau* = 1
+    assert u["margin"].min() > 0.0, u["margin"].min()
+    assert u["d"] / u["c"] > 1e12  # c = sigma = 4e-4 and sigma theta^2/(2 gamma) in d: the bound is vacuous
