@@ -122,3 +122,39 @@ def test_theta_hat_integration_exact():
     Psi, s, th0 = out.signals["Psi"], c.gains.sigma, c.theta_hat
     c.advance(0.5)
     assert c.theta_hat == pytest.approx(th0 * np.exp(-s * 0.5) + Psi / s * (1 - np.exp(-s * 0.5)), rel=1e-12)
+
+
+# ---- documented finding: no configuration of Theorem 1 tracks (docs/derivations.md, "Investigation") ----------
+
+@pytest.mark.parametrize("case, t_div", [("a", 0.894), ("b", 1.058)])
+def test_corrected_law_diverges_on_paper_cases(case, t_div):
+    """Not a tracking bound: the corrected law at the paper gains, nu = 1, dt = 1 ms diverges (|u| > 1e8) at the
+    documented time (+-10 ms: deterministic simulation, the margin only absorbs platform rounding near blow-up).
+    If this starts to track, docs/derivations.md and this test must be revised."""
+    from fjr_mujoco.paper import paper_bounds, paper_case
+    from fjr_mujoco.simulate import simulate
+    pc, ref = paper_case(case), Sinusoid(1)
+    c = BacksteppingController(1, paper_bounds(case, "printed"), paper_case_constants(case), reference=ref)
+    r = simulate(pc.robot, c, ref, duration=2.0, disturbance=pc.disturbance)
+    assert r.diverged and r.meta["divergence"]["signal"] == "u"
+    assert r.meta["divergence"]["time"] == pytest.approx(t_div, abs=0.01)
+
+
+def test_corrected_law_diverges_on_two_link_arm():
+    """two_link_planar, bounds from design_bounds, b2 = max rotor inertia, paper gains: |u| > 1e8 within 10 ms
+    (measured 3 ms); `fjr run two_link_planar --controller backstepping` shows the same (exit code 3)."""
+    from fjr_mujoco.design import design_bounds
+    from fjr_mujoco.robot import load_robot
+    from fjr_mujoco.simulate import simulate
+    robot = load_robot("two_link_planar")
+    ref = Sinusoid(2, phase=np.arange(2) * np.pi / 4)
+    c = BacksteppingController(2, design_bounds(robot).bounding_functions(),
+                               BacksteppingBounds(b2=float(max(robot.rotor_inertia))), reference=ref)
+    r = simulate(robot, c, ref, duration=0.5)
+    assert r.diverged and r.meta["divergence"]["time"] < 0.01
+
+
+def test_known_b_option_needs_b():
+    with pytest.raises(ConfigError, match="knownB"):
+        BacksteppingController(1, paper_single_link_bounds(), BacksteppingBounds(b2=1.0), reference=Sinusoid(1),
+                               law="knownB")
