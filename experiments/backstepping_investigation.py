@@ -99,11 +99,17 @@ def main() -> None:
     ap.add_argument("--out", default="out/backstepping_investigation")
     ap.add_argument("--quick", action="store_true", help="skip dt = 2e-5")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--only", default="", help="comma-separated sweeps to run (default all)")
     a = ap.parse_args()
     cfgs = configs(a.quick)
+    if a.only:
+        cfgs = [c for c in cfgs if c["sweep"] in a.only.split(",")]
+    rows = []
     with Pool(a.jobs) as pool:
-        rows = pool.map(run_config, cfgs, chunksize=1)
-    out = Path(a.out)
+        for row in pool.imap(run_config, cfgs):
+            rows.append(row)
+            print(table([row]).splitlines()[-1], flush=True)
+    out = Path(a.out) / (a.only.replace(",", "_") or "all")
     write_json(out / "results.json", {"runs": rows, "duration_s": DURATION, "t_transient_s": T_TRANSIENT})
     md = table(rows)
     (out / "results.md").write_text(md + "\n")

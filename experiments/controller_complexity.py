@@ -66,6 +66,29 @@ def run(case: str, name: str, nu: float) -> dict:
             "t_end": m["t_end"], "compute_us": 1e6 * tc.total / max(tc.calls, 1)}
 
 
+def run_model(model: str, name: str, nu: float, duration: float = DURATION) -> dict:
+    """A multi-link model under models/, bounds from fjr_mujoco.design.design_bounds, paper gains."""
+    from fjr_mujoco.controllers.backstepping import BacksteppingBounds
+    from fjr_mujoco.design import design_bounds
+    from fjr_mujoco.robot import load_robot
+    robot = load_robot(model)
+    n = robot.n
+    ref = Sinusoid(n, phase=np.arange(n) * np.pi / 4)
+    bounds = design_bounds(robot).bounding_functions()
+    if name == "dsc":
+        c = DSCController(n, bounds, DSCGains())
+    else:
+        c = BacksteppingController(n, bounds, BacksteppingBounds(b2=float(max(robot.rotor_inertia))),
+                                   BacksteppingGains(nu=nu), reference=ref)
+    tc = Timed(c)
+    r = simulate(robot, tc, ref, duration=duration)
+    m = metrics(r, t_transient=T_TRANSIENT)
+    return {"case": model, "controller": name, "nu": nu if name != "dsc" else None,
+            "max_abs_error": m["max_abs_error"], "rms_error": m["rms_error"], "peak_torque": m["peak_torque"],
+            "rms_torque": m["rms_torque"], "theta_hat_final": m["theta_hat_final"], "diverged": m["diverged"],
+            "t_end": m["t_end"], "compute_us": 1e6 * tc.total / max(tc.calls, 1)}
+
+
 def compute_time_vs_n(reps: int = 2000) -> dict:
     """Per-call time of the generated backstepping law at a random point, n = 1, 2, 3."""
     from fjr_mujoco.bounds import paper_single_link_bounds
@@ -93,6 +116,10 @@ def main() -> None:
         rows.append(run(case, "dsc", 0.0))
         for nu in (1.0, 1e2, 1e4):
             rows.append(run(case, "backstepping", nu))
+    for model in ("two_link_planar", "three_link"):
+        rows.append(run_model(model, "dsc", 0.0))
+        for nu in (1.0, 1e4):
+            rows.append(run_model(model, "backstepping", nu))
     ops = {n: gen.META[n]["ops"] for n in sorted(gen.FUNCTIONS)}
     times = compute_time_vs_n()
     out = Path(a.out)
