@@ -45,7 +45,8 @@ def run_config(cfg: dict) -> dict:
     ref = Sinusoid(1)
     opts = BacksteppingOptions(cancel_a2=cfg.get("cancel_a2", False), theta_bounds=cfg.get("theta_bounds"))
     c = BacksteppingController(1, paper_bounds(case, "printed"), paper_case_constants(case),
-                               BacksteppingGains(nu=cfg["nu"], theta_hat0=cfg.get("theta_hat0", 0.1)), reference=ref, law=cfg["law"], options=opts)
+                               BacksteppingGains(nu=cfg["nu"], theta_hat0=cfg.get("theta_hat0", 0.1)),
+                               reference=ref, law=cfg["law"], options=opts)
     r = simulate(robot, c, ref, duration=cfg.get("duration", DURATION), disturbance=pc.disturbance)
     met = metrics(r, t_transient=T_TRANSIENT)
     u = np.abs(r["u"])
@@ -84,11 +85,12 @@ def configs(quick: bool = False) -> list[dict]:
 
 
 def table(rows: list[dict]) -> str:
-    lines = ["| sweep | case | law | cancel_a2 | proj | theta-hat(0) | nu | dt [s] | tracks | diverges at t [s] | max abs z1 [5,20] s "
-             "[rad] | peak abs u [N m] | max psi |", "|" + "---|" * 13]
+    lines = ["| sweep | case | law | cancel_a2 | proj | theta-hat(0) | nu | dt [s] | tracks | diverges at t [s] "
+             "| max abs z1 [5,20] s [rad] | peak abs u [N m] | max psi |", "|" + "---|" * 13]
     for r in rows:
         lines.append(f"| {r['sweep']} | {r['case']} | {r['law']} | {r.get('cancel_a2', False)} | "
-                     f"{r.get('theta_bounds') or '-'} | {r.get('theta_hat0', 0.1):g} | {r['nu']:g} | {r['dt']:g} | {r['tracks']} | "
+                     f"{r.get('theta_bounds') or '-'} | {r.get('theta_hat0', 0.1):g} | {r['nu']:g} | "
+                     f"{r['dt']:g} | {r['tracks']} | "
                      f"{'-' if r['t_div'] is None else format(r['t_div'], '.3f')} | {r['max_abs_z1']:.4g} | "
                      f"{r['peak_u']:.3g} | {r['max_psi']:.3g} |")
     return "\n".join(lines)

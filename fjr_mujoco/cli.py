@@ -58,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--theta-bounds", type=float, nargs=2, metavar=("LO", "HI"), default=None,
                    help="project theta-hat onto [LO, HI] (a robustification, not the printed law)")
     r.add_argument("--law", default="corrected",
-                   help="backstepping: corrected (default), printed, or knownB (B = J known: departs from Assumption 2)")
+                   help="backstepping: corrected (default), printed, knownB (B = J known; not Assumption 2)")
     r.add_argument("--cancel-a2", action="store_true",
                    help="backstepping: cancel the known part A2 of x3*' in x4* instead of dominating it (departure)")
     r.add_argument("--bounds", default="printed",

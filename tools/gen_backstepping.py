@@ -7,7 +7,8 @@ Run with a Python that has sympy (the project venv does not need it):
 For n joints it builds, symbolically, z1, z2, omega1, x3* (19), its Jacobians, psi1, psi2 (Lemma 2, eq. 9,
 constructed explicitly, see docs/derivations.md), Psi2, x4* (26, with the tuning-function sign as a parameter
 ``s``: s = +1 corrected, s = -1 printed; and ``ca2``: 1 cancels the known part A2 of x3*' in x4* instead of
-dominating it with psi2, a departure from Lemma 2, 0 is Theorem 1), dx4*/dtheta-hat and the Jacobians of x4* that make up F3. Everything
+dominating it with psi2, a departure from Lemma 2, 0 is Theorem 1), dx4*/dtheta-hat and the Jacobians of x4*
+that make up F3. Everything
 is emitted as plain ``math`` code after common-subexpression elimination; the operation counts (sympy
 count_ops of the expression trees before and after CSE) are emitted too: the "explosion of complexity" measured.
 
