@@ -1,0 +1,105 @@
+"""Gains for the DSC law of Theorem 2 scaled to a model: :func:`suggest_gains`.
+
+Why the printed gains diverge on the multi-link models (measured, see docs/multilink.md): x3* =
+-(c2 + 1/2 + omega1 theta-hat) z2 has no feed-forward, so the link loop is a high-gain loop through the spring.
+Linearised about a rest state, with G1 = c2 + 1/2 + omega1 theta-hat [s], the link-side loop
+M q1'' = -K q1 + K q2, q2 ~ -G1 z2 crosses over at w_c ~ G1 k2 / m1 [rad/s] (k2/m1: the stiffest spring over
+the lightest link-side inertia of Assumption 2). The rotor stage tracks x3* through the filter tau4 and the rotor
+velocity loop of bandwidth k_u / b (k_u = 1/2 + 1/(eps3 tau4^2) + c4). The paper's case a has w_c ~ 35 rad/s
+against 1/tau4 = 33 rad/s and k_u / J = 134 rad/s; the two-link arm has w_c ~ 2e4 rad/s with the same gains,
+three_link ~ 1e6 rad/s, panda_flex ~ 1e8 rad/s: the rotor stage is far too slow and the loop is unstable in
+continuous time (a smaller time step does not help).
+
+The rule (every number below is a gain of Theorem 2, which holds for any positive values; the law is unchanged):
+  1. link stage: keep c1..c4, sigma, gamma, eps1 printed; theta_hat0 = ``theta_hat0`` (default 0.01) and delta1
+     such that phi0 + phi1 contributes at most ``phi_share`` (default 1) times the constant part of omega1 on
+     the design box; G1_max = c2 + 1/2 + omega1_max theta_hat0.
+  2. w_c = G1_max k2 / m1; tau4 = 1 / (``kappa`` w_c), tau3 = tau4 / 4 (the paper has tau3 < tau4).
+  3. eps3 such that the rotor velocity loop k_u / b1 = ``lam`` / tau4; eps2 such that omega2 theta_hat0 <= k_u
+     with |q2'| on the design box.
+  4. time step: dt <= ``dt_ratio`` b1 / k_u (an explicit velocity loop needs k_u dt / J well below 2).
+The linearised single-joint loop with I = m1, K = k2, J = b1, B = 0 is checked (eigenvalues) and reported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+
+from fjr_mujoco.controllers.dsc import DSCGains
+from fjr_mujoco.design import BoundDesign, _phi_values
+
+
+@dataclass(frozen=True)
+class GainSuggestion:
+    gains: DSCGains
+    dt_max: float
+    report: dict
+
+    def summary(self) -> str:
+        r = self.report
+        return (f"gains suggested for the model (fjr_mujoco.tuning rule): w_c = G1 k2/m1 = {r['w_c']:.4g} rad/s "
+                f"(printed gains: {r['w_c_printed']:.4g} rad/s vs 1/tau4 = {1 / DSCGains().tau4:.3g}), "
+                f"theta_hat0 = {self.gains.theta_hat0:g}, delta1 = {self.gains.delta1:.4g}, "
+                f"tau3 = {self.gains.tau3:.3g} s, tau4 = {self.gains.tau4:.3g} s, eps2 = {self.gains.eps2:.4g}, "
+                f"eps3 = {self.gains.eps3:.4g}, k_u = {r['k_u']:.4g} N m s/rad; needs dt <= {self.dt_max:.3g} s; "
+                f"linearised loop max Re(eig) = {r['linear_max_real']:.3g} 1/s")
+
+
+def _k_omega1(g: DSCGains) -> float:
+    return 1.0 / (2 * g.delta2) + g.c1 + (g.c1 + 1) ** 4 / 2 + 2
+
+
+def _box_max(design: BoundDesign, which: str, n_samples: int = 2000) -> float:
+    rng = np.random.default_rng(0)
+    rotor = which == "phi2"
+    q, v = design.box.sample(n_samples, rng, rotor=rotor)
+    val = _phi_values(getattr(design, which), q, v)
+    if which == "phi0":
+        val = val + _phi_values(design.phi1, q, v)
+    return float(np.max(val))
+
+
+def linear_loop(I: float, K: float, J: float, B: float, g: DSCGains, G1: float, G4: float) -> np.ndarray:
+    """Eigenvalues of the linearised single-joint closed loop (state q1, q1', q2, q2', x3bar, x4bar)."""
+    a1, kp3 = g.c1 + 1, 1.5 + g.c3
+    e = np.eye(6)
+    A = np.zeros((6, 6))
+    A[0, 1] = A[2, 3] = 1.0
+    A[1] = K / I * (e[2] - e[0])
+    x3s = -G1 * (a1 * e[0] + e[1])
+    A[4] = (x3s - e[4]) / g.tau3
+    x4s = -kp3 * (e[2] - e[4]) + A[4]
+    A[5] = (x4s - e[5]) / g.tau4
+    A[3] = (-G4 * (e[3] - e[5]) - B * e[3] - K * (e[2] - e[0])) / J
+    return np.linalg.eigvals(A)
+
+
+def suggest_gains(design: BoundDesign, *, theta_hat0: float = 0.01, phi_share: float = 1.0, kappa: float = 2.0,
+                  lam: float = 2.0, dt_ratio: float = 0.2, base: DSCGains | None = None) -> GainSuggestion:
+    """DSC gains scaled to the model described by ``design`` (see the module docstring for the rule)."""
+    g0 = base if base is not None else DSCGains()
+    phi_max = _box_max(design, "phi0")
+    kom = _k_omega1(g0)
+    delta1 = phi_max / (phi_share * kom) if phi_max > 0 else g0.delta1
+    omega1_max = kom * (1 + phi_share) if phi_max > 0 else kom
+    G1 = g0.c2 + 0.5 + omega1_max * theta_hat0
+    w_s2 = design.k2 / design.m1
+    w_c = G1 * w_s2
+    G1_printed = g0.c2 + 0.5 + (phi_max / g0.delta1 + kom) * g0.theta_hat0
+    tau4 = 1.0 / (kappa * w_c)
+    tau3 = tau4 / 4
+    k_u = lam * design.b1 / tau4
+    eps3 = 1.0 / (max(k_u - 0.5 - g0.c4, 1e-12) * tau4**2)
+    phi2_max = _box_max(design, "phi2")
+    eps2 = max(g0.eps2, phi2_max * theta_hat0 / (2 * k_u))
+    g = replace(g0, theta_hat0=theta_hat0, delta1=delta1, tau3=tau3, tau4=tau4, eps2=eps2, eps3=eps3)
+    ev = linear_loop(design.m1, design.k2, design.b1, 0.0, g, G1, k_u)
+    dt_max = dt_ratio * design.b1 / k_u
+    report = {"rule": "fjr_mujoco.tuning.suggest_gains", "theta_hat0": theta_hat0, "phi_share": phi_share,
+              "kappa": kappa, "lam": lam, "dt_ratio": dt_ratio, "phi0_phi1_box_max": phi_max,
+              "phi2_box_max": phi2_max, "G1_max": G1, "w_s2": w_s2, "w_c": w_c,
+              "G1_printed": G1_printed, "w_c_printed": G1_printed * w_s2, "k_u": k_u,
+              "linear_max_real": float(np.max(ev.real)), "dt_max": dt_max, "gains": asdict(g)}
+    return GainSuggestion(g, dt_max, report)
