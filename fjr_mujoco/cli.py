@@ -1,4 +1,4 @@
-"""Command line: ``fjr run``, ``fjr models``.
+"""Command line: ``fjr run``, ``fjr models``, ``fjr flexify``.
 
 Exit codes: 0 success, 2 bad input (one-line message, no traceback), 3 the simulation diverged (the partial
 result is kept), 130 interrupted.
@@ -17,6 +17,7 @@ from fjr_mujoco.errors import ConfigError, FjrError
 
 EXIT_OK, EXIT_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
 CONTROLLERS = ("dsc", "backstepping")
+GAIN_CHOICES = ("printed", "suggested")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -53,7 +54,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--dt", type=float, default=None, help="physics time step [s] (default: the model's)")
     r.add_argument("--control-every", type=int, default=1,
                    help="control period as a whole number of physics steps (zero-order hold; default 1)")
-    r.add_argument("--initial", default="reference", help="initial state: reference (default) or rest")
+    r.add_argument("--initial", default="reference",
+                   help="initial state: reference (default), rest or consistent (the rest state the controller holds)")
+    r.add_argument("--gains", default=None, choices=GAIN_CHOICES,
+                   help="dsc gains: printed (the paper's Sec. 5 values) or suggested (fjr_mujoco.tuning, scaled to the "
+                        "model; also lowers dt to what the rule needs); default: printed with --case, else suggested")
     r.add_argument("--filter-init", default="eq37", help="DSC filter initial values: eq37 (default) or printed")
     r.add_argument("--theta-bounds", type=float, nargs=2, metavar=("LO", "HI"), default=None,
                    help="project theta-hat onto [LO, HI] (a robustification, not the printed law)")
@@ -74,6 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="model camera (default: 'front' if the model has it, else a free camera)")
 
     sub.add_parser("models", help="list the shipped models")
+    _add_flexify_parser(sub)
     return p
 
 
@@ -103,7 +109,21 @@ def _cmd_run(a: argparse.Namespace) -> int:
         from fjr_mujoco.paper import BOUND_CHOICES
         if a.bounds not in BOUND_CHOICES:
             raise ConfigError(f"bounds '{a.bounds}' is unknown; choose one of {', '.join(BOUND_CHOICES)}")
-        bounds = default_bounds(robot)
+        bounds, design = default_bounds(robot, return_design=True)
+    suggestion = None
+    gains_choice = a.gains or ("printed" if a.case is not None else "suggested")
+    if a.controller == "dsc" and gains_choice == "suggested":
+        if a.case is not None:
+            raise ConfigError("--gains suggested needs the automatic bound design; it is not available with --case")
+        from fjr_mujoco.tuning import suggest_gains
+        suggestion = suggest_gains(design)
+        print(f"fjr: {suggestion.summary()}")
+        if a.dt is None and suggestion.dt_max < robot.model.opt.timestep:
+            a.dt = suggestion.dt_max
+            print(f"fjr: dt lowered from the model's {robot.model.opt.timestep:g} s to {a.dt:.3g} s for the "
+                  "suggested gains (use --dt to override)")
+    elif a.controller == "dsc":
+        print("fjr: gains: the paper's printed Sec. 5 values (DSCGains defaults)")
     if a.video is not None:  # refuse bad video options before the run, not after it
         from fjr_mujoco.render import check_options
         check_options(robot, fps=a.fps, width=a.width, height=a.height, camera=a.camera)
@@ -119,7 +139,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
     if a.controller == "backstepping":
         controller = _backstepping(a, robot, bounds, reference)
     else:
-        gains = replace(DSCGains(), **_checked_gains(_gain_pairs(a.gain)))
+        gains = replace(suggestion.gains if suggestion else DSCGains(), **_checked_gains(_gain_pairs(a.gain)))
         options = DSCOptions(filter_init=a.filter_init,
                              theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None)
         controller = DSCController(robot.n, bounds, gains, options)
@@ -185,12 +205,12 @@ def _backstepping(a: argparse.Namespace, robot, bounds, reference):
                                   reference=reference, law=a.law)
 
 
-def default_bounds(robot):
+def default_bounds(robot, *, return_design: bool = False):
     """Bounding functions for a model without a paper case: the automatic design of Assumptions 2-3."""
     from fjr_mujoco.design import design_bounds
     design = design_bounds(robot)
     print(f"fjr: {design.summary()}")
-    return design.bounding_functions()
+    return (design.bounding_functions(), design) if return_design else design.bounding_functions()
 
 
 def _cmd_models(a: argparse.Namespace) -> int:
@@ -201,11 +221,59 @@ def _cmd_models(a: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# ---- fjr flexify (self-contained) -------------------------------------------------------------------------
+def _add_flexify_parser(sub) -> None:
+    f = sub.add_parser("flexify", help="turn a rigid MJCF/URDF arm into a flexible-joint model", description=(
+        "Write OUT, a flexible-joint MJCF following the fjr convention, from the rigid model IN. Each drive "
+        "parameter is one value for every hinge joint or a comma list, one per hinge joint in model order."))
+    f.add_argument("input", metavar="IN", help="rigid MJCF or URDF file")
+    f.add_argument("output", metavar="OUT", help="flexible-joint MJCF to write")
+    f.add_argument("--stiffness", default="100", help="joint stiffness K [N m/rad], > 0 (default 100)")
+    f.add_argument("--rotor-inertia", default="0.1", help="reflected rotor inertia J [kg m^2], > 0 (default 0.1)")
+    f.add_argument("--motor-damping", default="0", help="motor viscous damping B [N m s/rad], >= 0 (default 0)")
+    f.add_argument("--timestep", type=float, default=None, help="output time step [s] (default: the input's)")
+
+
+def _per_joint_arg(text: str, option: str, names: list[str]) -> float | dict[str, float]:
+    try:
+        vals = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise ConfigError(f"--{option}: expected a number or a comma list of numbers, got '{text}'") from None
+    if len(vals) == 1:
+        return vals[0]
+    if len(vals) != len(names):
+        raise ConfigError(f"--{option}: {len(vals)} values for {len(names)} hinge joints ({', '.join(names)})")
+    return dict(zip(names, vals, strict=True))
+
+
+def _cmd_flexify(a: argparse.Namespace) -> int:
+    import mujoco
+
+    from fjr_mujoco.flexify import flexify
+    src = Path(a.input)
+    if not src.is_file():
+        raise ConfigError(f"flexify: input file '{src}' does not exist")
+    try:
+        m = mujoco.MjModel.from_xml_path(str(src))
+    except Exception as exc:  # noqa: BLE001 - MuJoCo's parse/compile errors, reported in one line
+        raise ConfigError(f"flexify: MuJoCo could not load '{src}': {str(exc).splitlines()[0]}") from None
+    names = [m.joint(i).name for i in range(m.njnt) if m.jnt_type[i] == mujoco.mjtJoint.mjJNT_HINGE]
+    params = {opt: _per_joint_arg(getattr(a, opt.replace("-", "_")), opt, names)
+              for opt in ("stiffness", "rotor-inertia", "motor-damping")}
+    try:
+        out = flexify(src, a.output, stiffness=params["stiffness"], rotor_inertia=params["rotor-inertia"],
+                      motor_damping=params["motor-damping"], timestep=a.timestep)
+    except ValueError as exc:
+        raise ConfigError(str(exc).splitlines()[0]) from None
+    print(f"fjr: wrote {out} ({len(names)} flexible joint(s): {', '.join(names)})")
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     a = parser.parse_args(argv)
     try:
-        return {"run": _cmd_run, "models": _cmd_models}[a.command](a)
+        return {"run": _cmd_run, "models": _cmd_models, "flexify": _cmd_flexify}[a.command](a)
     except FjrError as exc:
         print(f"fjr: error: {exc}", file=sys.stderr)
         return EXIT_INPUT

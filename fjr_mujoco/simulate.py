@@ -28,7 +28,7 @@ from fjr_mujoco.result import Result
 from fjr_mujoco.robot import RobotModel
 
 DisturbanceFn = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
-INITIAL_MODES = ("rest", "reference")
+INITIAL_MODES = ("rest", "reference", "consistent")
 
 
 @dataclass(frozen=True)
@@ -65,25 +65,62 @@ class InitialState:
         return {k: np.asarray(v).tolist() for k, v in asdict(self).items()}
 
 
-def initial_state(robot: RobotModel, reference: Reference, mode: str = "reference") -> InitialState:
+def _gravity(robot: RobotModel, q1: np.ndarray) -> np.ndarray:
+    d = mujoco.MjData(robot.model)
+    d.qpos[robot.link_qpos] = q1
+    d.qpos[robot.rotor_qpos] = q1
+    mujoco.mj_forward(robot.model, d)
+    return d.qfrc_bias[robot.link_dof].copy()
+
+
+def consistent_initial_state(robot: RobotModel, reference: Reference, controller: Controller) -> InitialState:
+    """Rest state that the controller itself holds at t = 0 (mode ``"consistent"``).
+
+    Link and rotor at rest, the rotor at the static deflection q2 = q1 + K^-1 g(q1), and q1 solved so that
+    the controller's torque right after ``reset`` is the torque that holds the rotor there, u(0) = K (q2 - q1).
+    Physically: the robot was held still by this controller before t = 0. For a law without feed-forward
+    (the DSC law's x3*) q1(0) sits off qd(0) by the law's static error; z3(0), z4(0) are then small instead of
+    the whole static rotor angle. Uses a copy of nothing: the controller is reset again by ``simulate``.
+    """
+    from scipy.optimize import fsolve
+
+    ref = reference(0.0)
+    K = robot.stiffness
+    z = np.zeros(robot.n)
+
+    def residual(q1):
+        q2 = q1 + _gravity(robot, q1) / K
+        meas = Measurement(q1, z, q2, z)
+        controller.reset(0.0, meas, ref)
+        return (np.asarray(controller.compute(0.0, meas, ref).u) - K * (q2 - q1)) / K
+
+    q1, _, ok, msg = fsolve(residual, ref.qd.copy(), xtol=1e-12, full_output=True)
+    if ok != 1 or not np.all(np.isfinite(q1)) or np.max(np.abs(residual(q1))) > 1e-8:
+        raise ConfigError(f"{robot.source}: no consistent initial state found for this controller ({msg})")
+    return InitialState(q1, z.copy(), q1 + _gravity(robot, q1) / K, z.copy())
+
+
+def initial_state(robot: RobotModel, reference: Reference, mode: str = "reference",
+                  controller: Controller | None = None) -> InitialState:
     """A documented initial state (the paper does not give one).
 
     ``"rest"``: every angle and rate zero (the link hangs at q1 = 0, rotor aligned, all at rest).
     ``"reference"``: the link on the reference, q1 = qd(0), q1' = qd'(0); the rotor at the spring deflection
     that holds the link statically, q2 = q1 + K^-1 g(q1) (g: MuJoCo's gravity torque), and at rest, q2' = 0.
+    ``"consistent"``: see :func:`consistent_initial_state` (needs ``controller``).
     """
     n = robot.n
     if mode == "rest":
         z = np.zeros(n)
         return InitialState(z, z.copy(), z.copy(), z.copy())
+    if mode == "consistent":
+        if controller is None:
+            raise ConfigError("initial state 'consistent' needs the controller")
+        return consistent_initial_state(robot, reference, controller)
     if mode != "reference":
         raise ConfigError(f"initial state '{mode}' is unknown; choose one of {INITIAL_MODES}")
     ref = reference(0.0)
-    d = mujoco.MjData(robot.model)
-    d.qpos[robot.link_qpos] = ref.qd
-    d.qpos[robot.rotor_qpos] = ref.qd
-    mujoco.mj_forward(robot.model, d)
-    grav = d.qfrc_bias[robot.link_dof]
+    grav = _gravity(robot, ref.qd)
     q2 = ref.qd + grav / robot.stiffness
     return InitialState(ref.qd.copy(), ref.dqd.copy(), q2, np.zeros(n))
 
@@ -114,7 +151,7 @@ def simulate(
         raise ConfigError(f"control_every must be a whole number >= 1 of physics steps, got {control_every}")
     control_every = int(control_every)
     limits = limits or DivergenceLimits()
-    x0 = initial_state(robot, reference, initial) if isinstance(initial, str) else initial
+    x0 = initial_state(robot, reference, initial, controller) if isinstance(initial, str) else initial
     steps = int(round(duration / dt))
 
     d = mujoco.MjData(m)

@@ -11,13 +11,17 @@ three_link ~ 1e6 rad/s, panda_flex ~ 1e8 rad/s: the rotor stage is far too slow 
 continuous time (a smaller time step does not help).
 
 The rule (every number below is a gain of Theorem 2, which holds for any positive values; the law is unchanged):
-  1. link stage: keep c1..c4, sigma, gamma, eps1 printed; theta_hat0 = ``theta_hat0`` (default 0.01) and delta1
+  1. link stage: c2 = ``c2`` (default 0.5, the printed 3 adds 2.5 s to G1); keep c1, c3, c4, sigma, gamma, eps1
+     printed; theta_hat0 = ``theta_hat0`` (default 0.01) and delta1
      such that phi0 + phi1 contributes at most ``phi_share`` (default 1) times the constant part of omega1 on
      the design box; G1_max = c2 + 1/2 + omega1_max theta_hat0.
   2. w_c = G1_max k2 / m1; tau4 = 1 / (``kappa`` w_c), tau3 = tau4 / 4 (the paper has tau3 < tau4).
   3. eps3 such that the rotor velocity loop k_u / b1 = ``lam`` / tau4; eps2 such that omega2 theta_hat0 <= k_u
      with |q2'| on the design box.
   4. time step: dt <= ``dt_ratio`` b1 / k_u (an explicit velocity loop needs k_u dt / J well below 2).
+Cost of the rule: x3* has no feed-forward, so the quasi-static link error is about |K q1 + h| / (K G1 (c1 + 1)),
+some 20 % of a 0.5 rad reference with G1 ~ 1.7 s; a smaller error needs a larger G1, hence a larger w_c and a
+proportionally smaller time step.
 The linearised single-joint loop with I = m1, K = k2, J = b1, B = 0 is checked (eigenvalues) and reported.
 """
 
@@ -41,7 +45,7 @@ class GainSuggestion:
         r = self.report
         return (f"gains suggested for the model (fjr_mujoco.tuning rule): w_c = G1 k2/m1 = {r['w_c']:.4g} rad/s "
                 f"(printed gains: {r['w_c_printed']:.4g} rad/s vs 1/tau4 = {1 / DSCGains().tau4:.3g}), "
-                f"theta_hat0 = {self.gains.theta_hat0:g}, delta1 = {self.gains.delta1:.4g}, "
+                f"c2 = {self.gains.c2:g}, theta_hat0 = {self.gains.theta_hat0:g}, delta1 = {self.gains.delta1:.4g}, "
                 f"tau3 = {self.gains.tau3:.3g} s, tau4 = {self.gains.tau4:.3g} s, eps2 = {self.gains.eps2:.4g}, "
                 f"eps3 = {self.gains.eps3:.4g}, k_u = {r['k_u']:.4g} N m s/rad; needs dt <= {self.dt_max:.3g} s; "
                 f"linearised loop max Re(eig) = {r['linear_max_real']:.3g} 1/s")
@@ -76,10 +80,11 @@ def linear_loop(I: float, K: float, J: float, B: float, g: DSCGains, G1: float, 
     return np.linalg.eigvals(A)
 
 
-def suggest_gains(design: BoundDesign, *, theta_hat0: float = 0.01, phi_share: float = 1.0, kappa: float = 2.0,
-                  lam: float = 2.0, dt_ratio: float = 0.2, base: DSCGains | None = None) -> GainSuggestion:
+def suggest_gains(design: BoundDesign, *, theta_hat0: float = 0.01, c2: float = 0.5, phi_share: float = 1.0,
+                  kappa: float = 1.0, lam: float = 1.0, dt_ratio: float = 0.2,
+                  base: DSCGains | None = None) -> GainSuggestion:
     """DSC gains scaled to the model described by ``design`` (see the module docstring for the rule)."""
-    g0 = base if base is not None else DSCGains()
+    g0 = replace(base if base is not None else DSCGains(), c2=c2)
     phi_max = _box_max(design, "phi0")
     kom = _k_omega1(g0)
     delta1 = phi_max / (phi_share * kom) if phi_max > 0 else g0.delta1
@@ -97,7 +102,7 @@ def suggest_gains(design: BoundDesign, *, theta_hat0: float = 0.01, phi_share: f
     g = replace(g0, theta_hat0=theta_hat0, delta1=delta1, tau3=tau3, tau4=tau4, eps2=eps2, eps3=eps3)
     ev = linear_loop(design.m1, design.k2, design.b1, 0.0, g, G1, k_u)
     dt_max = dt_ratio * design.b1 / k_u
-    report = {"rule": "fjr_mujoco.tuning.suggest_gains", "theta_hat0": theta_hat0, "phi_share": phi_share,
+    report = {"rule": "fjr_mujoco.tuning.suggest_gains", "theta_hat0": theta_hat0, "c2": c2, "phi_share": phi_share,
               "kappa": kappa, "lam": lam, "dt_ratio": dt_ratio, "phi0_phi1_box_max": phi_max,
               "phi2_box_max": phi2_max, "G1_max": G1, "w_s2": w_s2, "w_c": w_c,
               "G1_printed": G1_printed, "w_c_printed": G1_printed * w_s2, "k_u": k_u,
