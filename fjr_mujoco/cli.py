@@ -58,7 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="initial state: reference (default), rest or consistent (the rest state the controller holds)")
     r.add_argument("--gains", default=None, choices=GAIN_CHOICES,
                    help="dsc gains: printed (the paper's Sec. 5 values) or suggested (fjr_mujoco.tuning, scaled to the "
-                        "model; also lowers dt to what the rule needs); default: printed with --case, else suggested")
+                        "model; also lowers dt to what the rule needs); default: printed with --case or on a "
+                        "single-joint model (the paper's setting), else suggested")
     r.add_argument("--filter-init", default="eq37", help="DSC filter initial values: eq37 (default) or printed")
     r.add_argument("--theta-bounds", type=float, nargs=2, metavar=("LO", "HI"), default=None,
                    help="project theta-hat onto [LO, HI] (a robustification, not the printed law)")
@@ -111,7 +112,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
             raise ConfigError(f"bounds '{a.bounds}' is unknown; choose one of {', '.join(BOUND_CHOICES)}")
         bounds, design = default_bounds(robot, return_design=True)
     suggestion = None
-    gains_choice = a.gains or ("printed" if a.case is not None else "suggested")
+    gains_choice = a.gains or ("printed" if a.case is not None or robot.n == 1 else "suggested")
     if a.controller == "dsc" and gains_choice == "suggested":
         if a.case is not None:
             raise ConfigError("--gains suggested needs the automatic bound design; it is not available with --case")

@@ -1,13 +1,14 @@
 """Gains for the DSC law of Theorem 2 scaled to a model: :func:`suggest_gains`.
 
-Why the printed gains diverge on the multi-link models (measured, see docs/multilink.md): x3* =
+Why the printed gains diverge on the multi-link models (measured): x3* =
 -(c2 + 1/2 + omega1 theta-hat) z2 has no feed-forward, so the link loop is a high-gain loop through the spring.
 Linearised about a rest state, with G1 = c2 + 1/2 + omega1 theta-hat [s], the link-side loop
 M q1'' = -K q1 + K q2, q2 ~ -G1 z2 crosses over at w_c ~ G1 k2 / m1 [rad/s] (k2/m1: the stiffest spring over
 the lightest link-side inertia of Assumption 2). The rotor stage tracks x3* through the filter tau4 and the rotor
 velocity loop of bandwidth k_u / b (k_u = 1/2 + 1/(eps3 tau4^2) + c4). The paper's case a has w_c ~ 35 rad/s
-against 1/tau4 = 33 rad/s and k_u / J = 134 rad/s; the two-link arm has w_c ~ 2e4 rad/s with the same gains,
-three_link ~ 1e6 rad/s, panda_flex ~ 1e8 rad/s: the rotor stage is far too slow and the loop is unstable in
+against 1/tau4 = 33 rad/s and k_u / J = 134 rad/s; the two-link arm has w_c ~ 9e5 rad/s with the same gains,
+three_link ~ 1.2e8 rad/s, panda_flex ~ 1.3e10 rad/s (the printed G1 with the designed phi0): the rotor stage
+is far too slow and the loop is unstable in
 continuous time (a smaller time step does not help).
 
 The rule (every number below is a gain of Theorem 2, which holds for any positive values; the law is unchanged):
@@ -15,14 +16,17 @@ The rule (every number below is a gain of Theorem 2, which holds for any positiv
      printed; theta_hat0 = ``theta_hat0`` (default 0.01) and delta1
      such that phi0 + phi1 contributes at most ``phi_share`` (default 1) times the constant part of omega1 on
      the design box; G1_max = c2 + 1/2 + omega1_max theta_hat0.
-  2. w_c = G1_max k2 / m1; tau4 = 1 / (``kappa`` w_c), tau3 = tau4 / 4 (the paper has tau3 < tau4).
-  3. eps3 such that the rotor velocity loop k_u / b1 = ``lam`` / tau4; eps2 such that omega2 theta_hat0 <= k_u
+  2. w_c = G1_max k2 / m1; tau4 = 1 / (``kappa`` w_c), tau3 = tau4 (the paper has tau3 < tau4; tau3 = tau4 / 4
+     needs a 4x smaller step, see 4).
+  3. eps3 such that the slowest rotor velocity loop k_u / b2 = ``lam`` / tau4; eps2 such that omega2 theta_hat0 <= k_u
      with |q2'| on the design box.
-  4. time step: dt <= ``dt_ratio`` b1 / k_u (an explicit velocity loop needs k_u dt / J well below 2).
+  4. time step: dt <= ``dt_ratio`` min(b1 / k_u, tau3) (an explicit velocity loop needs k_u dt / J well below 2,
+     and x4* carries the filter derivative -rho1/tau3 = x3bar', which a step longer than tau3 amplifies by dt/tau3:
+     measured, tau3 = dt/4 diverges on two_link_planar within 2 ms).
 Cost of the rule: x3* has no feed-forward, so the quasi-static link error is about |K q1 + h| / (K G1 (c1 + 1)),
 some 20 % of a 0.5 rad reference with G1 ~ 1.7 s; a smaller error needs a larger G1, hence a larger w_c and a
 proportionally smaller time step.
-The linearised single-joint loop with I = m1, K = k2, J = b1, B = 0 is checked (eigenvalues) and reported.
+The linearised single-joint loop with I = m1, K = k2, J = b1 and b2, B = 0 is checked (eigenvalues) and reported.
 """
 
 from __future__ import annotations
@@ -81,7 +85,7 @@ def linear_loop(I: float, K: float, J: float, B: float, g: DSCGains, G1: float, 
 
 
 def suggest_gains(design: BoundDesign, *, theta_hat0: float = 0.01, c2: float = 0.5, phi_share: float = 1.0,
-                  kappa: float = 1.0, lam: float = 1.0, dt_ratio: float = 0.2,
+                  kappa: float = 1.5, lam: float = 1.0, dt_ratio: float = 0.2,
                   base: DSCGains | None = None) -> GainSuggestion:
     """DSC gains scaled to the model described by ``design`` (see the module docstring for the rule)."""
     g0 = replace(base if base is not None else DSCGains(), c2=c2)
@@ -94,14 +98,14 @@ def suggest_gains(design: BoundDesign, *, theta_hat0: float = 0.01, c2: float = 
     w_c = G1 * w_s2
     G1_printed = g0.c2 + 0.5 + (phi_max / g0.delta1 + kom) * g0.theta_hat0
     tau4 = 1.0 / (kappa * w_c)
-    tau3 = tau4 / 4
-    k_u = lam * design.b1 / tau4
+    tau3 = tau4
+    k_u = lam * design.b2 / tau4
     eps3 = 1.0 / (max(k_u - 0.5 - g0.c4, 1e-12) * tau4**2)
     phi2_max = _box_max(design, "phi2")
     eps2 = max(g0.eps2, phi2_max * theta_hat0 / (2 * k_u))
     g = replace(g0, theta_hat0=theta_hat0, delta1=delta1, tau3=tau3, tau4=tau4, eps2=eps2, eps3=eps3)
-    ev = linear_loop(design.m1, design.k2, design.b1, 0.0, g, G1, k_u)
-    dt_max = dt_ratio * design.b1 / k_u
+    ev = np.concatenate([linear_loop(design.m1, design.k2, b, 0.0, g, G1, k_u) for b in (design.b1, design.b2)])
+    dt_max = dt_ratio * min(design.b1 / k_u, tau3)
     report = {"rule": "fjr_mujoco.tuning.suggest_gains", "theta_hat0": theta_hat0, "c2": c2, "phi_share": phi_share,
               "kappa": kappa, "lam": lam, "dt_ratio": dt_ratio, "phi0_phi1_box_max": phi_max,
               "phi2_box_max": phi2_max, "G1_max": G1, "w_s2": w_s2, "w_c": w_c,

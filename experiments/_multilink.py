@@ -1,0 +1,122 @@
+"""Shared body of the multi-link experiments (two_link_planar.py, three_link.py, panda_flex.py).
+
+For one model and two smooth references (a Sinusoid with a different phase per joint and a quintic
+PointToPoint move) it runs the DSC law twice:
+  printed   the paper's Sec. 5 gains, the model's time step, initial state "reference"   (the printed default)
+  tuned     fjr_mujoco.tuning.suggest_gains (the documented rule), its time step, initial state "consistent"
+and writes OUT/<reference>_<config>.png (q1, z1, u per joint and theta-hat), OUT/errors.png, OUT/metrics.json,
+OUT/summary.md, OUT/results/*.npz; with --video FILE also an MP4 of the tuned sinusoid run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fjr_mujoco.controllers import DSCController, DSCGains
+from fjr_mujoco.design import design_bounds
+from fjr_mujoco.plots import plot_errors, plot_tracking
+from fjr_mujoco.reference import PointToPoint, Sinusoid
+from fjr_mujoco.result import metrics, write_json
+from fjr_mujoco.robot import load_robot
+from fjr_mujoco.simulate import simulate
+from fjr_mujoco.tuning import suggest_gains
+
+
+@dataclass(frozen=True)
+class Setup:
+    model: str
+    duration: float          # simulated time of every run [s]
+    transient: float         # metrics window starts here [s]
+    amplitude: float         # sinusoid amplitude [rad]
+    omega: float             # sinusoid angular frequency [rad/s]
+    move: float              # point-to-point displacement of every joint [rad]
+    move_t0: float           # point-to-point start [s]
+    move_duration: float     # point-to-point duration [s]
+    offset: tuple[float, ...] | None = None  # reference centre q [rad] (None: 0)
+    tuned_max_steps: float = 2e6  # skip the tuned run when it needs more physics steps than this
+    note: str = ""
+
+
+def _with_dt(robot, dt):
+    m = copy.deepcopy(robot.model)
+    m.opt.timestep = dt
+    return robot.with_model(m)
+
+
+def main(setup: Setup, argv=None) -> int:
+    p = argparse.ArgumentParser(description=f"DSC tracking on {setup.model}: printed gains vs the tuning rule")
+    p.add_argument("--out", default=f"out/{setup.model}", help=f"output folder (default out/{setup.model})")
+    p.add_argument("--duration", type=float, default=setup.duration, help=f"simulated time [s] ({setup.duration})")
+    p.add_argument("--video", default=None, metavar="FILE", help="render the tuned sinusoid run to this MP4")
+    a = p.parse_args(argv)
+    out = Path(a.out)
+    robot = load_robot(setup.model)
+    n = robot.n
+    design = design_bounds(robot)
+    bounds = design.bounding_functions()
+    sug = suggest_gains(design)
+    offset = np.zeros(n) if setup.offset is None else np.asarray(setup.offset)
+    refs = {
+        "sinusoid": Sinusoid(n, amplitude=setup.amplitude, omega=setup.omega, phase=np.arange(n) * np.pi / 4,
+                             offset=offset),
+        "point_to_point": PointToPoint(offset, offset + setup.move, t0=setup.move_t0, duration=setup.move_duration),
+    }
+    configs = {"printed": (DSCGains(), float(robot.model.opt.timestep), "reference"),
+               "tuned": (sug.gains, min(sug.dt_max, float(robot.model.opt.timestep)), "consistent")}
+    results, table, runs = {}, {}, []
+    for rname, ref in refs.items():
+        for cname, (gains, dt, init) in configs.items():
+            key = f"{rname}_{cname}"
+            steps = a.duration / dt
+            if cname == "tuned" and steps > setup.tuned_max_steps:
+                table[key] = {"skipped": f"needs dt <= {dt:.3g} s: {steps:.3g} steps for {a.duration:g} s"}
+                print(f"{key}: skipped ({table[key]['skipped']})", flush=True)
+                continue
+            rb = _with_dt(robot, dt)
+            t0 = time.perf_counter()
+            r = simulate(rb, DSCController(n, bounds, gains), ref, duration=a.duration, initial=init,
+                         meta={"config": cname, "reference_name": rname})
+            met = metrics(r, t_transient=min(setup.transient, 0.5 * a.duration))
+            met.update(dt=dt, initial=init, wall_s=time.perf_counter() - t0, t_end=float(r.time[-1]),
+                       max_abs_error_per_joint=(np.max(np.abs(r["q1"] - r["qd"])[r.time >= setup.transient], axis=0)
+                                                .tolist() if np.any(r.time >= setup.transient) else None),
+                       divergence=r.meta["divergence"])
+            table[key] = met
+            results[key] = (r, rb)
+            runs.append((key, r))
+            r.save(out / "results" / f"{key}.npz")
+            plot_tracking(r, out / f"{key}.png", title=f"{setup.model}: {rname}, {cname} (dt = {dt:.3g} s)")
+            status = (f"DIVERGED at {r.time[-1]:.4g} s ({r.meta['divergence']['signal']})" if r.diverged else
+                      f"max|z1| = {met['max_abs_error']:.4g} rad")
+            print(f"{key}: {status}, wall {met['wall_s']:.1f} s", flush=True)
+    plot_errors(runs, out / "errors.png")
+    write_json(out / "metrics.json", {"model": setup.model, "design": design.summary(),
+                                      "tuning": sug.report, "printed_gains": asdict(DSCGains()), "runs": table})
+    lines = [f"# {setup.model}: DSC with printed gains vs the tuning rule", "",
+             f"Bounds: {design.summary()}", "", f"Tuning: {sug.summary()}", ""]
+    if setup.note:
+        lines += [setup.note, ""]
+    lines += [f"Duration {a.duration:g} s; metrics over t >= {min(setup.transient, 0.5 * a.duration):g} s.", "",
+              "| run | dt [s] | initial | outcome | max abs z1 [rad] | peak abs u [N m] | theta-hat final |",
+              "|---|---|---|---|---|---|---|"]
+    for key, met in table.items():
+        if "skipped" in met:
+            lines.append(f"| {key} | - | - | not run: {met['skipped']} | - | - | - |")
+            continue
+        dv = met["divergence"]
+        outcome = f"diverged at {dv['time']:.4g} s ({dv['signal']})" if dv else "tracked"
+        lines.append(f"| {key} | {met['dt']:.3g} | {met['initial']} | {outcome} | {met['max_abs_error']:.4g} | "
+                     f"{met['peak_torque']:.4g} | {met['theta_hat_final']:.4g} |")
+    (out / "summary.md").write_text("\n".join(lines) + "\n")
+    if a.video and "sinusoid_tuned" in results:
+        from fjr_mujoco.render import render
+        r, rb = results["sinusoid_tuned"]
+        render(r, rb, a.video)
+    print(f"wrote {out}/summary.md, metrics.json, errors.png")
+    return 0

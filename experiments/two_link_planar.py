@@ -1,0 +1,21 @@
+"""DSC on the two-link planar arm: printed gains vs the tuning rule (see experiments/_multilink.py).
+
+Usage: python experiments/two_link_planar.py [--out DIR] [--duration S] [--video FILE]
+"""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _multilink import Setup, main  # noqa: E402
+
+DURATION = 4.0        # simulated time [s] (tuned runs: dt ~ 5e-5 s, about 2 s of wall time per simulated s)
+TRANSIENT = 1.0       # metrics from here [s]
+AMPLITUDE = 0.5       # sinusoid amplitude [rad]
+OMEGA = 1.0           # sinusoid angular frequency [rad/s]
+MOVE = 0.5            # point-to-point displacement [rad]
+MOVE_T0 = 0.5         # [s]
+MOVE_DURATION = 2.0   # [s]
+
+if __name__ == "__main__":
+    sys.exit(main(Setup("two_link_planar", DURATION, TRANSIENT, AMPLITUDE, OMEGA, MOVE, MOVE_T0, MOVE_DURATION)))

@@ -1,0 +1,113 @@
+"""Tracking of the DSC law on the two- and three-link arms: printed gains (a finding) and the tuning rule.
+
+Short runs: the tuning rule needs dt ~ 3.4e-5 s on the two-link arm. The three-link arm is covered only by the
+printed-gain finding: with the rule (dt 1.9e-7 s) it still diverged within 10 us in the last measurement, not
+resolved (see the report).
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from fjr_mujoco.controllers import DSCController, DSCGains
+from fjr_mujoco.design import design_bounds
+from fjr_mujoco.reference import Sinusoid
+from fjr_mujoco.robot import load_robot
+from fjr_mujoco.simulate import initial_state, simulate
+from fjr_mujoco.tuning import linear_loop, suggest_gains
+
+AMPLITUDE = 0.5  # reference amplitude [rad]
+
+
+def _setup(name):
+    robot = load_robot(name)
+    design = design_bounds(robot, n_samples=1000)
+    return robot, design
+
+
+def _with_dt(robot, dt):
+    m = copy.deepcopy(robot.model)
+    m.opt.timestep = dt
+    return robot.with_model(m)
+
+
+@pytest.fixture(scope="module")
+def two_link():
+    return _setup("two_link_planar")
+
+
+def _ref(n, omega=1.0):
+    return Sinusoid(n, amplitude=AMPLITUDE, omega=omega, phase=np.arange(n) * np.pi / 4)
+
+
+@pytest.mark.parametrize("initial", ["reference", "consistent"])
+def test_printed_gains_diverge_on_two_link(two_link, initial):
+    """Finding: the printed gains diverge within 50 ms on two_link_planar, from either initial state."""
+    robot, design = two_link
+    r = simulate(robot, DSCController(robot.n, design.bounding_functions(), DSCGains()), _ref(robot.n),
+                 duration=0.2, initial=initial)
+    assert r.diverged
+    assert r.meta["divergence"]["time"] < 0.05  # measured 0.015 s (reference) and 0.023 s (consistent)
+
+
+def test_printed_gains_linearised_loop_unstable(two_link):
+    """Why: the linearised single-joint loop (I = m1, K = k2, J = b1) with the printed gains has an unstable
+    eigenvalue (continuous time, so no time step cures it), and the suggested gains make it stable."""
+    robot, design = two_link
+    g = DSCGains()
+    G1 = g.c2 + 0.5 + (1 / (2 * g.delta2) + g.c1 + (g.c1 + 1) ** 4 / 2 + 2) * g.theta_hat0
+    k_u = 0.5 + 1 / (g.eps3 * g.tau4**2) + g.c4
+    ev = linear_loop(design.m1, design.k2, design.b1, 0.0, g, G1, k_u)
+    assert np.max(ev.real) > 10.0  # strongly unstable (hundreds of 1/s); 10 is far from the 0 threshold
+    assert suggest_gains(design).report["linear_max_real"] < 0
+
+
+def test_consistent_initial_state_holds_the_rotor(two_link):
+    """'consistent': the controller's torque at t = 0 equals the spring torque K (q2 - q1) (rotor held)."""
+    robot, design = two_link
+    c = DSCController(robot.n, design.bounding_functions(), suggest_gains(design).gains)
+    ref = _ref(robot.n)
+    x0 = initial_state(robot, ref, "consistent", c)
+    from fjr_mujoco.controllers.base import Measurement
+    meas = Measurement(x0.q1, x0.dq1, x0.q2, x0.dq2)
+    c.reset(0.0, meas, ref(0.0))
+    u = c.compute(0.0, meas, ref(0.0)).u
+    np.testing.assert_allclose(u, robot.stiffness * (x0.q2 - x0.q1), rtol=0, atol=1e-6)  # fsolve to 1e-12 rel.
+
+
+def _tuned_run(robot, design, duration, omega):
+    s = suggest_gains(design)
+    rb = _with_dt(robot, s.dt_max)
+    return simulate(rb, DSCController(robot.n, design.bounding_functions(), s.gains), _ref(robot.n, omega),
+                    duration=duration, initial="consistent")
+
+
+def _check_tracking(r, t_transient, bound):
+    assert not r.diverged
+    z1 = np.abs(r["q1"] - r["qd"])[r.time >= t_transient]
+    assert np.max(z1) < bound
+    th = r["theta_hat"]
+    assert np.all(th > 0) and np.all(np.isfinite(th))
+    assert np.max(th) < 10 * th[0]  # bounded: measured growth about 40 % over the run
+    return float(np.max(z1))
+
+
+def test_two_link_tracks_with_suggested_gains(two_link):
+    """Tuning rule on two_link_planar: no divergence; after 0.5 s, max|z1| < 0.3 A (A = 0.5 rad).
+
+    Bound: the law's quasi-static error is about |q1 + K^-1 h| / (G1 (c1 + 1)) ~ A / (1.7 * 2.5) = 0.24 A;
+    measured with an earlier variant of the rule 0.09 and 0.11 rad (0.18 A, 0.22 A)."""
+    robot, design = two_link
+    r = _tuned_run(robot, design, 1.0, 1.0)
+    _check_tracking(r, 0.5, 0.3 * AMPLITUDE)
+
+
+def test_three_link_printed_gains_diverge():
+    """Finding: the printed gains diverge within 10 ms on three_link (measured 1.5 ms)."""
+    robot, design = _setup("three_link")
+    r = simulate(robot, DSCController(robot.n, design.bounding_functions(), DSCGains()), _ref(robot.n),
+                 duration=0.05)
+    assert r.diverged and r.meta["divergence"]["time"] < 0.01
