@@ -107,6 +107,9 @@ def _add_sweep_parser(sub) -> None:
     s.add_argument("--bounds", default="design",
                    help="controller bounds, designed once on the nominal model: design (default) or paper "
                         "(the paper's single-link phi0, phi1, phi2)")
+    s.add_argument("--gains", default="printed",
+                   help="dsc gains: printed (default, the paper's) or suggested (fjr_mujoco.tuning rule on the "
+                        "nominal design, with the time step it needs)")
     s.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask distributed scheduler address (e.g. tcp://host:8786) instead of local processes")
     s.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -114,17 +117,20 @@ def _add_sweep_parser(sub) -> None:
 
 
 def _cmd_sweep(a: argparse.Namespace) -> int:
-    from fjr_mujoco.sweep import BOUND_SOURCES, SweepConfig, load_spec, run_sweep
+    from fjr_mujoco.sweep import BOUND_SOURCES, GAIN_SOURCES, SweepConfig, load_spec, run_sweep
 
     if a.controller != "dsc":
         raise ConfigError(f"controller '{a.controller}': sweeps support only dsc so far")
     if a.bounds not in BOUND_SOURCES:
         raise ConfigError(f"bounds '{a.bounds}' is unknown; choose one of {', '.join(BOUND_SOURCES)}")
+    if a.gains not in GAIN_SOURCES:
+        raise ConfigError(f"gains '{a.gains}' is unknown; choose one of {', '.join(GAIN_SOURCES)}")
     if a.workers is not None and a.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {a.workers}")
     cfg = SweepConfig(model=a.model, spec=load_spec(a.spec), seed=a.seed, controller=a.controller,
                       duration=a.duration, initial=a.initial, transient=a.transient,
-                      theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None, bounds=a.bounds)
+                      theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None, bounds=a.bounds,
+                      gains=a.gains)
     s = run_sweep(cfg, a.samples, a.out, workers=a.workers, scheduler=a.scheduler, progress=not a.no_progress,
                   figures=not a.no_figures)
     err = s["max_abs_error_total"] or {}

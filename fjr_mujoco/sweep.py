@@ -43,6 +43,7 @@ Output folder (``run_sweep``):
 
 from __future__ import annotations
 
+import copy
 import csv
 import io
 import json
@@ -237,6 +238,7 @@ class SweepConfig:
     transient: float = 5.0
     theta_bounds: tuple[float, float] | None = None
     bounds: str = "design"
+    gains: str = "printed"
     extra: dict = field(default_factory=dict)
 
     def identity(self) -> dict:
@@ -274,9 +276,28 @@ def nominal_bounds(model: str, source: str = "design"):
     return design_bounds(_robot(model)).bounding_functions()
 
 
+GAIN_SOURCES = ("printed", "suggested")
+
+
+@lru_cache(maxsize=8)
+def nominal_gains(model: str, source: str = "printed"):
+    """(gains, dt or None): the paper's gains, or fjr_mujoco.tuning's rule applied ONCE to the nominal design
+    (with the time step the rule needs; every perturbed sample runs at that step)."""
+    from fjr_mujoco.controllers import DSCGains
+    if source == "printed":
+        return DSCGains(), None
+    if source != "suggested":
+        raise ConfigError(f"gains '{source}' is unknown; choose one of {', '.join(GAIN_SOURCES)}")
+    from fjr_mujoco.design import design_bounds
+    from fjr_mujoco.tuning import suggest_gains
+    sug = suggest_gains(design_bounds(_robot(model)))
+    dt = sug.dt_max if sug.dt_max < _robot(model).model.opt.timestep else None
+    return sug.gains, dt
+
+
 def build_run(cfg: SweepConfig, values: Mapping[str, float], index: int):
     """(robot, controller, reference, simulate kwargs) of one sample; raises ConfigError/GainError if invalid."""
-    from fjr_mujoco.controllers import DSCController, DSCGains, DSCOptions
+    from fjr_mujoco.controllers import DSCController, DSCOptions
     from fjr_mujoco.controllers.nonideal import NonIdeal, NonIdealController
     from fjr_mujoco.perturb import apply_changes, is_model_parameter, make_disturbance
     from fjr_mujoco.reference import Sinusoid
@@ -291,9 +312,14 @@ def build_run(cfg: SweepConfig, values: Mapping[str, float], index: int):
     gains = {k.partition(".")[2]: v for k, v in values.items() if k.startswith("gain.")}
     ni_vals = {k.partition(".")[2]: v for k, v in values.items() if k.startswith("nonideal.")}
     robot = apply_changes(base, model_vals) if model_vals else base
+    base_gains, dt = nominal_gains(cfg.model, cfg.gains)
+    if dt is not None:
+        m = copy.deepcopy(robot.model)
+        m.opt.timestep = dt
+        robot = robot.with_model(m)
     disturbance = make_disturbance(base, dist_vals)
     ni = NonIdeal(**ni_vals)
-    controller = DSCController(robot.n, nominal_bounds(cfg.model, cfg.bounds), replace(DSCGains(), **gains),
+    controller = DSCController(robot.n, nominal_bounds(cfg.model, cfg.bounds), replace(base_gains, **gains),
                                DSCOptions(theta_bounds=cfg.theta_bounds))
     if not ni.is_ideal:
         controller = NonIdealController(controller, ni, np.random.default_rng([int(cfg.seed), int(index), 1]))

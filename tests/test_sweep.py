@@ -112,14 +112,21 @@ def test_two_link_inline_sweep_bounded(two_link_path, tmp_path):
     assert s["peak_torque"]["max"] < 1e3  # N m; nominal 240 N m (the DSC's high gain), far from runaway 1e8
 
 
-@pytest.mark.xfail(reason="the DSC with the printed gains diverges on models/two_link_planar; "
-                   "replaced by the documented multi-link configuration", strict=True)
 def test_two_link_planar_sweep_bounded(tmp_path):
-    path = MODELS_DIR / "two_link_planar" / "scene.xml"
-    if not path.is_file():
-        pytest.skip("models/two_link_planar is not in this tree yet")
-    s = _bounded_sweep(str(path), tmp_path)
-    assert s["ok"] == 20 and s["diverged"] == 0
+    """20 moderate perturbations of models/two_link_planar stay bounded under the DSC with the tuning rule.
+
+    The printed gains diverge on this arm within 15 ms even unperturbed (tests/test_multilink_tracking.py), so the
+    sweep uses --gains suggested: fjr_mujoco.tuning's rule applied once to the NOMINAL design, its time step
+    (3.4e-5 s) for every sample, initial state "consistent". 1 s per sample keeps the test short; the claim is
+    boundedness and the rule's quasi-static error (about 0.24 A, A = 0.5 rad: tests/test_multilink_tracking.py),
+    so the bound on max|z1| after 0.5 s is 0.3 A = 0.15 rad (measured 0.102..0.104 rad over the 20 samples, peak
+    torque 750..1940 N m in the first milliseconds).
+    """
+    cfg = SweepConfig(model="two_link_planar", spec=parse_spec(MODERATE), seed=1, duration=1.0, transient=0.5,
+                      gains="suggested", initial="consistent")
+    s = run_sweep(cfg, 20, tmp_path, workers=2, progress=False, figures=False)
+    assert s["ok"] == 20 and s["diverged"] == 0 and s["invalid"] == 0
+    assert s["max_abs_error"]["max"] < 0.3 * 0.5
 
 
 def _cli(out: Path, seed: int = 0, samples: int = 10) -> list[str]:
