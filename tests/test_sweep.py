@@ -15,7 +15,7 @@ from fjr_mujoco.controllers import DSCController
 from fjr_mujoco.errors import ConfigError
 from fjr_mujoco.paper import paper_bounds, paper_case
 from fjr_mujoco.reference import Sinusoid
-from fjr_mujoco.robot import MODELS_DIR, load_robot
+from fjr_mujoco.robot import load_robot
 from fjr_mujoco.simulate import simulate
 from fjr_mujoco.sweep import SweepConfig, load_spec, parse_spec, resolve, run_sweep, sample, simulate_sample
 
