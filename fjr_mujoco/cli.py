@@ -201,9 +201,25 @@ def _cmd_run(a: argparse.Namespace) -> int:
         options = DSCOptions(filter_init=a.filter_init,
                              theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None)
         controller = DSCController(robot.n, bounds, gains, options)
-    result = simulate(robot, controller, reference, duration=a.duration, initial=a.initial,
-                      control_every=a.control_every, disturbance=disturbance,
-                      meta={"case": a.case, "command": " ".join(sys.argv)})
+    steps = int(round(a.duration / robot.model.opt.timestep))
+    bar = None
+    if steps > 50_000 and sys.stderr.isatty():  # long runs (tiny dt): show progress in simulated seconds
+        from tqdm import tqdm
+        bar = tqdm(total=round(a.duration, 6), unit="sim s", desc="fjr run", leave=False,
+                   bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} sim s [{elapsed}<{remaining}]")
+
+    def progress(t: float) -> None:
+        bar.n = round(t, 6)
+        bar.refresh()
+
+    try:
+        result = simulate(robot, controller, reference, duration=a.duration, initial=a.initial,
+                          control_every=a.control_every, disturbance=disturbance,
+                          meta={"case": a.case, "command": " ".join(sys.argv)},
+                          progress=progress if bar is not None else None)
+    finally:
+        if bar is not None:
+            bar.close()
     out = Path(a.out)
     result.save(out / "result.npz")
     met = metrics(result, t_transient=a.transient)
