@@ -16,7 +16,6 @@ Usage: python experiments/single_link_paper.py [--out DIR] [--duration S] [--qui
 from __future__ import annotations
 
 import argparse
-import copy
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,10 +72,7 @@ def run_variant(v: Variant, case: str, duration: float) -> Result:
     pc = paper_case(case)
     robot = pc.robot
     if v.dt != robot.model.opt.timestep:
-
-        m = copy.deepcopy(robot.model)
-        m.opt.timestep = v.dt
-        robot = robot.with_model(m)
+        robot = robot.with_timestep(v.dt)
     ctrl = DSCController(1, paper_bounds(case, v.bounds), DSCGains(),
                          DSCOptions(filter_init=v.filter_init, theta_bounds=v.theta_bounds))
     return simulate(robot, ctrl, Sinusoid(1), duration=duration, initial=v.initial, disturbance=pc.disturbance,

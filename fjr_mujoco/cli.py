@@ -7,7 +7,6 @@ result is kept), 130 interrupted.
 from __future__ import annotations
 
 import argparse
-import copy
 import sys
 from pathlib import Path
 
@@ -188,9 +187,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
     if a.dt is not None:
         if not (np.isfinite(a.dt) and a.dt > 0):
             raise ConfigError(f"--dt must be > 0, got {a.dt}")
-        m = copy.deepcopy(robot.model)
-        m.opt.timestep = a.dt
-        robot = robot.with_model(m)
+        robot = robot.with_timestep(a.dt)
     if not a.allow_large_dt:
         check_timestep(robot)
     reference = Sinusoid(robot.n, phase=np.arange(robot.n) * np.pi / 4)

@@ -8,6 +8,7 @@ acts on ``<j>_rotor`` only; sensors ``<j>_pos``, ``<j>_vel``, ``<j>_rotor_pos``,
 
 from __future__ import annotations
 
+import copy
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -107,6 +108,14 @@ class RobotModel:
         if model.nq != self.model.nq or model.nu != self.model.nu or model.nsensordata != self.model.nsensordata:
             raise ModelError(f"{self.source}: perturbed model has a different structure than the original")
         return RobotModel(**{**self.__dict__, "model": model})
+
+    def with_timestep(self, dt: float) -> RobotModel:
+        """A copy whose physics time step is ``dt`` [s] (the original is untouched)."""
+        if not (np.isfinite(dt) and dt > 0):
+            raise ModelError(f"{self.source}: time step must be > 0 s, got {dt}")
+        m = copy.deepcopy(self.model)
+        m.opt.timestep = float(dt)
+        return self.with_model(m)
 
     def link_mass_matrix(self, q1: np.ndarray) -> np.ndarray:
         """(n, n) link-side mass matrix M(q1) from MuJoCo (rotors at q2 = q1, rotor armature excluded)."""

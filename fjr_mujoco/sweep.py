@@ -43,7 +43,6 @@ Output folder (``run_sweep``):
 
 from __future__ import annotations
 
-import copy
 import csv
 import io
 import json
@@ -314,9 +313,7 @@ def build_run(cfg: SweepConfig, values: Mapping[str, float], index: int):
     robot = apply_changes(base, model_vals) if model_vals else base
     base_gains, dt = nominal_gains(cfg.model, cfg.gains)
     if dt is not None:
-        m = copy.deepcopy(robot.model)
-        m.opt.timestep = dt
-        robot = robot.with_model(m)
+        robot = robot.with_timestep(dt)
     disturbance = make_disturbance(base, dist_vals)
     ni = NonIdeal(**ni_vals)
     controller = DSCController(robot.n, nominal_bounds(cfg.model, cfg.bounds), replace(base_gains, **gains),

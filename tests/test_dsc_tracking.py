@@ -104,14 +104,11 @@ def test_control_period_multiple_of_physics_step():
     # Zero-order hold: physics at 0.5 ms, control every 2 steps (1 ms, the paper's rate): u is constant over each
     # pair of steps and tracking holds (measured max|z1| = 0.0188 rad). At a 2 ms control period the same law
     # diverges (measured at t = 2.14 s): the high-gain stages (1/tau3 = 1000 1/s) need the 1 ms rate.
-    import copy
 
     pc = paper_case("a")
 
     def run_at(dt, every):
-        m = copy.deepcopy(pc.robot.model)
-        m.opt.timestep = dt
-        return simulate(pc.robot.with_model(m), DSCController(1, paper_bounds("a")), Sinusoid(1), duration=6.0,
+        return simulate(pc.robot.with_timestep(dt), DSCController(1, paper_bounds("a")), Sinusoid(1), duration=6.0,
                         control_every=every)
 
     r = run_at(5e-4, 2)

@@ -1,6 +1,5 @@
 """Reliability: bad input, divergence diagnosis, interruption, MuJoCo warnings, random inputs (hypothesis)."""
 
-import copy
 import math
 
 import numpy as np
@@ -15,12 +14,6 @@ from fjr_mujoco.perturb import apply_changes
 from fjr_mujoco.reference import PointToPoint, Sinusoid
 from fjr_mujoco.result import metrics
 from fjr_mujoco.simulate import check_timestep, simulate
-
-
-def robot_dt(robot, dt):
-    m = copy.deepcopy(robot.model)
-    m.opt.timestep = dt
-    return robot.with_model(m)
 
 
 def test_time_step_too_large_for_the_spring_is_refused(single_link):
