@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import json
 from multiprocessing import Pool
 from pathlib import Path
 
@@ -63,21 +64,21 @@ def _ideal_state(ref: Sinusoid, p: dict, t: float, h: float = 1e-4) -> np.ndarra
     return np.array([q.qd[0], q.dqd[0], x3(t), (x3(t + h) - x3(t - h)) / (2 * h)])
 
 
-def linear_max_real(case: str, gains: BacksteppingGains, law: str = "corrected") -> float:
-    """Largest real part of the frozen-theta-hat closed-loop eigenvalues along the ideal trajectory [1/s]."""
+def linear_max_real(case: str, gains: BacksteppingGains, th: float, law: str = "corrected") -> float:
+    """Largest real part of the closed-loop eigenvalues, theta-hat frozen at ``th``, along the ideal trajectory
+    [1/s]."""
     p, ref = paper_case(case).parameters, Sinusoid(1)
     L = BacksteppingLaw(1, paper_bounds(case, "printed"), paper_case_constants(case), gains, law)
     worst = -np.inf
-    for th in LIN_THETA:
-        for t in np.linspace(0.0, 4 * np.pi / 0.5, LIN_POINTS, endpoint=False):
-            r = tuple(ref.derivatives(t, 3))
-            x = _ideal_state(ref, p, t)
-            A = np.empty((4, 4))
-            for j in range(4):
-                e = np.zeros(4)
-                e[j] = FD_STEP
-                A[:, j] = (_rhs(L, p, x + e, r, th) - _rhs(L, p, x - e, r, th)) / (2 * FD_STEP)
-            worst = max(worst, float(np.linalg.eigvals(A).real.max()))
+    for t in np.linspace(0.0, 4 * np.pi / 0.5, LIN_POINTS, endpoint=False):
+        r = tuple(ref.derivatives(t, 3))
+        x = _ideal_state(ref, p, t)
+        A = np.empty((4, 4))
+        for j in range(4):
+            e = np.zeros(4)
+            e[j] = FD_STEP
+            A[:, j] = (_rhs(L, p, x + e, r, th) - _rhs(L, p, x - e, r, th)) / (2 * FD_STEP)
+        worst = max(worst, float(np.linalg.eigvals(A).real.max()))
     return worst
 
 
@@ -89,7 +90,7 @@ def lin_configs() -> list[dict]:
 
 def run_lin(cfg: dict) -> dict:
     g = BacksteppingGains(c3=cfg["c3"], c4=cfg["c4"], nu=cfg["nu"])
-    return {**cfg, **{f"max_re_{c}": linear_max_real(c, g) for c in ("a", "b")}}
+    return {**cfg, **{f"max_re_{c}_{th:g}": linear_max_real(c, g, th) for c in ("a", "b") for th in LIN_THETA}}
 
 
 # ---- part 2: simulation ----------------------------------------------------------------------------------------
@@ -132,9 +133,12 @@ def run_sim(cfg: dict) -> dict:
 
 
 def lin_table(rows: list[dict]) -> str:
-    lines = ["| c3 | c4 | nu | max Re lambda, case a [1/s] | max Re lambda, case b [1/s] |", "|---|---|---|---|---|"]
+    cols = [(c, th) for c in ("a", "b") for th in LIN_THETA]
+    lines = ["| c3 | c4 | nu | " + " | ".join(f"max Re lambda, case {c}, theta-hat {th:g} [1/s]" for c, th in cols)
+             + " |", "|" + "---|" * (3 + len(cols))]
     for r in rows:
-        lines.append(f"| {r['c3']:g} | {r['c4']:g} | {r['nu']:g} | {r['max_re_a']:.3g} | {r['max_re_b']:.3g} |")
+        lines.append(f"| {r['c3']:g} | {r['c4']:g} | {r['nu']:g} | "
+                     + " | ".join(f"{r[f'max_re_{c}_{th:g}']:.3g}" for c, th in cols) + " |")
     return "\n".join(lines)
 
 
@@ -162,6 +166,8 @@ def main() -> None:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     res = {"duration_s": DURATION, "t_transient_s": T_TRANSIENT}
+    if a.only and (out / "results.json").exists():  # --only updates its part, keeps the other
+        res = {**json.loads((out / "results.json").read_text()), **res}
     with Pool(a.jobs) as pool:
         if a.only in (None, "lin"):
             res["linearisation"] = list(pool.imap(run_lin, lin_configs()))

@@ -96,6 +96,25 @@ class BacksteppingGains:
     def __post_init__(self):
         validate_positive(self)
 
+    @classmethod
+    def tracking_single_link(cls) -> BacksteppingGains:
+        """Gains with which the corrected law tracks the paper's single-link cases a and b at dt = 1 ms.
+
+        c3 = 30, c4 = 500, nu = 1e4; everything else is the paper's (Theorem 1 holds for any positive values).
+        Why (docs/derivations.md, "Gain search"; experiments/backstepping_gain_search.py): at the paper's
+        c4 = 3 the rotor velocity loop (c4 + B)/J = 7 rad/s is far slower than the link loop it serves,
+        G1 K/I = 35..83 rad/s (G1 = c2 + 1/2 + omega1 theta-hat on the path), and x4* is never cancelled (B unknown),
+        so the loop is unstable (frozen-theta-hat linearisation max Re lambda = +13.6 / +22.6 1/s, a / b).
+        c4 = 500 puts the rotor loop 6-14x above the link loop (c4/J = 500 / 1000 1/s) and below the explicit
+        sampled-loop limit (c4 + B) dt / J < 2 at dt = 1 ms, J = 0.5 (c4 = 1000 diverges in case b at 1 ms);
+        c3 = 30 is the smallest grid value for which the linearisation is stable (max Re lambda = -2.5 1/s, the
+        z1 pole -(c1 + 1)) for theta-hat 0.1 and 0.5 in both cases. nu = 1e4 makes Lemma 2's psi1..psi4 ~ 1e-4 of
+        their nu = 1 values (nu = 1 gives psi's of 1e13 on the path and diverges): the domination terms are
+        effectively off and the loop is stabilised by the stage gains; Theorem 1's d grows by 2 nu (vacuous
+        anyway). Measured max|z1| over [5, 20] s: 0.0184 rad (a), 0.0243 rad (b).
+        """
+        return cls(c3=30.0, c4=500.0, nu=1e4)
+
     @property
     def k_omega1(self) -> float:
         return 1.0 / (2 * self.delta2) + self.c1 + (self.c1 + 1) ** 4 / 2 + 2
