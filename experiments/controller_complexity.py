@@ -24,6 +24,7 @@ from fjr_mujoco.simulate import simulate
 
 DURATION = 20.0  # s
 T_TRANSIENT = 5.0  # s
+TUNED_DURATION = 4.0  # s, multi-link runs with the tuning rule (dt ~ 2e-5 s); metrics over t >= 2 s
 
 
 class Timed:
@@ -49,14 +50,18 @@ class Timed:
         return self.c.describe()
 
 
-def run(case: str, name: str, nu: float) -> dict:
+def run(case: str, name: str, nu: float, *, tracking: bool = False) -> dict:
+    """A single-link case; ``tracking`` uses BacksteppingGains.tracking_single_link() (c3 = 30, c4 = 500)."""
     pc = paper_case(case)
     ref = Sinusoid(1)
     bounds = paper_bounds(case, "printed")
     if name == "dsc":
         c = DSCController(1, bounds, DSCGains())
     else:
-        c = BacksteppingController(1, bounds, paper_case_constants(case), BacksteppingGains(nu=nu), reference=ref)
+        g = BacksteppingGains.tracking_single_link() if tracking else BacksteppingGains(nu=nu)
+        c = BacksteppingController(1, bounds, paper_case_constants(case), g, reference=ref)
+        nu = g.nu
+        name = "backstepping (tracking gains)" if tracking else name
     tc = Timed(c)
     r = simulate(pc.robot, tc, ref, duration=DURATION, disturbance=pc.disturbance)
     m = metrics(r, t_transient=T_TRANSIENT)
@@ -66,23 +71,32 @@ def run(case: str, name: str, nu: float) -> dict:
             "t_end": m["t_end"], "compute_us": 1e6 * tc.total / max(tc.calls, 1)}
 
 
-def run_model(model: str, name: str, nu: float, duration: float = DURATION) -> dict:
-    """A multi-link model under models/, bounds from fjr_mujoco.design.design_bounds, paper gains."""
+def run_model(model: str, name: str, nu: float, duration: float = DURATION, *, suggested: bool = False) -> dict:
+    """A multi-link model under models/, bounds from fjr_mujoco.design.design_bounds, paper gains (or, for the
+    DSC with ``suggested``, fjr_mujoco.tuning's rule with the time step it needs and initial="consistent")."""
     from fjr_mujoco.controllers.backstepping import BacksteppingBounds
     from fjr_mujoco.design import design_bounds
     from fjr_mujoco.robot import load_robot
     robot = load_robot(model)
     n = robot.n
     ref = Sinusoid(n, phase=np.arange(n) * np.pi / 4)
-    bounds = design_bounds(robot).bounding_functions()
-    if name == "dsc":
+    design = design_bounds(robot)
+    bounds = design.bounding_functions()
+    initial = "reference"
+    if name == "dsc" and suggested:
+        from fjr_mujoco.tuning import suggest_gains
+        sug = suggest_gains(design)
+        robot = robot.with_timestep(min(sug.dt_max, robot.model.opt.timestep))
+        c = DSCController(n, bounds, sug.gains)
+        initial, name = "consistent", "dsc (suggested gains)"
+    elif name == "dsc":
         c = DSCController(n, bounds, DSCGains())
     else:
         c = BacksteppingController(n, bounds, BacksteppingBounds(b2=float(max(robot.rotor_inertia))),
                                    BacksteppingGains(nu=nu), reference=ref)
     tc = Timed(c)
-    r = simulate(robot, tc, ref, duration=duration)
-    m = metrics(r, t_transient=T_TRANSIENT)
+    r = simulate(robot, tc, ref, duration=duration, initial=initial)
+    m = metrics(r, t_transient=min(T_TRANSIENT, duration / 2))
     return {"case": model, "controller": name, "nu": nu if name != "dsc" else None,
             "max_abs_error": m["max_abs_error"], "rms_error": m["rms_error"], "peak_torque": m["peak_torque"],
             "rms_torque": m["rms_torque"], "theta_hat_final": m["theta_hat_final"], "diverged": m["diverged"],
@@ -116,6 +130,8 @@ def main() -> None:
         rows.append(run(case, "dsc", 0.0))
         for nu in (1.0, 1e2, 1e4):
             rows.append(run(case, "backstepping", nu))
+        rows.append(run(case, "backstepping", 0.0, tracking=True))
+    rows.append(run_model("two_link_planar", "dsc", 0.0, duration=TUNED_DURATION, suggested=True))
     for model in ("two_link_planar", "three_link"):
         rows.append(run_model(model, "dsc", 0.0))
         for nu in (1.0, 1e4):
