@@ -40,6 +40,7 @@ class Setup:
     move_duration: float     # point-to-point duration [s]
     offset: tuple[float, ...] | None = None  # reference centre q [rad] (None: 0)
     tuned_max_steps: float = 2e6  # skip the tuned run when it needs more physics steps than this
+    design_q_range: tuple | None = None  # workspace (lo, hi) [rad] of the design box (None: whole joint range)
     note: str = ""
 
 
@@ -58,7 +59,7 @@ def main(setup: Setup, argv=None) -> int:
     out = Path(a.out)
     robot = load_robot(setup.model)
     n = robot.n
-    design = design_bounds(robot)
+    design = design_bounds(robot, q_range=setup.design_q_range)
     bounds = design.bounding_functions()
     sug = suggest_gains(design)
     offset = np.zeros(n) if setup.offset is None else np.asarray(setup.offset)

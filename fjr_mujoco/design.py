@@ -97,13 +97,25 @@ def _vec(x, n: int, name: str) -> np.ndarray:
     return a
 
 
-def design_box(robot: RobotModel, *, v_max=3.0, rotor_v_max=None) -> DesignBox:
+def design_box(robot: RobotModel, *, v_max=3.0, rotor_v_max=None, q_range=None) -> DesignBox:
+    """The design box; ``q_range`` = (lo, hi) [rad] (scalars or (n,) each) restricts the angles to a workspace
+    (intersected with the joint range where ``jnt_limited``); None: the joint range, else [-pi, pi]."""
     m = robot.model
     lo, hi = np.full(robot.n, -np.pi), np.full(robot.n, np.pi)
     for i, d in enumerate(robot.link_dof):
         j = int(m.dof_jntid[d])
         if m.jnt_limited[j]:
             lo[i], hi[i] = m.jnt_range[j]
+    if q_range is not None:
+        try:
+            rlo, rhi = (np.broadcast_to(np.asarray(x, dtype=float), (robot.n,)) for x in q_range)
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"q_range must be (lo, hi), scalars or one per joint, got {q_range}") from e
+        if not (np.all(np.isfinite(rlo)) and np.all(np.isfinite(rhi)) and np.all(rlo < rhi)):
+            raise ConfigError(f"q_range must be finite with lo < hi, got {q_range}")
+        lo, hi = np.maximum(lo, rlo), np.minimum(hi, rhi)
+        if np.any(lo >= hi):
+            raise ConfigError(f"q_range {q_range} does not intersect the joint ranges of {robot.source}")
     vm = _vec(v_max, robot.n, "v_max")
     rvm = vm if rotor_v_max is None else _vec(rotor_v_max, robot.n, "rotor_v_max")
     if np.any(vm <= 0) or np.any(rvm <= 0):
@@ -239,6 +251,7 @@ class BoundDesign:
     settings: dict
     tightness: dict = field(default_factory=dict)
     mean_ratio: dict = field(default_factory=dict)
+    spring_mode_sq: float = float("nan")  # (1 + margin)/(1 - margin) max_s lambda_max(M(q_s)^-1 K) [1/s^2], <= k2/m1
 
     def bounding_functions(self) -> BoundingFunctions:
         return polynomial_bounds(self.phi0, self.phi1, self.phi2, source="fjr_mujoco.design",
@@ -246,7 +259,8 @@ class BoundDesign:
 
     def as_dict(self) -> dict:
         d = {k: getattr(self, k) for k in ("source", "n", "m1", "m2", "k1", "k2", "b1", "b2", "theta0", "theta1",
-                                            "theta2", "a", "theta", "a_consistent", "theta_consistent")}
+                                            "theta2", "a", "theta", "a_consistent", "theta_consistent",
+                                            "spring_mode_sq")}
         d.update(phi0=self.phi0.as_dict(), phi1=self.phi1.as_dict(), phi2=self.phi2.as_dict(),
                  box={k: list(v) for k, v in asdict(self.box).items()}, friction=self.friction,
                  settings=self.settings, tightness=self.tightness, mean_ratio=self.mean_ratio)
@@ -264,10 +278,12 @@ class BoundDesign:
 
 
 def design_bounds(robot: RobotModel, *, v_max=3.0, rotor_v_max=None, n_samples: int = 4000, seed: int = 0,
-                  margin: float = 0.2, method: str = "lp", f1_extra=0.0, f2_extra=0.0) -> BoundDesign:
+                  margin: float = 0.2, method: str = "lp", f1_extra=0.0, f2_extra=0.0,
+                  q_range=None) -> BoundDesign:
     """Design Assumption 2-3 constants and phi_i for ``robot`` on its design box (see the module docstring).
 
-    v_max, rotor_v_max: rate box [rad/s] (scalar or (n,)); f1_extra, f2_extra: extra bounds on |f1_i|, |f2_i|
+    v_max, rotor_v_max: rate box [rad/s] (scalar or (n,)); q_range: workspace (lo, hi) [rad] of the angles (see
+    :func:`design_box`; the bounds are certified on that box only); f1_extra, f2_extra: extra bounds on |f1_i|, |f2_i|
     [N m]; margin in [0, 1). Deterministic given ``seed``.
     """
     if method not in METHODS:
@@ -276,7 +292,7 @@ def design_bounds(robot: RobotModel, *, v_max=3.0, rotor_v_max=None, n_samples: 
         raise ConfigError(f"bound design: margin must be in [0, 1), got {margin}")
     if int(n_samples) != n_samples or n_samples < 16:
         raise ConfigError(f"bound design: n_samples must be an integer >= 16, got {n_samples}")
-    box = design_box(robot, v_max=v_max, rotor_v_max=rotor_v_max)
+    box = design_box(robot, v_max=v_max, rotor_v_max=rotor_v_max, q_range=q_range)
     fr = FrictionModel.of(robot, f1_extra, f2_extra)
     dyn = LinkDynamics(robot)
     K = robot.stiffness
@@ -287,6 +303,7 @@ def design_bounds(robot: RobotModel, *, v_max=3.0, rotor_v_max=None, n_samples: 
     g0, g1, g2 = lhs_phi0(dyn, K, q1, dq1), fr.f1_sq(q1, dq1), fr.f2_sq(q2, dq2)
     F1, F2 = _features(q1, dq1), _features(q2, dq2)
     eig = _mass_eigs(dyn, q1)
+    lam_kM = max(float(np.max(np.real(np.linalg.eigvals(np.linalg.solve(dyn.M(q), np.diag(K)))))) for q in q1)
 
     if method == "lp":
         c0 = fit_lp(F1, g0)
@@ -325,8 +342,9 @@ def design_bounds(robot: RobotModel, *, v_max=3.0, rotor_v_max=None, n_samples: 
         theta_consistent=theta_c, box=box,
         friction={k: np.asarray(v).tolist() for k, v in asdict(fr).items()},
         settings={"n_samples": int(n_samples), "seed": int(seed), "margin": float(margin), "method": method,
-                  "v_max": list(box.v_max), "rotor_v_max": list(box.rotor_v_max)},
-        tightness=tight, mean_ratio=mean)
+                  "v_max": list(box.v_max), "rotor_v_max": list(box.rotor_v_max),
+                  "q_range": None if q_range is None else [list(box.q_lo), list(box.q_hi)]},
+        tightness=tight, mean_ratio=mean, spring_mode_sq=up / dn * lam_kM)
 
 
 def _ratio(lhs: np.ndarray, rhs: np.ndarray) -> np.ndarray:

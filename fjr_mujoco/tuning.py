@@ -85,16 +85,16 @@ def linear_loop(I: float, K: float, J: float, B: float, g: DSCGains, G1: float, 
 
 
 def suggest_gains(design: BoundDesign, *, theta_hat0: float = 0.01, c2: float = 0.5, phi_share: float = 1.0,
-                  kappa: float = 1.5, lam: float = 1.0, dt_ratio: float = 0.2,
-                  base: DSCGains | None = None) -> GainSuggestion:
+                  kappa: float = 1.5, lam: float = 1.0, dt_ratio: float = 0.5,
+                  theta_growth: float = 2.0, base: DSCGains | None = None) -> GainSuggestion:
     """DSC gains scaled to the model described by ``design`` (see the module docstring for the rule)."""
     g0 = replace(base if base is not None else DSCGains(), c2=c2)
     phi_max = _box_max(design, "phi0")
     kom = _k_omega1(g0)
     delta1 = phi_max / (phi_share * kom) if phi_max > 0 else g0.delta1
     omega1_max = kom * (1 + phi_share) if phi_max > 0 else kom
-    G1 = g0.c2 + 0.5 + omega1_max * theta_hat0
-    w_s2 = design.k2 / design.m1
+    G1 = g0.c2 + 0.5 + omega1_max * theta_growth * theta_hat0
+    w_s2 = design.spring_mode_sq if np.isfinite(design.spring_mode_sq) else design.k2 / design.m1
     w_c = G1 * w_s2
     G1_printed = g0.c2 + 0.5 + (phi_max / g0.delta1 + kom) * g0.theta_hat0
     tau4 = 1.0 / (kappa * w_c)
@@ -104,11 +104,25 @@ def suggest_gains(design: BoundDesign, *, theta_hat0: float = 0.01, c2: float = 
     phi2_max = _box_max(design, "phi2")
     eps2 = max(g0.eps2, phi2_max * theta_hat0 / (2 * k_u))
     g = replace(g0, theta_hat0=theta_hat0, delta1=delta1, tau3=tau3, tau4=tau4, eps2=eps2, eps3=eps3)
-    ev = np.concatenate([linear_loop(design.m1, design.k2, b, 0.0, g, G1, k_u) for b in (design.b1, design.b2)])
+    ev = np.concatenate([linear_loop(design.k2 / w_s2, design.k2, b, 0.0, g, G1, k_u)
+                         for b in (design.b1, design.b2)])
     dt_max = dt_ratio * min(design.b1 / k_u, tau3)
+
+    def lin_max(th):
+        G = g0.c2 + 0.5 + omega1_max * th
+        return max(float(np.max(linear_loop(design.k2 / w_s2, design.k2, b, 0.0, g, G, k_u).real))
+                   for b in (design.b1, design.b2))
+
+    lo, hi = theta_hat0, theta_hat0
+    while lin_max(hi) < 0 and hi < 1e3 * theta_hat0:
+        lo, hi = hi, 2 * hi
+    for _ in range(40):  # bisection: largest theta-hat with a stable linearised loop
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if lin_max(mid) < 0 else (lo, mid)
     report = {"rule": "fjr_mujoco.tuning.suggest_gains", "theta_hat0": theta_hat0, "c2": c2, "phi_share": phi_share,
-              "kappa": kappa, "lam": lam, "dt_ratio": dt_ratio, "phi0_phi1_box_max": phi_max,
+              "kappa": kappa, "lam": lam, "dt_ratio": dt_ratio,
+              "theta_growth": theta_growth, "theta_hat_linear_stable_max": lo, "phi0_phi1_box_max": phi_max,
               "phi2_box_max": phi2_max, "G1_max": G1, "w_s2": w_s2, "w_c": w_c,
-              "G1_printed": G1_printed, "w_c_printed": G1_printed * w_s2, "k_u": k_u,
+              "w_s2_bound": design.k2 / design.m1, "G1_printed": G1_printed, "w_c_printed": G1_printed * w_s2, "k_u": k_u,
               "linear_max_real": float(np.max(ev.real)), "dt_max": dt_max, "gains": asdict(g)}
     return GainSuggestion(g, dt_max, report)
