@@ -23,6 +23,10 @@ out 0 when |q'|^2 covers C q' up to v_max; states outside the box are not covere
 |C q' + h + K q|^2 <= 3 (max|C(q,u)u|^2 |q'|^4 + max|h|^2 + k2^2 |q|^2) (valid for all q' and, for revolute
 joints, all q; looser). The scale is split as theta_i * phi_i with the largest phi_i coefficient equal to 1.
 
+``spring_mode_sq`` = (1 + margin)/(1 - margin) max_s lambda_max(M(q_s)^-1 K) on the link samples: the square of
+the fastest spring mode with the link-side inertia (<= k2/m1), used by :mod:`fjr_mujoco.tuning`.
+``q_range``: restricts the angle box to a workspace (the default is the whole joint range).
+
 Margins: the fitted theta_i and m2, k2, b2 are multiplied by (1 + margin), m1, k1, b1 by (1 - margin); the
 margin covers both sampling (the box is sampled, not enumerated) and plant uncertainty. :func:`check_bounds`
 evaluates the worst ratio lhs / rhs of every inequality for any (e.g. a perturbed) plant, on samples or states.

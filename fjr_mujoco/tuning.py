@@ -15,18 +15,46 @@ The rule (every number below is a gain of Theorem 2, which holds for any positiv
   1. link stage: c2 = ``c2`` (default 0.5, the printed 3 adds 2.5 s to G1); keep c1, c3, c4, sigma, gamma, eps1
      printed; theta_hat0 = ``theta_hat0`` (default 0.01) and delta1
      such that phi0 + phi1 contributes at most ``phi_share`` (default 1) times the constant part of omega1 on
-     the design box; G1_max = c2 + 1/2 + omega1_max theta_hat0.
-  2. w_c = G1_max k2 / m1; tau4 = 1 / (``kappa`` w_c), tau3 = tau4 (the paper has tau3 < tau4; tau3 = tau4 / 4
-     needs a 4x smaller step, see 4).
+     the design box; G1_max = c2 + 1/2 + omega1_max ``theta_growth`` theta_hat0 (default theta_growth = 2: room
+     for theta-hat to double, see "theta-hat drift" below).
+  2. w_c = G1_max w_s2 with w_s2 = ``design.spring_mode_sq`` = max over the design box of lambda_max(M(q)^-1 K)
+     (times the margin factor (1 + margin)/(1 - margin)): the fast closed-loop link poles are exactly
+     -G1 lambda_i(M^-1 K) when x3* = -G1 z2 is applied through the spring; k2/m1 (used before) is only an upper
+     bound and pairs the stiffest spring with the lightest inertia eigenvalue even when they belong to different
+     joints or configurations. tau4 = 1 / (``kappa`` w_c), tau3 = tau4 (the paper has tau3 < tau4).
   3. eps3 such that the slowest rotor velocity loop k_u / b2 = ``lam`` / tau4; eps2 such that omega2 theta_hat0 <= k_u
      with |q2'| on the design box.
-  4. time step: dt <= ``dt_ratio`` min(b1 / k_u, tau3) (an explicit velocity loop needs k_u dt / J well below 2,
-     and x4* carries the filter derivative -rho1/tau3 = x3bar', which a step longer than tau3 amplifies by dt/tau3:
-     measured, tau3 = dt/4 diverges on two_link_planar within 2 ms).
+  4. time step: dt <= ``dt_ratio`` min(b1 / k_u, tau3), dt_ratio = 0.5 (was 0.2). Measured on three_link
+     (workspace box, below): the run is stable at dt = 1.0e-5 s and diverges at 1.2e-5 s, i.e. at
+     k_u dt / J_min = 2.0 (J_min = 0.02 kg m^2, k_u = 3362), the explicit velocity-loop limit; 0.5 b1 / k_u keeps
+     k_u dt / J_min <= 0.4, 5x below it. A step longer than tau3 amplifies x3bar' = -rho1/tau3 (measured,
+     tau3 = dt/4 diverges on two_link_planar within 2 ms).
+
+Design box (``design_bounds(..., q_range=(lo, hi))``): the rule's numbers come from the box, so a box restricted
+to the workspace the reference visits gives a far less extreme w_c. three_link, n_samples = 1000:
+  whole box [-pi, pi]^3: m1 = 3.4e-3 kg m^2 (base yaw with the arm pointing up, lambda_min M = 4.2e-3),
+      k2/m1 = 1.07e5 = spring_mode_sq (the yaw mode 300 N m/rad on 4.2e-3 kg m^2 is the fastest), dt_max = 3.4e-7 s;
+  workspace box [-1, 1]^3 (sinusoid amplitude 0.5 rad): lambda_max(M^-1 K) = 1.46e4 1/s^2 (elbow mode at q = 0),
+      spring_mode_sq = 2.2e4 vs k2/m1 = 4.1e4; w_c = 5.3e4 rad/s, tau3 = tau4 = 1.26e-5 s, k_u = 4758,
+      dt_max = 1.68e-6 s. Measured (Sinusoid A = 0.5 rad, omega = 1 rad/s, phases k pi/4, initial "consistent",
+      2 s at 1.68e-6 s, ~2 min wall): no divergence, max|z1| per joint over [1, 2] s = 0.099, 0.095, 0.079 rad,
+      theta-hat 0.010 -> 0.015; the same run at dt = 8e-6 s agrees to 1e-3 rad.
+  two_link_planar (whole box): spring_mode_sq = k2/m1 = 2263 (unchanged), dt_max = 4.1e-5 s (was 2.3e-5 s).
+  panda_flex: whole box spring_mode_sq = 2.75e6 (k2/m1 = 1.06e7), dt_max = 1.1e-8 s; box home +- 0.5 rad:
+      2.2e6, dt_max = 1.4e-8 s (the wrist, 6100 N m/rad on ~4e-3 kg m^2): not feasible here.
+
+Theta-hat drift: Lambda = gamma (omega1 |z2|^2 + omega2 |z4|^2) stays positive under the law's steady error and
+sigma = 4e-4 1/s is tiny, so theta-hat grows almost linearly (three_link: ~2.5e-3 1/s), raising G1 and w_c. The
+report gives ``theta_hat_linear_stable_max``, the largest theta-hat for which the linearised loop below is still
+stable (0.031 with the defaults, i.e. ~8 s of drift on three_link; with theta_growth = 1 it was 0.02). Longer runs
+need DSCOptions(theta_bounds=...) below that value (a departure from the printed law) or a smaller gamma.
+Peak torque: the reference starts with q_d' != 0 while the "consistent" state is at rest, so in the first ~0.1 ms
+the fast rotor stage demands a large torque (three_link: |u| up to 2.1e3 N m for about 0.1 ms, then < 10 N m).
 Cost of the rule: x3* has no feed-forward, so the quasi-static link error is about |K q1 + h| / (K G1 (c1 + 1)),
 some 20 % of a 0.5 rad reference with G1 ~ 1.7 s; a smaller error needs a larger G1, hence a larger w_c and a
 proportionally smaller time step.
-The linearised single-joint loop with I = m1, K = k2, J = b1 and b2, B = 0 is checked (eigenvalues) and reported.
+The linearised single-joint loop with K = k2, I = k2 / w_s2, J = b1 and b2, B = 0 is checked (eigenvalues) and
+reported.
 """
 
 from __future__ import annotations
@@ -123,6 +151,7 @@ def suggest_gains(design: BoundDesign, *, theta_hat0: float = 0.01, c2: float = 
               "kappa": kappa, "lam": lam, "dt_ratio": dt_ratio,
               "theta_growth": theta_growth, "theta_hat_linear_stable_max": lo, "phi0_phi1_box_max": phi_max,
               "phi2_box_max": phi2_max, "G1_max": G1, "w_s2": w_s2, "w_c": w_c,
-              "w_s2_bound": design.k2 / design.m1, "G1_printed": G1_printed, "w_c_printed": G1_printed * w_s2, "k_u": k_u,
+              "w_s2_bound": design.k2 / design.m1, "G1_printed": G1_printed, "w_c_printed": G1_printed * w_s2,
+              "k_u": k_u,
               "linear_max_real": float(np.max(ev.real)), "dt_max": dt_max, "gains": asdict(g)}
     return GainSuggestion(g, dt_max, report)

@@ -1,8 +1,8 @@
 """Tracking of the DSC law on the two- and three-link arms: printed gains (a finding) and the tuning rule.
 
-Short runs: the tuning rule needs dt ~ 3.4e-5 s on the two-link arm. The three-link arm is covered only by the
-printed-gain finding: with the rule (dt 1.9e-7 s) it still diverged within 10 us in the last measurement, not
-resolved (see the report).
+Short runs: the tuning rule needs dt ~ 4e-5 s on the two-link arm. The three-link arm tracks with the rule when
+its bounds are designed on the workspace box q in [-1, 1]^3 (dt 1.7e-6 s; on the whole box [-pi, pi]^3 the rule
+asks for 3.4e-7 s): a fast 0.2 s test and a slow 2 s test.
 """
 
 from __future__ import annotations
@@ -111,3 +111,51 @@ def test_three_link_printed_gains_diverge():
     r = simulate(robot, DSCController(robot.n, design.bounding_functions(), DSCGains()), _ref(robot.n),
                  duration=0.05)
     assert r.diverged and r.meta["divergence"]["time"] < 0.01
+
+
+THREE_LINK_Q_RANGE = (-1.0, 1.0)  # workspace design box [rad]: twice the reference amplitude
+
+
+@pytest.fixture(scope="module")
+def three_link_ws():
+    robot = load_robot("three_link")
+    return robot, design_bounds(robot, n_samples=1000, q_range=THREE_LINK_Q_RANGE)
+
+
+def test_workspace_box_lowers_the_spring_mode(three_link_ws):
+    """The rule's w_c uses max lambda(M^-1 K) on the design box: on [-1, 1]^3 it is 1.46e4 1/s^2 (elbow mode at
+    q = 0) times the margin factor 1.2/0.8, far below k2/m1 = 1.07e5 of the whole box (base yaw, arm up)."""
+    robot, d = three_link_ws
+    full = design_bounds(robot, n_samples=1000)
+    assert d.spring_mode_sq <= d.k2 / d.m1 * (1 + 1e-12)  # lambda_max(M^-1 K) <= k2 / m1 always
+    assert d.spring_mode_sq < 0.3 * full.k2 / full.m1  # measured 2.2e4 vs 1.07e5 (ratio 0.20)
+
+
+def _three_link_run(three_link_ws, duration):
+    robot, d = three_link_ws
+    s = suggest_gains(d)
+    rb = _with_dt(robot, s.dt_max)
+    return simulate(rb, DSCController(robot.n, d.bounding_functions(), s.gains), _ref(robot.n),
+                    duration=duration, initial="consistent"), d
+
+
+def _check_three_link(r, d, t_transient):
+    # bound 0.3 A: quasi-static error A / (1 + G1 (c1 + 1)) ~ 0.5 / 5.3 = 0.095 rad plus gravity; measured
+    # 0.11-0.12 rad (0.22-0.24 A) on every window up to 2 s
+    _check_tracking(r, t_transient, 0.3 * AMPLITUDE)
+    assert np.all(d.box.contains(r["q1"], np.zeros_like(r["q1"])))  # stays in the box the bounds hold on
+
+
+def test_three_link_tracks_with_suggested_gains_short(three_link_ws):
+    """Tuning rule on three_link (workspace box): 0.2 s at the rule's dt, no divergence, max|z1| < 0.3 A after
+    0.1 s."""
+    r, d = _three_link_run(three_link_ws, 0.2)
+    _check_three_link(r, d, 0.1)
+
+
+@pytest.mark.slow
+def test_three_link_tracks_with_suggested_gains_long(three_link_ws):
+    """Same claim over 2 s (about 2 min): theta-hat grows 0.010 -> 0.015, below the linear stability limit 0.031."""
+    r, d = _three_link_run(three_link_ws, 2.0)
+    _check_three_link(r, d, 0.5)
+    assert r["theta_hat"][-1] < suggest_gains(d).report["theta_hat_linear_stable_max"]
