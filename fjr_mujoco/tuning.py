@@ -75,7 +75,8 @@ class GainSuggestion:
 
     def summary(self) -> str:
         r = self.report
-        return (f"gains suggested for the model (fjr_mujoco.tuning rule): w_c = G1 k2/m1 = {r['w_c']:.4g} rad/s "
+        return (f"gains suggested for the model (fjr_mujoco.tuning rule): w_c = G1 max lambda(M^-1 K) = "
+                f"{r['w_c']:.4g} rad/s "
                 f"(printed gains: {r['w_c_printed']:.4g} rad/s vs 1/tau4 = {1 / DSCGains().tau4:.3g}), "
                 f"c2 = {self.gains.c2:g}, theta_hat0 = {self.gains.theta_hat0:g}, delta1 = {self.gains.delta1:.4g}, "
                 f"tau3 = {self.gains.tau3:.3g} s, tau4 = {self.gains.tau4:.3g} s, eps2 = {self.gains.eps2:.4g}, "
