@@ -65,7 +65,7 @@ def run(case: str, name: str, nu: float, *, tracking: bool = False) -> dict:
     tc = Timed(c)
     r = simulate(pc.robot, tc, ref, duration=DURATION, disturbance=pc.disturbance)
     m = metrics(r, t_transient=T_TRANSIENT)
-    return {"case": case, "controller": name, "nu": nu if name != "dsc" else None,
+    return {"case": case, "controller": name, "nu": nu if not name.startswith("dsc") else None,
             "max_abs_error": m["max_abs_error"], "rms_error": m["rms_error"], "peak_torque": m["peak_torque"],
             "rms_torque": m["rms_torque"], "theta_hat_final": m["theta_hat_final"], "diverged": m["diverged"],
             "t_end": m["t_end"], "compute_us": 1e6 * tc.total / max(tc.calls, 1)}
@@ -97,7 +97,7 @@ def run_model(model: str, name: str, nu: float, duration: float = DURATION, *, s
     tc = Timed(c)
     r = simulate(robot, tc, ref, duration=duration, initial=initial)
     m = metrics(r, t_transient=min(T_TRANSIENT, duration / 2))
-    return {"case": model, "controller": name, "nu": nu if name != "dsc" else None,
+    return {"case": model, "controller": name, "nu": nu if not name.startswith("dsc") else None,
             "max_abs_error": m["max_abs_error"], "rms_error": m["rms_error"], "peak_torque": m["peak_torque"],
             "rms_torque": m["rms_torque"], "theta_hat_final": m["theta_hat_final"], "diverged": m["diverged"],
             "t_end": m["t_end"], "compute_us": 1e6 * tc.total / max(tc.calls, 1)}
