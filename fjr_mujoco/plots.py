@@ -86,14 +86,18 @@ def plot_paper_figures(results: dict[str, Result], out_dir: str | os.PathLike[st
 
 
 def plot_errors(results: Sequence[tuple[str, Result]], path: str | os.PathLike[str]) -> Path:
-    """Tracking error of several runs on one axis (log scale of |z1|)."""
-    fig, ax = plt.subplots(figsize=(7, 4))
+    """Tracking error of several runs on one axis (log scale of |z1|); diverged runs end in an x."""
+    fig, ax = plt.subplots(figsize=(11, 4.5))
     for label, r in results:
-        e = np.max(np.abs(r["q1"] - r["qd"]), axis=1)
-        ax.semilogy(r.time, np.maximum(e, 1e-12), label=label)
+        e = np.maximum(np.max(np.abs(r["q1"] - r["qd"]), axis=1), 1e-12)
+        if r.diverged:  # a diverged run is often a few ms long: mark where it stopped so it stays visible
+            line, = ax.semilogy(r.time, e, label=f"{label} (diverged at {r.time[-1]:.3g} s)")
+            ax.semilogy(r.time[-1:], e[-1:], "x", color=line.get_color(), ms=8)
+        else:
+            ax.semilogy(r.time, e, label=label)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("max_j |z1| [rad]")
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
     return _save(fig, path)
