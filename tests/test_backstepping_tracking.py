@@ -83,3 +83,32 @@ def test_rotor_gain_is_what_stabilises():
     diverges (|u| > 1e8) in case a before 2 s (measured 0.353 s, c3 = 30); with c4 = 500 it tracks (above)."""
     r = _run("a", 2.0, c4=3.0)
     assert r.diverged and r.meta["divergence"]["time"] < 2.0
+
+
+def test_two_link_backstepping_bounded_with_separated_gains():
+    """Two-link arm: the corrected law with the DSC tuning rule's link stage (c2, theta_hat0, delta1 from
+    fjr_mujoco.tuning on the designed bounds) and a fast rotor chain (c3 = 1000, c4 = 12000, nu = 1e4) at
+    dt = 1e-5 s stays bounded (the paper gains diverge at 3 ms, test_backstepping.py).
+
+    0.6 s keeps the test near 10 s; measured max|z1| over [0.3, 0.6] s = 0.089 rad, peak |u| = 784 N m (first
+    milliseconds). Bound 0.3 A = 0.15 rad: the same quasi-static error budget as the DSC under the rule
+    (x3* has no feed-forward; tests/test_multilink_tracking.py).
+    """
+    from fjr_mujoco.controllers.backstepping import BacksteppingBounds
+    from fjr_mujoco.design import design_bounds
+    from fjr_mujoco.robot import load_robot
+    from fjr_mujoco.tuning import suggest_gains
+
+    robot = load_robot("two_link_planar")
+    design = design_bounds(robot, n_samples=1000)
+    link = suggest_gains(design).gains
+    g = BacksteppingGains(c2=link.c2, theta_hat0=link.theta_hat0, delta1=link.delta1, c3=1000.0, c4=12000.0,
+                          nu=1e4)
+    ref = Sinusoid(2, amplitude=0.5, omega=1.0, phase=np.arange(2) * np.pi / 4)
+    c = BacksteppingController(2, design.bounding_functions(), BacksteppingBounds(b2=design.b2), g, reference=ref)
+    r = simulate(robot.with_timestep(1e-5), c, ref, duration=0.6, initial="consistent")
+    assert not r.diverged
+    z1 = np.abs(r["q1"] - r["qd"])[r.time >= 0.3]
+    assert np.max(z1) < 0.3 * 0.5
+    th = r["theta_hat"]
+    assert np.all(th > 0) and np.max(th) < 2 * th[0]  # measured 0.0100 -> 0.0115
