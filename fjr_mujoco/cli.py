@@ -73,6 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--transient", type=float, default=5.0, help="metrics window starts here [s] (default 5)")
     r.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
     r.add_argument("--allow-large-dt", action="store_true", help="run even if dt is too large for the springs")
+    r.add_argument("--max-steps", type=float, default=2e7,
+                   help="refuse runs of more physics steps than this (default 2e7, about 20-60 min)")
     v = r.add_argument_group("video (needs PyAV, the 'video' extra; headless: MUJOCO_GL=egl)")
     v.add_argument("--video", default=None, metavar="FILE.mp4", help="also render the run to this MP4 file")
     v.add_argument("--fps", type=float, default=30.0, help="video frames per second (default 30)")
@@ -199,6 +201,11 @@ def _cmd_run(a: argparse.Namespace) -> int:
                              theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None)
         controller = DSCController(robot.n, bounds, gains, options)
     steps = int(round(a.duration / robot.model.opt.timestep))
+    if steps > a.max_steps:
+        raise ConfigError(
+            f"{robot.source}: {a.duration:g} s at dt = {robot.model.opt.timestep:.3g} s is {steps:.3g} physics steps "
+            f"(more than --max-steps {a.max_steps:.3g}; about {steps * 60e-6 / 3600:.3g} h at 60 us/step); shorten "
+            f"--duration, or raise --max-steps")
     bar = None
     if steps > 50_000 and sys.stderr.isatty():  # long runs (tiny dt): show progress in simulated seconds
         from tqdm import tqdm

@@ -75,6 +75,7 @@ def test_cli_divergence_exits_3_and_keeps_result(tmp_path, capsys):
     (["run", "single_link", "--gain", "c1"], "--gain expects NAME=VALUE"),
     (["run", "single_link", "--initial", "upside_down"], "initial state 'upside_down' is unknown"),
     (["run", "single_link", "--dt", "0.5"], "time step 0.5 s is too large"),
+    (["run", "single_link", "--duration", "100", "--dt", "1e-6"], "is 1e+08 physics steps"),
 ])
 def test_cli_bad_input_one_line_exit_2(argv, match, capsys, tmp_path):
     rc = main([*argv, "--out", str(tmp_path)])
