@@ -11,7 +11,6 @@ OUT/summary.md, OUT/results/*.npz; with --video FILE also an MP4 of the tuned si
 from __future__ import annotations
 
 import argparse
-import copy
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -44,12 +43,6 @@ class Setup:
     note: str = ""
 
 
-def _with_dt(robot, dt):
-    m = copy.deepcopy(robot.model)
-    m.opt.timestep = dt
-    return robot.with_model(m)
-
-
 def main(setup: Setup, argv=None) -> int:
     p = argparse.ArgumentParser(description=f"DSC tracking on {setup.model}: printed gains vs the tuning rule")
     p.add_argument("--out", default=f"out/{setup.model}", help=f"output folder (default out/{setup.model})")
@@ -79,7 +72,7 @@ def main(setup: Setup, argv=None) -> int:
                 table[key] = {"skipped": f"needs dt <= {dt:.3g} s: {steps:.3g} steps for {a.duration:g} s"}
                 print(f"{key}: skipped ({table[key]['skipped']})", flush=True)
                 continue
-            rb = _with_dt(robot, dt)
+            rb = robot.with_timestep(dt)
             t0 = time.perf_counter()
             r = simulate(rb, DSCController(n, bounds, gains), ref, duration=a.duration, initial=init,
                          meta={"config": cname, "reference_name": rname})

@@ -20,7 +20,6 @@ writes OUT/linearisation.md, OUT/simulation.md and OUT/results.json (determinist
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 from multiprocessing import Pool
 from pathlib import Path
@@ -115,9 +114,7 @@ def sim_configs() -> list[dict]:
 def run_sim(cfg: dict) -> dict:
     case, dt = cfg["case"], cfg["dt"]
     pc = paper_case(case)
-    m = copy.deepcopy(pc.robot.model)
-    m.opt.timestep = dt
-    robot = pc.robot.with_model(m)
+    robot = pc.robot.with_timestep(dt)
     ref = Sinusoid(1)
     kw = {k: cfg[k] for k in ("c3", "c4", "nu", "theta_hat0", "gamma", "sigma") if k in cfg}
     c = BacksteppingController(1, paper_bounds(case, "printed"), paper_case_constants(case),

@@ -15,7 +15,6 @@ Each row: tracks (no divergence to 20 s), the divergence time, max|z1| over [5, 
 from __future__ import annotations
 
 import argparse
-import copy
 from multiprocessing import Pool
 from pathlib import Path
 
@@ -39,9 +38,7 @@ T_TRANSIENT = 5.0
 def run_config(cfg: dict) -> dict:
     case, dt = cfg["case"], cfg["dt"]
     pc = paper_case(case)
-    m = copy.deepcopy(pc.robot.model)
-    m.opt.timestep = dt
-    robot = pc.robot.with_model(m)
+    robot = pc.robot.with_timestep(dt)
     ref = Sinusoid(1)
     opts = BacksteppingOptions(cancel_a2=cfg.get("cancel_a2", False), theta_bounds=cfg.get("theta_bounds"))
     c = BacksteppingController(1, paper_bounds(case, "printed"), paper_case_constants(case),

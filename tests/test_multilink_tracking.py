@@ -7,8 +7,6 @@ asks for 3.4e-7 s): a fast 0.2 s test and a slow 2 s test.
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 import pytest
 
@@ -26,12 +24,6 @@ def _setup(name):
     robot = load_robot(name)
     design = design_bounds(robot, n_samples=1000)
     return robot, design
-
-
-def _with_dt(robot, dt):
-    m = copy.deepcopy(robot.model)
-    m.opt.timestep = dt
-    return robot.with_model(m)
 
 
 @pytest.fixture(scope="module")
@@ -80,7 +72,7 @@ def test_consistent_initial_state_holds_the_rotor(two_link):
 
 def _tuned_run(robot, design, duration, omega):
     s = suggest_gains(design)
-    rb = _with_dt(robot, s.dt_max)
+    rb = robot.with_timestep(s.dt_max)
     return simulate(rb, DSCController(robot.n, design.bounding_functions(), s.gains), _ref(robot.n, omega),
                     duration=duration, initial="consistent")
 
@@ -134,7 +126,7 @@ def test_workspace_box_lowers_the_spring_mode(three_link_ws):
 def _three_link_run(three_link_ws, duration):
     robot, d = three_link_ws
     s = suggest_gains(d)
-    rb = _with_dt(robot, s.dt_max)
+    rb = robot.with_timestep(s.dt_max)
     return simulate(rb, DSCController(robot.n, d.bounding_functions(), s.gains), _ref(robot.n),
                     duration=duration, initial="consistent"), d
 
