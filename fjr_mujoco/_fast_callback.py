@@ -44,6 +44,7 @@ from fjr_mujoco.fastpath import (
     USERDATA_WORDS,
     _ptr,
     ref_eval,
+    ref_eval_order4,
 )
 from fjr_mujoco.fastpath import dsc_law as law  # @LAW
 
@@ -63,12 +64,15 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec):
                                            int(b[H_SCRATCH]))
     nsig = int(b[H_NSIG])
     meas = b[sc0:sc0 + 4 * n].reshape((4, n))
-    ref = b[sc0 + 4 * n:sc0 + 8 * n].reshape((4, n))
+    ref = b[sc0 + 4 * n:sc0 + 9 * n].reshape((5, n))
     idx = b[i0:i0 + 7 * n]
     for r in range(4):
         for i in range(n):
             meas[r, i] = sens[int(idx[r * n + i])]
-    ref_eval(b[r0:], t, ref, b[H_JERK] != 0)
+    if b[H_JERK] == 2:  # the snap, with Reference.sample(t, 4)'s arithmetic
+        ref_eval_order4(b[r0:], t, ref)
+    else:
+        ref_eval(b[r0:], t, ref, b[H_JERK] != 0)
     u = b[u0:u0 + n]
     sig = b[g0:g0 + nsig]
     if k % int(b[H_CTRL_EVERY]) == 0:

@@ -291,6 +291,9 @@ class Kernel:
     pack_state: Callable[[Controller], np.ndarray]
     signals: tuple[tuple[str, tuple[int, ...]], ...]
     needs_jerk: bool = False
+    needs_snap: bool = False
+    """The law reads ``ref`` (5, n) with row 4 the snap qd'''' and every row as ``Reference.sample(t, 4)`` computes it
+    (:func:`ref_eval_order4`). ``ref`` is (5, n) for every law; the others read rows 0-3."""
     at_period: Callable[[np.ndarray, float], np.ndarray] | None = None
     """Optional: params for a given control period [s] (constants the law would otherwise recompute every step)."""
 
@@ -351,11 +354,16 @@ REF_SINUSOID, REF_P2P = 1, 2
 def _ref_params(reference: Reference) -> np.ndarray:
     """[kind, n, ...] of a compilable reference; ConfigError otherwise."""
     n = reference.n
-    if type(reference) is Sinusoid:
+    if type(reference) is Sinusoid:  # + amplitude omega^k (k = 0..4) as Sinusoid.derivatives computes them
         return np.concatenate([[REF_SINUSOID, n], reference.amplitude, reference.omega, reference.phase,
-                               reference.offset])
-    if type(reference) is PointToPoint:
-        return np.concatenate([[REF_P2P, n, reference.t0, reference.duration], reference.q_start, reference.q_end])
+                               reference.offset, *(reference.amplitude * reference.omega**k for k in range(5))])
+    if type(reference) is PointToPoint:  # + T^k (k = 1..4) as PointToPoint.derivatives computes them
+        if reference.degree != 5:
+            raise ConfigError(f"reference PointToPoint of degree {reference.degree} has no compiled form (degree 5 "
+                              "has)")
+        T = reference.duration
+        return np.concatenate([[REF_P2P, n, reference.t0, T], reference.q_start, reference.q_end,
+                               [T**k for k in range(1, 5)]])
     raise ConfigError(f"reference {type(reference).__name__} has no compiled form (Sinusoid, PointToPoint have)")
 
 
@@ -400,6 +408,41 @@ if numba is not None:
                 if jerk:
                     out[3, i] = dq * p3 / T**3 if inside else 0.0
 
+    # the quintic's coefficients and those of its derivatives, padded with zeros at the high end (which leaves
+    # numpy's Horner evaluation, polyval, unchanged)
+    _P5 = np.array([[0.0, 0.0, 0.0, 10.0, -15.0, 6.0], [0.0, 0.0, 30.0, -60.0, 30.0, 0.0],
+                    [0.0, 60.0, -180.0, 120.0, 0.0, 0.0], [60.0, -360.0, 360.0, 0.0, 0.0, 0.0],
+                    [-360.0, 720.0, 0.0, 0.0, 0.0, 0.0]])
+
+    @njit(cache=True)
+    def ref_eval_order4(rp, t, out):
+        """Reference at t into out (5, n), qd .. qd'''', with the arithmetic of Reference.sample(t, 4) (that is
+        Sinusoid.derivatives and PointToPoint.derivatives, degree 5, whose rows 0-2 round differently from
+        __call__'s); the powers omega^k, T^k come precomputed (_ref_params)."""
+        n = int(rp[1])
+        if int(rp[0]) == REF_SINUSOID:
+            w, ph, off = rp[2 + n:2 + 2 * n], rp[2 + 2 * n:2 + 3 * n], rp[2 + 3 * n:2 + 4 * n]
+            aw = rp[2 + 4 * n:2 + 9 * n].reshape((5, n))
+            for i in range(n):
+                arg = w[i] * t + ph[i]
+                for k in range(5):
+                    out[k, i] = (off[i] if k == 0 else 0.0) + aw[k, i] * math.sin(arg + k * np.pi / 2)
+        else:
+            t0, T = rp[2], rp[3]
+            q0, q1 = rp[4:4 + n], rp[4 + n:4 + 2 * n]
+            inside = t0 <= t <= t0 + T
+            s = min(max((t - t0) / T, 0.0), 1.0)
+            for k in range(5):
+                c0 = _P5[k, 5] + s * 0
+                for i in range(4, -1, -1):
+                    c0 = _P5[k, i] + c0 * s
+                for i in range(n):
+                    dq = q1[i] - q0[i]
+                    if k == 0:
+                        out[0, i] = q0[i] + dq * c0
+                    else:  # derivatives of order > 2 are zero outside the move
+                        out[k, i] = dq * c0 / rp[4 + 2 * n + k - 1] if (inside or k <= 2) else 0.0
+
 
 # ---- the sim buffer ----------------------------------------------------------------------------------------------
 # header words
@@ -443,7 +486,8 @@ def _make_callback(law: Callable, layout: DataLayout):
     text = "\n".join(lines) + "\n"
     h = hashlib.sha256()
     here = Path(__file__).parent
-    called = [Path(__file__), here / "controllers" / "_bs_generated.py"]  # the built-in laws and what they call
+    called = [Path(__file__), here / "controllers" / "_bs_generated.py",  # the built-in laws and what they call
+              here / "fast_dynamics.py"]
     for part in (text, *(f.read_text() for f in called), Path(inspect.getsourcefile(law.py_func)).read_text(),
                  mujoco.__version__, numba.__version__):
         h.update(part.encode())
@@ -556,7 +600,7 @@ def make_buffer(robot: RobotModel, kernel: Kernel, reference: Reference, state: 
     params = kernel.params if kernel.at_period is None else kernel.at_period(kernel.params, control_every * dt)
     sections = [("params", params), ("state", state), ("idx", idx), ("ref", rp), ("peak", np.zeros(n)),
                 ("u", np.zeros(n)), ("sig", np.zeros(kernel.nsig)),
-                ("lim", np.array([limits.angle, limits.rate, limits.torque, th_at])), ("scratch", np.zeros(8 * n)),
+                ("lim", np.array([limits.angle, limits.rate, limits.torque, th_at])), ("scratch", np.zeros(9 * n)),
                 ("dist", _dist_params(disturbance, n))]
     size = HEADER + sum(len(a) for _, a in sections)
     buf = np.zeros(size)
@@ -574,7 +618,7 @@ def make_buffer(robot: RobotModel, kernel: Kernel, reference: Reference, state: 
     buf[[H_STATUS, H_K, H_J, H_ROWS, H_REC_EVERY, H_CTRL_EVERY, H_N, H_BADQACC0, H_LAST_T, H_DT_CTRL, H_WIDTH,
          H_NSIG, H_SIZE, H_JERK, H_STEPS]] = [STATUS_RUNNING, 0, 0, rows, record_every, control_every, n, badqacc0,
                                                np.nan, control_every * dt, width, kernel.nsig, size,
-                                               float(kernel.needs_jerk), steps]
+                                               2.0 if kernel.needs_snap else float(kernel.needs_jerk), steps]
     buf[H_REC_ADDR] = float(rec.ctypes.data)
     if int(buf[H_REC_ADDR]) != rec.ctypes.data or int(buf[H_SIZE]) != size:
         raise LayoutError("record address not representable in the sim buffer")
@@ -593,7 +637,8 @@ def reset_state(robot: RobotModel, controller: Controller, reference: Reference,
     s = d0.sensordata
     meas = Measurement(s[robot.sensor_q1], s[robot.sensor_dq1], s[robot.sensor_q2], s[robot.sensor_dq2])
     t = float(d.time)
-    controller.reset(t, meas, reference(t))
+    order = int(getattr(controller, "reference_order", 2))  # what the Python loop hands the controller
+    controller.reset(t, meas, reference(t) if order <= 2 else reference.sample(t, order))
     return np.asarray(kernel.pack_state(controller), dtype=float)
 
 
