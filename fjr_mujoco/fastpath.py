@@ -26,8 +26,9 @@ What compiles (:func:`unsupported` says why not, and ``simulate(backend="compile
 :class:`~fjr_mujoco.controllers.dsc.DSCController` (its options ``filter_init``, ``theta_bounds``; any other
 option at a non-default value is refused), :class:`~fjr_mujoco.controllers.backstepping.BacksteppingController`
 (every law and option; the sympy-generated expressions for n <= 3 are jitted as they are),
-with :class:`~fjr_mujoco.bounds.PolynomialBounds` bounding functions, references
-:class:`~fjr_mujoco.reference.Sinusoid` and :class:`~fjr_mujoco.reference.PointToPoint`, the Euler-family
+with :class:`~fjr_mujoco.bounds.PolynomialBounds` bounding functions, the five model-based baselines on their
+nominal model (:mod:`fjr_mujoco.fast_baselines`), references :class:`~fjr_mujoco.reference.Sinusoid` and
+:class:`~fjr_mujoco.reference.PointToPoint` (degree 5), the Euler-family
 integrators (RK4 calls the callback at every stage), and disturbances given as
 :class:`~fjr_mujoco.simulate.TorqueTerms` (those of :func:`~fjr_mujoco.perturb.make_disturbance` and the paper's
 case b). The non-ideal sensing wrapper is refused
@@ -1080,6 +1081,9 @@ def _register_builtin() -> None:
     register_kernel(DSCController, dsc_kernel)
     register_kernel(BacksteppingController, backstepping_kernel)
     register_kernel(NonIdealController, nonideal_kernel)
+    from fjr_mujoco.fast_baselines import builders
+    for cls, builder in builders().items():  # the model-based baselines
+        register_kernel(cls, builder)
 
 
 _register_builtin()

@@ -1,0 +1,183 @@
+"""The compiled model-based baselines (fjr_mujoco.fast_baselines) against the Python reference loop.
+
+Both backends step the same MuJoCo model and evaluate the same laws on the same nominal model; what differs is
+rounding: the compiled RNEA/CRBA order their sums differently from Pinocchio's, the compiled matrix products and
+LU solves from numpy's BLAS/LAPACK (which may fuse multiply-adds), and feedback linearisation's central
+difference divides those last-bit differences by its step (1e-4 rad per step of the Taylor path). Measured over
+the runs below (this machine): states within 1.1e-11 (rad, rad/s; panda_flex feedback linearisation), every
+other signal within 4.9e-11 of max(1, its largest value) (panda_flex command_filtered's torque). The
+assertions: the states within STATE_TOL = 1e-10 absolute (the issue's bound) plus RTOL = 1e-11 relative (a run
+that diverges carries its last-bit differences up with the signals: 3e-8 rad/s on a 1.7e5 rad/s rate,
+relative 2e-13); every other signal within SIG_TOL = 1e-9 of max(1, its largest value), 20 times the worst
+measured. A nominal parameter off by 1e-6 relative (the mutation tests) misses both by orders of magnitude.
+
+Horizons: 2 s at the run builder's dt on every model but panda_flex, where the builder's dt = 2.5e-5 s makes
+2 s 80000 steps, about 20 s of Python loop for each of feedback linearisation and command-filtered
+backstepping (~200 us/step here): PANDA_STEPS = 4000 (0.1 s) keeps this file within its time budget. The full
+2 s on panda_flex was run once (this machine): states within 8e-14 rad and 3e-11 rad/s for all five laws.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from fjr_mujoco import fast_baselines, fastpath
+from fjr_mujoco.controllers import (
+    FeedbackLinearizationController,
+    PDGravityController,
+)
+from fjr_mujoco.fast_dynamics import HEAD, JOINT, MASS
+from fjr_mujoco.reference import PointToPoint, Sinusoid
+from fjr_mujoco.robot import available_models
+from fjr_mujoco.run import ReferenceSpec, RunSpec, build_run, plan_run
+
+BASELINES = ("pd_gravity", "torque_pd", "composite", "feedback_linearization", "command_filtered")
+STATES = ("q1", "dq1", "q2", "dq2")
+STATE_TOL, RTOL, SIG_TOL = 1e-10, 1e-11, 1e-9  # module docstring
+PANDA_STEPS = 4000
+
+
+def _pair(spec: RunSpec):
+    """(Python run, compiled run) of one spec through the run builder; the compiled one as 'auto' picks it."""
+    a = build_run(plan_run(replace(spec, backend="python"))).simulate()
+    b = build_run(plan_run(replace(spec, backend="auto"))).simulate()
+    assert a.meta["backend"] == "python" and b.meta["backend"] == "compiled", b.meta["backend_notes"]
+    return a, b
+
+
+def assert_same(a, b, *, sig_tol: float = SIG_TOL):
+    """Same rows and time stamps, same signal names and shapes, states within STATE_TOL + RTOL, every other
+    signal within sig_tol of its scale, same divergence (time, signal, joint, reason) and MuJoCo warnings."""
+    assert list(a.signals) == list(b.signals)
+    np.testing.assert_array_equal(a.time, b.time)
+    for k in a.signals:
+        assert a[k].shape == b[k].shape, k
+        if k in STATES:  # the issue's bound [rad, rad/s]; relative part for diverging runs (docstring)
+            np.testing.assert_allclose(b[k], a[k], rtol=RTOL, atol=STATE_TOL, err_msg=k)
+        else:  # rounding carried through gains and solves: relative to the signal's scale (docstring)
+            scale = max(1.0, float(np.max(np.abs(a[k]))) if a[k].size else 1.0)
+            np.testing.assert_allclose(b[k], a[k], rtol=0, atol=sig_tol * scale, err_msg=k)
+    np.testing.assert_allclose(b.meta["peak_abs_u"], a.meta["peak_abs_u"], rtol=sig_tol)
+    assert a.meta["mujoco_warnings"] == b.meta["mujoco_warnings"]
+    da, db = a.divergence, b.divergence
+    assert (da is None) == (db is None)
+    if da is not None:
+        assert (da.time, da.signal, da.joint, da.reason.split(" = ")[0]) == \
+            (db.time, db.signal, db.joint, db.reason.split(" = ")[0])
+
+
+@pytest.mark.parametrize("controller", BASELINES)
+@pytest.mark.parametrize("model", available_models())
+def test_compiled_matches_python(model, controller):
+    """Every baseline on every shipped model, the run builder's defaults (gains, dt, reference, initial state,
+    record thinning), 2 s (panda_flex: PANDA_STEPS steps, see the module docstring)."""
+    duration = 2.0
+    if model == "panda_flex":
+        duration = PANDA_STEPS * plan_run(RunSpec(model=model, controller=controller, duration=1.0)).dt
+    a, b = _pair(RunSpec(model=model, controller=controller, duration=duration))
+    assert not a.diverged
+    assert_same(a, b)
+
+
+@pytest.mark.parametrize("controller", ["feedback_linearization", "command_filtered", "composite"])
+def test_point_to_point_and_control_every(controller):
+    """A rest-to-rest move that starts and ends inside the run (the snap path before, during and after the move,
+    where its higher derivatives jump) and a control period of 3 steps (command-filtered's exact filter map and
+    decays at that period)."""
+    spec = RunSpec(model="two_link_paper", controller=controller, duration=2.0, control_every=3,
+                   reference=ReferenceSpec(kind="point_to_point", t0=0.3, move=0.4, move_duration=1.0))
+    a, b = _pair(spec)
+    assert not a.diverged
+    assert_same(a, b)
+
+
+@pytest.mark.parametrize(("model", "controller", "gain", "signal"), [
+    ("two_link_planar", "command_filtered", (("w", 1.0),), "dq2"),  # the printed law (w = 1), documented to diverge
+    ("two_link_planar", "torque_pd", (("kt", 50.0),), "u"),
+    ("two_link_paper", "composite", (("kd", 1.0), ("kp", 1e4)), "q2"),
+])
+def test_same_divergence(model, controller, gain, signal):
+    """A run that diverges stops at the same step, on the same signal and joint, in both backends."""
+    a, b = _pair(RunSpec(model=model, controller=controller, duration=2.0, gain=gain))
+    assert a.diverged and a.divergence.signal == signal
+    assert_same(a, b)
+
+
+def _mutated(real, edit):
+    def builder(c):
+        k = real(c)
+        return dataclasses.replace(k, params=edit(k.params.copy(), c))
+    return builder
+
+
+def _link_mass(p, c):
+    """The last link's mass in the kernel's copy of the nominal model, off by 1e-6 relative."""
+    n = c.n
+    p[int(p[1]) + HEAD + JOINT * (n - 1) + MASS] *= 1 + 1e-6
+    return p
+
+
+def _stiffness(p, c):
+    p[4] *= 1 + 1e-6  # K of joint 1, the first constant of pd_gravity's kernel
+    return p
+
+
+@pytest.mark.parametrize(("cls", "real", "edit", "controller"), [
+    (FeedbackLinearizationController, fast_baselines.feedback_linearization_kernel, _link_mass,
+     "feedback_linearization"),
+    (PDGravityController, fast_baselines.pd_gravity_kernel, _stiffness, "pd_gravity"),
+])
+def test_wrong_nominal_parameter_is_caught(monkeypatch, cls, real, edit, controller):
+    """The comparison can fail: a kernel whose nominal model has one parameter off by 1e-6 relative."""
+    monkeypatch.setitem(fastpath._REGISTRY, cls, _mutated(real, edit))
+    a, b = _pair(RunSpec(model="two_link_planar", controller=controller, duration=2.0))
+    with pytest.raises(AssertionError):
+        assert_same(a, b)
+
+
+def test_reference_to_the_snap_is_python_arithmetic():
+    """ref_eval_order4 gives Reference.sample(t, 4) bit for bit (a sinusoid per joint; a quintic move before,
+    inside, at the ends of and after its interval), so the fed-forward snap adds no difference of its own."""
+    refs = [Sinusoid(3, amplitude=[0.5, 0.2, 1.1], omega=[0.5, 3.0, 7.3], phase=[0.0, 0.7, 2.0],
+                     offset=[0.1, -0.3, 0.0]),
+            PointToPoint([0.1, -0.2], [0.6, 0.4], t0=0.3, duration=1.7)]
+    times = [0.0, 0.3, 0.3 + 1e-12, 0.77, 1.234567, 2.0, 2.0 + 1e-12, 2.5, 11.3]
+    for ref in refs:
+        rp = fastpath._ref_params(ref)
+        out = np.zeros((5, ref.n))
+        for t in times:
+            fastpath.ref_eval_order4(rp, t, out)
+            np.testing.assert_array_equal(out, np.stack(ref.sample(t, 4)), err_msg=f"{type(ref).__name__} t={t}")
+
+
+def test_point_to_point_of_higher_degree_is_refused():
+    """Degree 7 and 9 moves have no compiled form (the compiled reference is the quintic): refused, not
+    silently replaced."""
+    plan = plan_run(RunSpec(model="two_link_planar", controller="feedback_linearization", duration=1.0))
+    run = build_run(plan)
+    ref = PointToPoint([0.0, 0.0], [0.3, 0.3], degree=9)
+    assert "degree 9" in fastpath.unsupported(run.robot, run.controller, ref, None)
+
+
+def test_batch_of_perturbed_plants_matches_lone_runs():
+    """simulate_batch runs the baselines' kernels per member (own buffers, own nominal-model scratch): the same
+    records as lone compiled runs, on two plants with different stiffness."""
+    from fjr_mujoco.batch import simulate_batch
+    from fjr_mujoco.perturb import apply_changes
+    from fjr_mujoco.simulate import simulate
+    plan = plan_run(RunSpec(model="two_link_paper", controller="command_filtered", duration=0.5))
+    k1 = float(plan.robot.stiffness[0])
+    plants = [apply_changes(plan.robot, {"joint1.stiffness": f * k1}) for f in (0.9, 1.1)]
+    plants = [p.with_timestep(plan.dt) for p in plants]
+    ctrls = [build_run(plan).controller for _ in plants]
+    rs = simulate_batch(plants, ctrls, plan.reference, duration=0.5, initial=plan.initial, nthread=2)
+    for p, r in zip(plants, rs, strict=True):
+        lone = simulate(p, build_run(plan).controller, plan.reference, duration=0.5, initial=plan.initial,
+                        backend="compiled")
+        for k in lone.signals:
+            np.testing.assert_array_equal(r[k], lone[k], err_msg=k)
+    assert not np.array_equal(rs[0]["q1"], rs[1]["q1"])
