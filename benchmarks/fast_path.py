@@ -17,7 +17,8 @@ Arms in section 1 use the tuning rule (fjr_mujoco.tuning) at its dt, the 'consis
 reference (home + 0.2 rad over 2 s; the printed gains diverge within milliseconds there, and a sinusoid's initial
 rate throws the rule's high gains at |u| > 1e8 within 3 steps on panda_flex); backstepping runs on the single
 link (tracking gains) and on the arms for as long as it lasts before its documented divergence (cost over the steps
-run). Timings are wall times on
+run). The five model-based baselines (compiled: fjr_mujoco.fast_baselines) run as the run builder makes them: its
+gains, its dt (the model's), its sinusoid about the model's centre, initial state 'reference'. Timings are wall times on
 whatever machine runs this; the machine this was written on (2 cores) was shared with other jobs: compare the
 ratios, which are measured back to back.
 """
@@ -74,8 +75,29 @@ def _timed(fn, *args, **kw):
     return out, time.perf_counter() - t0
 
 
+BASELINES = ("pd_gravity", "torque_pd", "composite", "feedback_linearization", "command_filtered")
+
+
+def _baselines(name: str) -> list:
+    """The model-based baselines as the run builder makes them (its gains, dt, reference and initial state):
+    (label, robot at the run's dt, controller factory, reference, initial mode) each."""
+    from fjr_mujoco.run import RunSpec, build_run, plan_run
+    out = []
+    for c in BASELINES:
+        plan = plan_run(RunSpec(model=name, controller=c, duration=1.0))
+        out.append((f"{c} (run builder)", plan.robot, lambda plan=plan: build_run(plan).controller, plan.reference,
+                    plan.initial))
+    return out
+
+
+def _runs(name: str) -> list:
+    """Every controller timed on model ``name``: (label, robot, factory, reference, initial mode) each."""
+    robot, ctrls, ref, init = _setup(name)
+    return [(c, robot, make, ref, init) for c, make in ctrls.items()] + _baselines(name)
+
+
 def _setup(name: str):
-    """(robot at the run's dt, controllers by name -> factory, reference, initial mode)."""
+    """(robot at the run's dt, controllers by name -> factory, reference, initial mode) of the adaptive laws."""
     robot = load_robot(name)
     n = robot.n
     if name == "single_link":
@@ -131,9 +153,8 @@ def section_step_cost(steps: int, py_steps: int, repeats: int) -> dict:
     emit("|---|---|---|---|---|---|---|---|---|---|---|---|")
     per_joint = {}
     for name in available_models():
-        robot, ctrls, ref, init = _setup(name)
-        dt = float(robot.model.opt.timestep)
-        for cname, make in ctrls.items():
+        for cname, robot, make, ref, init in _runs(name):
+            dt = float(robot.model.opt.timestep)
             simulate(robot, make(), ref, duration=10 * dt, initial=init, backend="compiled")  # compile / load
             r = simulate(robot, make(), ref, duration=steps * dt, initial=init, backend="compiled")
             n_run = int(0.9 * (round(r.time[-1] / dt) + 1)) if r.diverged else steps
