@@ -181,3 +181,11 @@ def test_batch_of_perturbed_plants_matches_lone_runs():
         for k in lone.signals:
             np.testing.assert_array_equal(r[k], lone[k], err_msg=k)
     assert not np.array_equal(rs[0]["q1"], rs[1]["q1"])
+
+
+def test_fjr_run_says_the_compiled_loop_is_used(tmp_path, capsys):
+    """`fjr run --controller pd_gravity` (backend auto) runs and names the compiled loop."""
+    from fjr_mujoco.cli import main
+    assert main(["run", "two_link_planar", "--controller", "pd_gravity", "--duration", "0.05", "--out",
+                 str(tmp_path)]) == 0
+    assert "controller pd_gravity (compiled loop)" in capsys.readouterr().out
