@@ -35,6 +35,7 @@ from fjr_mujoco.fastpath import (
     H_STATE,
     H_STATUS,
     H_U,
+    H_WARN,
     H_WIDTH,
     HEADER,
     MAGIC,
@@ -47,11 +48,11 @@ from fjr_mujoco.fastpath import (
 )
 from fjr_mujoco.fastpath import dsc_law as law  # @LAW
 
-TIME, NUM, CTRL, QFRC, UD, SENS, WORDS = 0, 0, 0, 0, 0, 0, 1  # @LAYOUT
+TIME, NUM, CTRL, QFRC, UD, SENS, WORDS, WARN, NW = 0, 0, 0, 0, 0, 0, 1, 0, 0  # @LAYOUT
 
 
 @njit(cache=True)
-def step(b, t, sens, ctrl, qfrc, nbad, rec):
+def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
     if b[H_STATUS] != STATUS_RUNNING:
         return
     k = int(b[H_K])
@@ -102,6 +103,9 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec):
     b[H_K] = k + 1
     if not ok:
         b[H_STATUS] = STATUS_DIVERGED
+        w0 = int(b[H_WARN])
+        for i in range(NW):  # MuJoCo's warning counters where the Python loop stops (no replay needed)
+            b[w0 + i] = di[WARN + 2 * i + 1]
         for i in range(n):
             ctrl[int(idx[4 * n + i])] = 0.0
         return
@@ -143,4 +147,4 @@ def callback(m, d):
     sens = carray(_ptr(dw[SENS]), (UNSIZED,), np.float64)  # read only at the robot's sensor addresses
     ctrl = carray(_ptr(dw[CTRL]), (UNSIZED,), np.float64)  # written only at the robot's actuator ids
     qfrc = carray(_ptr(dw[QFRC]), (UNSIZED,), np.float64)  # written only at the robot's link and rotor dofs
-    step(b, df[TIME], sens, ctrl, qfrc, di[NUM], rec)
+    step(b, df[TIME], sens, ctrl, qfrc, di[NUM], rec, di)

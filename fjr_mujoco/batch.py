@@ -5,10 +5,10 @@ own userdata row), on its own model (``Batch.set_models``; the models must share
 of one robot do) and from its own initial state. MuJoCo's batch is bit-identical to one MjData per simulation, so
 each member's Result is bit-identical to ``simulate(..., backend="compiled")`` of that member alone (tested).
 
-A member that stops (divergence, bad acceleration) is taken out of the following chunks; the chunk in which it
-stopped is replayed for it alone, from a snapshot taken at the chunk's start, up to the step where the Python
-loop stops, so that its MuJoCo warning counters are those of a lone run. Ctrl-C between chunks ends every member
-as interrupted with what it has recorded.
+A member that stops is taken out of the following chunks. At a divergence the callback itself keeps MuJoCo's
+warning counters of the stopping step (where a lone run stops), so nothing is replayed; after MuJoCo's bad
+acceleration (which resets that member's data) the member is replayed alone from its start to the stopping step,
+for a lone run's counters. Ctrl-C between chunks ends every member as interrupted with what it has recorded.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ def simulate_batch(
     disturbances: Sequence[Disturbance | None] | None = None,
     nthread: int = 0,
     metas: Sequence[dict] | None = None,
-    chunk: int = 1000,
+    chunk: int = 500,
     progress: Callable[[float], None] | None = None,
 ) -> list[Result]:
     """One :class:`Result` per member (robots[i], controllers[i]), as ``simulate(robots[i], controllers[i],
@@ -106,10 +106,10 @@ def simulate_batch(
     batch.set_models(models)
     fields = _state_fields(batch, models[0])
     d = mujoco.MjData(models[0])
+    fastpath.verify_layout(layout, d)  # one struct type: the members' MjData (in the batch) share the offsets
     buffers = []
     for i, (rb, c, k, m, x0) in enumerate(zip(robots, controllers, kernels, models, x0s, strict=True)):
         _initial_data(rb, x0, m, data=d)
-        fastpath.verify_layout(layout, d)
         state = fastpath.reset_state(rb.with_model(m), c, reference, k, d, scratch)
         sb = fastpath.make_buffer(rb, k, reference, state, steps=steps, control_every=control_every,
                                   record_every=record_every, limits=limits, badqacc0=0, disturbance=dists[i])
@@ -117,7 +117,7 @@ def simulate_batch(
         for name, arr in fields.items():
             arr[i] = np.reshape(getattr(d, name), arr[i].shape)
         buffers.append(sb)
-    warnings = np.zeros((N, len(d.warning)), dtype=np.int64)  # each member's counters after its last chunk
+    start = [sb.buf.copy() for sb in buffers]  # for a bad-acceleration replay from the start
 
     running = list(range(N))
     ended: dict[int, tuple[dict, bool]] = {}  # member -> (warning counts, bad acceleration)
@@ -127,39 +127,38 @@ def simulate_batch(
         try:
             while done < steps and running:
                 nstep = min(chunk, steps - done)
-                rows0 = {name: arr.copy() for name, arr in fields.items()}  # snapshot for a replay
-                bufs0 = {i: (buffers[i].buf.copy(), buffers[i].steps_done) for i in running}
                 batch.step(ids=np.asarray(running), nstep=nstep)
                 done += nstep
-                for i in list(running):
+                still = []
+                for i in running:
                     sb = buffers[i]
-                    buf0, k0 = bufs0[i]
-                    if sb.status == fastpath.STATUS_RUNNING and sb.steps_done == k0 + nstep:
-                        batch.get_data(i, scratch)
-                        warnings[i] = [w.number for w in scratch.warning]
-                        continue
-                    # stopped in this chunk (divergence, or MuJoCo's bad acceleration, after which it reset the
-                    # data and the callback saw no more steps): replay it alone to the stopping step
-                    saved = mujoco.MjData(models[i])
-                    for name, arr in rows0.items():
-                        setattr_field(saved, name, arr[i])
-                    for w, count in zip(saved.warning, warnings[i], strict=True):
-                        w.number = int(count)
-                    replay = mujoco.MjData(models[i])
-                    qacc = sb.status == fastpath.STATUS_RUNNING
-                    fastpath._replay_to_stop(models[i], replay, saved, sb, buf0, k0, 0)
-                    ended[i] = (warning_counts(replay), qacc)
-                    running.remove(i)
+                    if sb.status == fastpath.STATUS_RUNNING and sb.steps_done == done:
+                        still.append(i)
+                    elif sb.status == fastpath.STATUS_DIVERGED:  # the callback kept the stopping step's counters
+                        ended[i] = (sb.stop_warnings, False)
+                    else:
+                        # MuJoCo's bad acceleration (it reset the data; the callback saw no more steps): replay the
+                        # member alone from its start to the stopping step, for a lone run's warning counters
+                        saved, replay = mujoco.MjData(models[i]), mujoco.MjData(models[i])
+                        _initial_data(robots[i], x0s[i], models[i], data=saved)
+                        sb.attach(saved)
+                        fastpath._replay_to_stop(models[i], replay, saved, sb, start[i], 0, 0)
+                        ended[i] = (warning_counts(replay), True)
+                running = still
                 if progress is not None:
                     progress(done * dt)
         except KeyboardInterrupt:
             interrupted = True
-    results = []
-    names = [mujoco.mjtWarning(j).name for j in range(warnings.shape[1])]
     for i in range(N):
-        w, qacc = ended.get(i, ({nm: int(c) for nm, c in zip(names, warnings[i], strict=True) if c > 0}, False))
-        out = fastpath.outcome(robots[i], buffers[i], w, limits, interrupted=interrupted and i not in ended,
-                               qacc=qacc)
+        if i not in ended:
+            batch.get_data(i, scratch)
+            ended[i] = (fastpath.counts_by_name(fastpath.warning_numbers(layout, scratch)), False)
+            if interrupted:
+                ended[i] = (*ended[i], True)
+    results = []
+    for i in range(N):
+        w, qacc, *cut = ended[i]
+        out = fastpath.outcome(robots[i], buffers[i], w, limits, interrupted=bool(cut), qacc=qacc)
         results.append(_build_result(robots[i], controllers[i], reference, out, x0=x0s[i], initial=inits[i],
                                      duration=duration, control_every=control_every, record_every=record_every,
                                      disturbance=dists[i], backend="compiled", notes=[f"batch of {N}"], wall0=wall0,
@@ -184,12 +183,3 @@ def _state_fields(batch, model: mujoco.MjModel) -> dict[str, np.ndarray]:
         raise ConfigError(f"simulate_batch: the state fields {sorted(fields)} hold {total} values, MuJoCo's "
                           f"integration state {want}")
     return fields
-
-
-def setattr_field(d: mujoco.MjData, name: str, row: np.ndarray) -> None:
-    """Write one state row (batch layout, float64) into d's field (its own dtype and shape)."""
-    cur = getattr(d, name)
-    if np.ndim(cur) == 0:
-        setattr(d, name, float(row.reshape(-1)[0]))
-    else:
-        cur[...] = np.reshape(row, cur.shape).astype(cur.dtype)

@@ -90,12 +90,15 @@ class DataLayout:
 
     time: int
     badqacc_number: int
+    warning: int
     ctrl: int
     qfrc_applied: int
     userdata: int
     sensordata: int
 
     POINTERS = ("ctrl", "qfrc_applied", "userdata", "sensordata")
+    """``warning``: of ``warning[0]`` (mjWarningStat {int lastinfo; int number}[NWARNING]), from
+    ``badqacc_number`` and MuJoCo's declaration; verified with a sentinel in every counter."""
 
 
 _PROBE_XML = """<mujoco><size nuserdata="3"/><worldbody><body><joint name="a"/><geom size=".1" mass="1"/>
@@ -109,6 +112,29 @@ _COUNT_SENTINEL = 0x2345_6789
 
 def _badqacc(d: mujoco.MjData):
     return d.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)]
+
+
+def _warning_base(badqacc_number: int) -> int:
+    """Offset of ``warning[0]`` from that of ``warning[BADQACC].number``, by MuJoCo's declaration of mjWarningStat
+    (two ints, ``number`` the second); LayoutError if the declaration is not that."""
+    from mujoco.introspect import structs
+    decl = [(f.name, getattr(f.type, "name", None)) for f in structs.STRUCTS["mjWarningStat"].fields]
+    if decl != [("lastinfo", "int"), ("number", "int")]:
+        raise LayoutError(f"mjWarningStat is declared as {decl}, expected (int lastinfo, int number)")
+    return badqacc_number - 4 - 8 * int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+
+def warning_numbers(layout: DataLayout, d: mujoco.MjData) -> np.ndarray:
+    """(NWARNING,) MuJoCo's warning counters of d, read through the verified layout (one copy, no per-warning
+    Python objects)."""
+    nw = len(d.warning)
+    raw = (ctypes.c_int32 * (2 * nw)).from_address(d._address + layout.warning)
+    return np.frombuffer(raw, dtype=np.int32)[1::2].astype(np.int64)
+
+
+def counts_by_name(numbers: np.ndarray) -> dict[str, int]:
+    """Warning counters (NWARNING,) as simulate's ``warning_counts`` gives them: name -> count, those > 0."""
+    return {mujoco.mjtWarning(i).name: int(c) for i, c in enumerate(numbers) if c > 0}
 
 
 def _pointer_offsets_from(anchor: str, anchor_offset: int) -> dict[str, int]:
@@ -161,7 +187,7 @@ def find_layout() -> DataLayout:
     if any(v != 1 for v in hits.values()):
         raise LayoutError(f"mjData scan: time / warning counter found {hits} times before qvel (expected once)")
     layout = DataLayout(time=found["time"], badqacc_number=found["badqacc_number"],
-                        **_pointer_offsets_from("qvel", found["qvel"]))
+                        warning=_warning_base(found["badqacc_number"]), **_pointer_offsets_from("qvel", found["qvel"]))
     verify_layout(layout, d)
     return layout
 
@@ -174,6 +200,7 @@ def _sentinels_ok(layout: DataLayout, d: mujoco.MjData) -> list[str]:
         if arr.size and ctypes.c_uint64.from_address(base + getattr(layout, name)).value != arr.ctypes.data:
             bad.append(name)
     t0, c0 = d.time, _badqacc(d).number
+    counts = [w.number for w in d.warning]
     try:
         d.time = _TIME_SENTINEL
         _badqacc(d).number = _COUNT_SENTINEL
@@ -181,7 +208,14 @@ def _sentinels_ok(layout: DataLayout, d: mujoco.MjData) -> list[str]:
             bad.append("time")
         if ctypes.c_int32.from_address(base + layout.badqacc_number).value != _COUNT_SENTINEL:
             bad.append("badqacc_number")
+        for j, w in enumerate(d.warning):  # a different sentinel in each counter, each found where it must be
+            w.number = _COUNT_SENTINEL + j
+        if any(ctypes.c_int32.from_address(base + layout.warning + 8 * j + 4).value != _COUNT_SENTINEL + j
+               for j in range(len(counts))):
+            bad.append("warning")
     finally:
+        for w, c in zip(d.warning, counts, strict=True):
+            w.number = c
         d.time, _badqacc(d).number = t0, c0
     return bad
 
@@ -296,7 +330,7 @@ class Kernel:
 
     @property
     def nsig(self) -> int:
-        return int(sum(int(np.prod(s)) for _, s in self.signals))
+        return sum(math.prod(s) for _, s in self.signals)
 
 
 _REGISTRY: dict[type, Callable[[Controller], Kernel]] = {}
@@ -405,8 +439,9 @@ if numba is not None:
 # header words
 (H_STATUS, H_K, H_J, H_ROWS, H_REC_EVERY, H_CTRL_EVERY, H_N, H_BADQACC0, H_LAST_T, H_DT_CTRL, H_REC_ADDR, H_WIDTH,
  H_PARAMS, H_STATE, H_IDX, H_REF, H_PEAK, H_U, H_SIG, H_NSIG, H_LIM, H_SCRATCH, H_SIZE, H_JERK, H_STEPS,
- H_DIST) = range(26)
+ H_DIST, H_WARN) = range(27)
 HEADER = 32
+NWARNING = len(mujoco.MjData(mujoco.MjModel.from_xml_string("<mujoco/>")).warning)  #: MuJoCo's warning kinds
 UNSIZED = 1 << 31  # nominal length of MuJoCo arrays the callback indexes only at validated indices
 STATUS_RUNNING, STATUS_DIVERGED = 0, 1
 
@@ -425,11 +460,12 @@ def _make_callback(law: Callable, layout: DataLayout):
     import inspect
     from pathlib import Path
 
-    if layout.time % 8 or any(getattr(layout, f) % 8 for f in DataLayout.POINTERS) or layout.badqacc_number % 4:
+    if (layout.time % 8 or any(getattr(layout, f) % 8 for f in DataLayout.POINTERS) or layout.badqacc_number % 4
+            or layout.warning % 4):
         raise LayoutError(f"mjData offsets are not aligned: {layout}")
-    TIME, NUM = layout.time // 8, layout.badqacc_number // 4
+    TIME, NUM, WARN = layout.time // 8, layout.badqacc_number // 4, layout.warning // 4
     CTRL, QFRC, UD, SENS = (getattr(layout, f) // 8 for f in DataLayout.POINTERS)
-    words = max(TIME, CTRL, QFRC, UD, SENS, NUM // 2) + 1
+    words = max(TIME, CTRL, QFRC, UD, SENS, NUM // 2, (WARN + 2 * NWARNING) // 2) + 1
     mod, name = law.py_func.__module__, law.py_func.__name__
     src = (Path(__file__).parent / "_fast_callback.py").read_text()  # read, never imported: cfuncs compile eagerly
     lines = []
@@ -437,8 +473,8 @@ def _make_callback(law: Callable, layout: DataLayout):
         if line.endswith("# @LAW"):
             line = f"from {mod} import {name} as law  # @LAW"
         elif line.endswith("# @LAYOUT"):
-            line = (f"TIME, NUM, CTRL, QFRC, UD, SENS, WORDS = {TIME}, {NUM}, {CTRL}, {QFRC}, {UD}, {SENS}, "
-                    f"{words}  # @LAYOUT")
+            line = (f"TIME, NUM, CTRL, QFRC, UD, SENS, WORDS, WARN, NW = {TIME}, {NUM}, {CTRL}, {QFRC}, {UD}, "
+                    f"{SENS}, {words}, {WARN}, {NWARNING}  # @LAYOUT")
         lines.append(line)
     text = "\n".join(lines) + "\n"
     h = hashlib.sha256()
@@ -521,6 +557,15 @@ class SimBuffer:
         p = int(self.buf[H_PEAK])
         return self.buf[p:p + self.n].copy()
 
+    @property
+    def stop_warnings(self) -> dict[str, int]:
+        """MuJoCo's warning counters (name -> count, those > 0) at the step where the callback found the run
+        diverged (after that step's ``mj_step1``, where the Python loop stops): the callback copies them then."""
+        if self.status != STATUS_DIVERGED:
+            raise SimulationError("stop_warnings: the run did not stop on a divergence")
+        w = int(self.buf[H_WARN])
+        return counts_by_name(self.buf[w:w + NWARNING].astype(np.int64))
+
     def attach(self, d: mujoco.MjData) -> None:
         """Point d's userdata at this buffer (the callback then runs this simulation)."""
         ud = d.userdata.view(np.int64)
@@ -552,17 +597,17 @@ def make_buffer(robot: RobotModel, kernel: Kernel, reference: Reference, state: 
     names = [nm for nm, _ in kernel.signals]
     th_at = -1.0
     if "theta_hat" in names:
-        th_at = float(sum(int(np.prod(s)) for nm, s in kernel.signals[:names.index("theta_hat")]))
+        th_at = float(sum(math.prod(s) for nm, s in kernel.signals[:names.index("theta_hat")]))
     params = kernel.params if kernel.at_period is None else kernel.at_period(kernel.params, control_every * dt)
     sections = [("params", params), ("state", state), ("idx", idx), ("ref", rp), ("peak", np.zeros(n)),
                 ("u", np.zeros(n)), ("sig", np.zeros(kernel.nsig)),
                 ("lim", np.array([limits.angle, limits.rate, limits.torque, th_at])), ("scratch", np.zeros(8 * n)),
-                ("dist", _dist_params(disturbance, n))]
+                ("dist", _dist_params(disturbance, n)), ("warn", np.zeros(NWARNING))]
     size = HEADER + sum(len(a) for _, a in sections)
     buf = np.zeros(size)
     at = HEADER
     for (_name, a), h in zip(sections, (H_PARAMS, H_STATE, H_IDX, H_REF, H_PEAK, H_U, H_SIG, H_LIM, H_SCRATCH,
-                                         H_DIST), strict=True):
+                                         H_DIST, H_WARN), strict=True):
         buf[h] = at
         buf[at:at + len(a)] = a
         at += len(a)
@@ -605,7 +650,7 @@ def split_record(sb: SimBuffer, keep: int) -> tuple[np.ndarray, dict, dict]:
     base = {key: rec[:, 1 + r * n:1 + (r + 1) * n] for r, key in enumerate(BASE_SIGNALS)}
     ctrl, at = {}, 1 + 8 * n
     for name, shape in sb.kernel.signals:
-        size = int(np.prod(shape))
+        size = math.prod(shape)
         ctrl[name] = rec[:, at:at + size].reshape((rec.shape[0], *shape))
         at += size
     return time, base, ctrl
@@ -662,7 +707,9 @@ def run_loop(robot: RobotModel, controller: Controller, reference: Reference, x0
                 buf0, k0 = sb.buf.copy(), sb.steps_done
                 mujoco.mj_step(m, d, nstep=nstep)
                 done += nstep
-                if sb.status != STATUS_RUNNING or _badqacc(d).number > badqacc0:
+                if sb.status == STATUS_DIVERGED:  # the callback kept the warning counters of the stopping step
+                    break
+                if _badqacc(d).number > badqacc0:
                     _replay_to_stop(m, d, saved, sb, buf0, k0, badqacc0)
                     break
                 if progress is not None:
@@ -670,17 +717,19 @@ def run_loop(robot: RobotModel, controller: Controller, reference: Reference, x0
         except KeyboardInterrupt:
             interrupted = True
     d.userdata[:USERDATA_WORDS] = 0.0  # detach: the buffer may go away
-    from fjr_mujoco.simulate import warning_counts
-    return outcome(robot, sb, warning_counts(d), limits, interrupted=interrupted,
+    if sb.status == STATUS_DIVERGED:
+        return outcome(robot, sb, sb.stop_warnings, limits, interrupted=interrupted, qacc=False)
+    return outcome(robot, sb, counts_by_name(warning_numbers(layout, d)), limits, interrupted=interrupted,
                    qacc=_badqacc(d).number > badqacc0)
 
 
 def _replay_to_stop(m, d, saved, sb: SimBuffer, buf0: np.ndarray, k0: int, badqacc0: int) -> None:
     """Re-run the chunk in which the run stopped up to the step where the Python loop stops, so that MuJoCo's
     warning counters (the only state of d the Result reads) are those of the Python loop: the chunk went on
-    stepping the diverged plant (torque zero) after the stop. The replay is bit-identical (same data, same
-    buffer). Diverged at step k: steps k0..k-1, then k's mj_step1 (the Python loop breaks before mj_step2).
-    Bad acceleration in step k: steps k0..k."""
+    stepping the plant after the stop. The replay is bit-identical (same data, same buffer). Needed only for a
+    bad acceleration in step k (steps k0..k; MuJoCo reset the data, the callback saw no more steps): at a
+    divergence the callback copies the counters itself. Diverged at step k: steps k0..k-1, then k's mj_step1
+    (the Python loop breaks before mj_step2)."""
     diverged = sb.status == STATUS_DIVERGED
     k = sb.steps_done - 1
     mujoco.mj_copyData(d, m, saved)

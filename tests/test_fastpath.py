@@ -73,7 +73,8 @@ def test_layout_found_and_verified_on_a_real_mjdata(single):
     fastpath.verify_layout(layout, d)  # raises on a mismatch
 
 
-@pytest.mark.parametrize("field", ["time", "badqacc_number", "ctrl", "qfrc_applied", "userdata", "sensordata"])
+@pytest.mark.parametrize("field", ["time", "badqacc_number", "warning", "ctrl", "qfrc_applied", "userdata",
+                                   "sensordata"])
 def test_wrong_offset_is_refused(single, field):
     """Each field shifted by one word (what a changed mjData struct would look like) is refused."""
     layout = fastpath.data_layout()
@@ -237,6 +238,26 @@ def test_same_divergence_by_limit(single):
     lim = DivergenceLimits(angle=0.45)
     a, b = both(single.robot, lambda: DSCController(1, paper_bounds("a")), Sinusoid(1), duration=4.0, limits=lim)
     assert a.diverged and a.divergence.signal in ("q1", "q2") and 1.0 < a.time[-1] < 2.5
+    assert_same(a, b)
+
+
+def test_warning_counts_at_a_divergence_are_the_python_loops(single, monkeypatch):
+    """At a divergence the callback itself copies MuJoCo's warning counters of the stopping step (nothing is
+    replayed): a counter raised before the stop (set by hand in the initial data: mjWARN_CONTACTFULL = 3) is
+    reported by both loops, under its own name. A layout whose warning offset is off is refused
+    (test_wrong_offset_is_refused['warning'])."""
+    import fjr_mujoco.simulate as sim
+    real = sim._initial_data
+
+    def marked(*args, **kw):
+        d = real(*args, **kw)
+        d.warning[int(mujoco.mjtWarning.mjWARN_CONTACTFULL)].number = 3
+        return d
+
+    monkeypatch.setattr(sim, "_initial_data", marked)
+    lim = DivergenceLimits(angle=0.45)
+    a, b = both(single.robot, lambda: DSCController(1, paper_bounds("a")), Sinusoid(1), duration=4.0, limits=lim)
+    assert a.diverged and a.meta["mujoco_warnings"] == {"mjWARN_CONTACTFULL": 3}
     assert_same(a, b)
 
 
