@@ -63,8 +63,8 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
                                            int(b[H_PEAK]), int(b[H_U]), int(b[H_SIG]), int(b[H_LIM]),
                                            int(b[H_SCRATCH]))
     nsig = int(b[H_NSIG])
-    meas = b[sc0:sc0 + 4 * n].reshape((4, n))
-    ref = b[sc0 + 4 * n:sc0 + 8 * n].reshape((4, n))
+    meas = carray(_ptr(b.ctypes.data + 8 * sc0), (4, n), np.float64)  # views into the scratch words (no reshape)
+    ref = carray(_ptr(b.ctypes.data + 8 * (sc0 + 4 * n)), (4, n), np.float64)
     idx = b[i0:i0 + 7 * n]
     for r in range(4):
         for i in range(n):
@@ -90,14 +90,17 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
                 b[pk0 + i] = a
     j = int(b[H_J])
     if (not ok or k % int(b[H_REC_EVERY]) == 0) and j < int(b[H_ROWS]):
-        row = rec[j]
-        row[0] = t
+        rec[j, 0] = t
         for r in range(4):
-            row[1 + r * n:1 + (r + 1) * n] = meas[r]
+            for i in range(n):
+                rec[j, 1 + r * n + i] = meas[r, i]
         for r in range(3):
-            row[1 + (4 + r) * n:1 + (5 + r) * n] = ref[r]
-        row[1 + 7 * n:1 + 8 * n] = u
-        row[1 + 8 * n:1 + 8 * n + nsig] = sig
+            for i in range(n):
+                rec[j, 1 + (4 + r) * n + i] = ref[r, i]
+        for i in range(n):
+            rec[j, 1 + 7 * n + i] = u[i]
+        for i in range(nsig):
+            rec[j, 1 + 8 * n + i] = sig[i]
         b[H_J] = j + 1
     b[H_LAST_T] = t
     b[H_K] = k + 1

@@ -778,7 +778,7 @@ DSC_SIGNALS_1 = ("omega1", "omega2", "theta_hat")
 _DSC_KNOWN_OPTIONS = ("filter_init", "theta_bounds", "law", "link_weight")
 
 if numba is not None:
-    @njit(cache=True)
+    @njit(cache=True, inline="always")
     def _dot(a, b):
         """Sum of a_i b_i in index order."""
         out = 0.0
@@ -786,7 +786,7 @@ if numba is not None:
             out += a[i] * b[i]
         return out
 
-    @njit(cache=True)
+    @njit(cache=True, inline="always")
     def phi_eval(c, q, v):
         """PolynomialBounds: c = (const, q2, sin2, v2, v4); same arithmetic as PolynomialBounds.__call__."""
         out = c[0]
