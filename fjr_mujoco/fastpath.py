@@ -62,7 +62,7 @@ from fjr_mujoco.robot import USERDATA_WORDS, RobotModel
 
 try:  # numba is a dependency; without it only the Python backend works
     import numba
-    from numba import literal_unroll, njit, types
+    from numba import njit, types
     from numba.core import cgutils
     from numba.extending import intrinsic
     NUMBA_ERROR = None
@@ -932,13 +932,26 @@ if numba is not None:
     _bs_n2 = njit(cache=True)(_gen.bs_n2)
     _bs_n3 = njit(cache=True)(_gen.bs_n3)
 
-    @njit(cache=True)
-    def _into(flat, out):
-        """The generated outputs (a tuple of floats, and ints where sympy found an exact 0) into a float array."""
-        i = 0
-        for v in literal_unroll(flat):
-            out[i] = v
-            i += 1
+    @intrinsic
+    def _into(typingctx, flat, out):
+        """The generated outputs (a tuple of floats, and ints where sympy found an exact 0) into the float array
+        ``out`` (C-contiguous, room for them: backstepping_kernel sizes it): one cast and store per element,
+        unrolled at compile time (numba.literal_unroll over the mixed tuple dispatched on every element, about
+        5 ns each, 1.5 us per step for n = 3)."""
+        if not (isinstance(flat, types.BaseTuple) and isinstance(out, types.Array) and out.ndim == 1
+                and out.dtype == types.float64 and out.layout == "C"):
+            return None
+        sig = types.void(flat, out)
+
+        def codegen(context, builder, signature, args):
+            tup, arr = args
+            tupty, arrty = signature.args
+            data = context.make_array(arrty)(context, builder, arr).data
+            for i, ty in enumerate(tupty.types):
+                v = context.cast(builder, builder.extract_value(tup, i), ty, types.float64)
+                builder.store(v, cgutils.gep_inbounds(builder, data, i))
+            return context.get_dummy_value()
+        return sig, codegen
 
     @njit(cache=True)
     def _gen_params(p):
