@@ -615,7 +615,7 @@ def make_buffer(robot: RobotModel, kernel: Kernel, reference: Reference, state: 
         raise ConfigError(f"kernel {kernel.key}: state has {len(state)} values, expected {kernel.nstate}")
     rows = (steps + record_every - 1) // record_every + 1
     width = 1 + 8 * n + kernel.nsig
-    rec = np.zeros((rows, width))
+    rec = np.empty((rows, width))  # rows are read only once written (outcome keeps the first H_J of them)
     buf[[H_STATUS, H_K, H_J, H_ROWS, H_REC_EVERY, H_CTRL_EVERY, H_N, H_BADQACC0, H_LAST_T, H_DT_CTRL, H_WIDTH,
          H_NSIG, H_SIZE, H_JERK, H_STEPS]] = [STATUS_RUNNING, 0, 0, rows, record_every, control_every, n, badqacc0,
                                                np.nan, control_every * dt, width, kernel.nsig, size,
@@ -673,10 +673,12 @@ def outcome(robot: RobotModel, sb: SimBuffer, warnings: dict[str, int], limits, 
         keep = j + 1 if divergence.pop("finite_row") else j
     elif qacc:
         divergence = qacc_divergence(sb.last_t + float(robot.model.opt.timestep))
-    # copies: the result must not keep the whole preallocated record alive
-    time = time[:keep].copy()
-    base = {k: v[:keep].copy() for k, v in base.items()}
-    ctrl = {k: v[:keep].copy() for k, v in ctrl.items()}
+    # a run that stopped early is copied out (the result must not keep the whole preallocated record alive); one
+    # that used its record (all rows but the spare stop row) keeps views of it
+    cut = (lambda v: v[:keep].copy()) if keep < sb.rec.shape[0] - 1 else (lambda v: v[:keep])
+    time = cut(time)
+    base = {k: cut(v) for k, v in base.items()}
+    ctrl = {k: cut(v) for k, v in ctrl.items()}
     return LoopOutcome(time, base, ctrl, keep, divergence, interrupted, sb.peak_u, warnings)
 
 
