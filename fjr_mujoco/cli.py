@@ -106,7 +106,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "python (the readable reference loop) or compiled (refused with the reason when it cannot)")
     r.add_argument("--check-dt", type=float, nargs="?", const=0.5, default=None, metavar="FACTOR",
                    help="also rerun the same controller at dt * FACTOR (default 0.5) and report whether q1 changed "
-                        "by more than --check-dt-tol (metrics.json 'dt_check'); a divergence is never 'converged'")
+                        "by more than --check-dt-tol, twice: with the control period held (metrics.json "
+                        "'dt_check': is the simulation converged?) and refined with the step ('control_rate_check': "
+                        "how far is the sampled law from its continuous form?); a divergence is never 'converged'")
     r.add_argument("--check-dt-tol", type=float, default=None, metavar="RAD",
                    help="tolerance of --check-dt on q1 [rad] (default 1e-3)")
     v = r.add_argument_group("video (needs PyAV, the 'video' extra; headless: MUJOCO_GL=egl)")
@@ -260,15 +262,21 @@ def check_output_dir(out: Path) -> None:
         raise ConfigError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
 
 
-def _check_dt(a: argparse.Namespace, plan, result) -> dict:
-    """--check-dt: the same controller rerun at dt * FACTOR; the verdict (JSON-able, with its one-line message)."""
+def _check_dt(a: argparse.Namespace, plan, result) -> dict[str, dict]:
+    """--check-dt: the same controller rerun at dt * FACTOR twice; the verdicts (JSON-able, each with its one-line
+    message). ``dt_check``: the control period held (only the plant's step refined: is the simulation of this
+    sampled-data loop converged?); ``control_rate_check``: the control period refined with the step (how far is the
+    sampled law from its continuous-time form?)."""
     from fjr_mujoco.convergence import TOL_RAD, check_dt
     from fjr_mujoco.run import build_run
 
     tol = a.check_dt_tol if a.check_dt_tol is not None else TOL_RAD
-    verdict = check_dt(lambda dt: build_run(plan.at_dt(dt)).simulate(), plan.dt, factor=a.check_dt, tol_rad=tol,
-                       t_transient=plan.transient, base=result)
-    return verdict.as_dict()
+    out = {}
+    for key, hold in (("dt_check", True), ("control_rate_check", False)):
+        verdict = check_dt(lambda dt, hold=hold: build_run(plan.at_dt(dt, hold_control_period=hold)).simulate(),
+                           plan.dt, factor=a.check_dt, tol_rad=tol, t_transient=plan.transient, base=result)
+        out[key] = verdict.as_dict()
+    return out
 
 
 def _cmd_run(a: argparse.Namespace) -> int:
@@ -284,6 +292,11 @@ def _cmd_run(a: argparse.Namespace) -> int:
     if a.video is not None:  # refuse bad video options before the run, not after it
         from fjr_mujoco.render import check_options
         check_options(robot, fps=a.fps, width=a.width, height=a.height, camera=a.camera)
+    if a.check_dt is not None:  # refused before the run, not after it
+        f = a.check_dt
+        if not (0 < f < 1) or abs(1 / f - round(1 / f)) > 1e-9 / f:
+            raise ConfigError(f"--check-dt FACTOR must be 1/k for a whole k >= 2 (0.5, 0.25, ...: the check also "
+                              f"reruns with the control period held, a whole number of the smaller steps), got {f:g}")
     out = Path(a.out)
     if (out / "result.npz").exists():
         print(f"fjr: replacing the previous run in {out}")
@@ -309,7 +322,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
     met = metrics(result, t_transient=plan.transient)
     met["controller"] = run.controller.describe().get("name", spec.controller)
     if a.check_dt is not None and not result.interrupted:
-        met["dt_check"] = _check_dt(a, plan, result)
+        met.update(_check_dt(a, plan, result))
     write_json(out / "metrics.json", met)
     plot_tracking(result, out / "tracking.png")
     dt = plan.dt
@@ -332,7 +345,10 @@ def _cmd_run(a: argparse.Namespace) -> int:
             print(f"  (no samples at t >= --transient {plan.transient:g} s: the error metrics are undefined; lower "
                   f"--transient)")
     if "dt_check" in met:
-        print(f"  dt check: {met['dt_check']['message']}")
+        period = spec.control_every * dt
+        print(f"  dt check (plant step refined, control period {period:g} s held): {met['dt_check']['message']}")
+        print(f"  control-rate check (control period refined with the step): "
+              f"{met['control_rate_check']['message']}")
     if result.meta["mujoco_warnings"]:
         print(f"  MuJoCo warnings: {result.meta['mujoco_warnings']}")
     print(f"  wrote {out / 'result.npz'}, {out / 'metrics.json'}, {out / 'tracking.png'}")

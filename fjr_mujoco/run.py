@@ -217,14 +217,28 @@ class RunPlan:
     def dt(self) -> float:
         return float(self.robot.model.opt.timestep)
 
-    def at_dt(self, dt: float) -> RunPlan:
+    def at_dt(self, dt: float, *, hold_control_period: bool = False) -> RunPlan:
         """The same run (same controller: gains, bounds, options) at another physics step dt [s]: for step
-        convergence checks (:func:`fjr_mujoco.convergence.check_dt`); the record keeps the same time spacing."""
+        convergence checks (:func:`fjr_mujoco.convergence.check_dt`); the record keeps the same time spacing.
+
+        ``hold_control_period``: the controller keeps its sampling period (control_every scaled by the old over
+        the new dt, which must be a whole number): only the plant's integration is refined, which is what says
+        whether the simulation of this sampled-data loop is converged. Without it the control period shrinks with
+        dt (the controller runs faster), which says how far the sampled law is from its continuous-time form."""
         robot = self.robot.with_timestep(dt)
         spacing = self.record_every * self.dt
-        return replace(self, robot=robot, steps=int(round(self.spec.duration / dt)),
+        spec, what = self.spec, "same controller"
+        if hold_control_period:
+            k = self.spec.control_every * self.dt / dt
+            if abs(k - round(k)) > 1e-9 * k or round(k) < 1:
+                raise ConfigError(f"holding the control period {self.spec.control_every * self.dt:g} s at dt = "
+                                  f"{dt:g} s needs a whole number of steps per period, got {k:.6g} (use a "
+                                  "factor 1/k, e.g. 0.5)")
+            spec = replace(spec, control_every=int(round(k)))
+            what = f"same controller, same control period {self.spec.control_every * self.dt:g} s"
+        return replace(self, spec=spec, robot=robot, steps=int(round(self.spec.duration / dt)),
                        record_every=max(1, int(round(spacing / dt))),
-                       notes=(*self.notes, f"rerun at dt = {dt:g} s (same controller) for the step check"))
+                       notes=(*self.notes, f"rerun at dt = {dt:g} s ({what}) for the step check"))
 
     def describe(self) -> dict:
         """JSON-able provenance: the spec and what was decided."""

@@ -175,12 +175,27 @@ def test_check_dt_reruns_the_same_controller_and_reports_in_metrics(tmp_path, ca
     and 1e-5 rad is not; from rest the run diverges at both steps and is never called converged."""
     base = ["run", "single_link", "--case", "a", "--duration", "2", "--check-dt"]
     assert main([*base, "--check-dt-tol", "1e-2", "--out", str(tmp_path / "a")]) == 0
-    v = json.loads((tmp_path / "a" / "metrics.json").read_text())["dt_check"]
-    assert v["status"] == "converged" and [r["dt"] for r in v["runs"]] == [1e-3, 5e-4]
-    assert main([*base, "--check-dt-tol", "1e-5", "--out", str(tmp_path / "b")]) == 0
-    assert json.loads((tmp_path / "b" / "metrics.json").read_text())["dt_check"]["status"] == "changed"
+    m = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    v, c = m["dt_check"], m["control_rate_check"]
+    for w in (v, c):
+        assert w["status"] == "converged" and [r["dt"] for r in w["runs"]] == [1e-3, 5e-4]
+    # refining only the plant's step at the 1 ms control period moves q1 far less than refining the control
+    # period with it (measured 8.3e-6 against 9.2e-4 rad): the single link's error at 1 ms is the zero-order
+    # hold's, not the integrator's; a factor 10 between them is a wide margin on a factor 110
+    assert v["max_q1_change"] < 0.1 * c["max_q1_change"]
+    assert main([*base, "--check-dt-tol", "1e-4", "--out", str(tmp_path / "b")]) == 0
+    m = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert m["control_rate_check"]["status"] == "changed" and m["dt_check"]["status"] == "converged"
     assert main([*base, "--initial", "rest", "--out", str(tmp_path / "c")]) == 3
-    assert json.loads((tmp_path / "c" / "metrics.json").read_text())["dt_check"]["status"] == "diverged"
+    m = json.loads((tmp_path / "c" / "metrics.json").read_text())
+    assert m["dt_check"]["status"] == "diverged" and m["control_rate_check"]["status"] == "diverged"
+    assert main([*base[:-1], "--check-dt", "0.3", "--out", str(tmp_path / "d")]) == 2  # not 1/k: refused
+    assert "must be 1/k" in capsys.readouterr().err
     plan = plan_run(RunSpec(model="two_link_planar", duration=0.1))
     half = plan.at_dt(plan.dt / 2)
     assert half.gains == plan.gains and half.dsc_options == plan.dsc_options and half.steps == 2 * plan.steps
+    assert half.spec.control_every == 1
+    held = plan.at_dt(plan.dt / 4, hold_control_period=True)
+    assert held.spec.control_every == 4 and held.steps == 4 * plan.steps and held.gains == plan.gains
+    with pytest.raises(ConfigError, match="whole number"):
+        plan.at_dt(plan.dt * 0.3, hold_control_period=True)
