@@ -35,6 +35,7 @@ from fjr_mujoco.fastpath import (
     H_STATE,
     H_STATUS,
     H_U,
+    H_WARN,
     H_WIDTH,
     HEADER,
     MAGIC,
@@ -48,11 +49,11 @@ from fjr_mujoco.fastpath import (
 )
 from fjr_mujoco.fastpath import dsc_law as law  # @LAW
 
-TIME, NUM, CTRL, QFRC, UD, SENS, WORDS = 0, 0, 0, 0, 0, 0, 1  # @LAYOUT
+TIME, NUM, CTRL, QFRC, UD, SENS, WORDS, WARN, NW = 0, 0, 0, 0, 0, 0, 1, 0, 0  # @LAYOUT
 
 
 @njit(cache=True)
-def step(b, t, sens, ctrl, qfrc, nbad, rec):
+def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
     if b[H_STATUS] != STATUS_RUNNING:
         return
     k = int(b[H_K])
@@ -63,8 +64,8 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec):
                                            int(b[H_PEAK]), int(b[H_U]), int(b[H_SIG]), int(b[H_LIM]),
                                            int(b[H_SCRATCH]))
     nsig = int(b[H_NSIG])
-    meas = b[sc0:sc0 + 4 * n].reshape((4, n))
-    ref = b[sc0 + 4 * n:sc0 + 9 * n].reshape((5, n))
+    meas = carray(_ptr(b.ctypes.data + 8 * sc0), (4, n), np.float64)  # views into the scratch words (no reshape)
+    ref = carray(_ptr(b.ctypes.data + 8 * (sc0 + 4 * n)), (5, n), np.float64)
     idx = b[i0:i0 + 7 * n]
     for r in range(4):
         for i in range(n):
@@ -93,19 +94,25 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec):
                 b[pk0 + i] = a
     j = int(b[H_J])
     if (not ok or k % int(b[H_REC_EVERY]) == 0) and j < int(b[H_ROWS]):
-        row = rec[j]
-        row[0] = t
+        rec[j, 0] = t
         for r in range(4):
-            row[1 + r * n:1 + (r + 1) * n] = meas[r]
+            for i in range(n):
+                rec[j, 1 + r * n + i] = meas[r, i]
         for r in range(3):
-            row[1 + (4 + r) * n:1 + (5 + r) * n] = ref[r]
-        row[1 + 7 * n:1 + 8 * n] = u
-        row[1 + 8 * n:1 + 8 * n + nsig] = sig
+            for i in range(n):
+                rec[j, 1 + (4 + r) * n + i] = ref[r, i]
+        for i in range(n):
+            rec[j, 1 + 7 * n + i] = u[i]
+        for i in range(nsig):
+            rec[j, 1 + 8 * n + i] = sig[i]
         b[H_J] = j + 1
     b[H_LAST_T] = t
     b[H_K] = k + 1
     if not ok:
         b[H_STATUS] = STATUS_DIVERGED
+        w0 = int(b[H_WARN])
+        for i in range(NW):  # MuJoCo's warning counters where the Python loop stops (no replay needed)
+            b[w0 + i] = di[WARN + 2 * i + 1]
         for i in range(n):
             ctrl[int(idx[4 * n + i])] = 0.0
         return
@@ -147,4 +154,4 @@ def callback(m, d):
     sens = carray(_ptr(dw[SENS]), (UNSIZED,), np.float64)  # read only at the robot's sensor addresses
     ctrl = carray(_ptr(dw[CTRL]), (UNSIZED,), np.float64)  # written only at the robot's actuator ids
     qfrc = carray(_ptr(dw[QFRC]), (UNSIZED,), np.float64)  # written only at the robot's link and rotor dofs
-    step(b, df[TIME], sens, ctrl, qfrc, di[NUM], rec)
+    step(b, df[TIME], sens, ctrl, qfrc, di[NUM], rec, di)
