@@ -45,6 +45,7 @@ from fjr_mujoco.fastpath import (
     USERDATA_WORDS,
     _ptr,
     ref_eval,
+    ref_eval_order4,
 )
 from fjr_mujoco.fastpath import dsc_law as law  # @LAW
 
@@ -64,12 +65,15 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
                                            int(b[H_SCRATCH]))
     nsig = int(b[H_NSIG])
     meas = carray(_ptr(b.ctypes.data + 8 * sc0), (4, n), np.float64)  # views into the scratch words (no reshape)
-    ref = carray(_ptr(b.ctypes.data + 8 * (sc0 + 4 * n)), (4, n), np.float64)
+    ref = carray(_ptr(b.ctypes.data + 8 * (sc0 + 4 * n)), (5, n), np.float64)
     idx = b[i0:i0 + 7 * n]
     for r in range(4):
         for i in range(n):
             meas[r, i] = sens[int(idx[r * n + i])]
-    ref_eval(b[r0:], t, ref, b[H_JERK] != 0)
+    if b[H_JERK] == 2:  # the snap, with Reference.sample(t, 4)'s arithmetic
+        ref_eval_order4(b[r0:], t, ref)
+    else:
+        ref_eval(b[r0:], t, ref, b[H_JERK] != 0)
     u = b[u0:u0 + n]
     sig = b[g0:g0 + nsig]
     if k % int(b[H_CTRL_EVERY]) == 0:
