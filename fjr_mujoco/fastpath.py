@@ -872,10 +872,11 @@ def dsc_kernel(c) -> Kernel:
 _BS_PIECES = ("z1", "z2", "omega1", "x3s", "dx3s_dth", "psi1", "psi2", "Psi2", "z3", "x4s", "dx4s_dth", "J4_x2",
               "A3", "Phi")
 _BS_LAWS = ("corrected", "printed", "knownB")
-_BS_KNOWN_OPTIONS = ("cancel_a2", "theta_bounds", "rotor_inertia")
+_BS_KNOWN_OPTIONS = ("cancel_a2", "theta_bounds", "rotor_inertia", "x3_law", "link_weight")
 BS_SIGNALS = (("z1", 1), ("z2", 1), ("z3", 1), ("z4", 1), ("x3_star", 1), ("x4_star", 1), ("theta_hat", 0),
               ("omega1", 0), ("omega2", 0), ("psi1", 0), ("psi2", 0), ("psi3", 0), ("psi4", 0), ("Psi", 0))
-_BS_P = 28  # start of the piece offsets in the parameter vector
+_BS_G = 16  # generated scalar parameters (tools/gen_backstepping.PARAMS); the n link weights follow them
+_BS_K = 13 + len(_BS_PIECES)  # kernel scalars (c4 .. hi, phi2[5]) and the piece offsets, after the generated ones
 
 if numba is not None:
     from fjr_mujoco.controllers import _bs_generated as _gen
@@ -891,41 +892,56 @@ if numba is not None:
             out[i] = v
             i += 1
 
+    # the generated functions unpack p as a tuple of _BS_G + n floats (the scalars, then the link weights)
     @njit(cache=True)
-    def _gen_params(p):
-        return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13], p[14])
+    def _gen_params_1(p):
+        return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13], p[14],
+                p[15], p[16])
+
+    @njit(cache=True)
+    def _gen_params_2(p):
+        return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13], p[14],
+                p[15], p[16], p[17])
+
+    @njit(cache=True)
+    def _gen_params_3(p):
+        return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13], p[14],
+                p[15], p[16], p[17], p[18])
 
     @njit(cache=True)
     def _bs_finish(flat, meas, p, st, u, sig, dt):
         """BacksteppingLaw.evaluate on the generated outputs ``flat`` (an array), then BacksteppingController.advance,
         element by element in the reference's order of operations, with no temporary arrays.
-        p: generated parameters [0:15], c4, eps1, eps2, b2, law (0 corrected, 1 printed, 2 knownB), bounded, lo, hi,
-        phi2[5] (23:28), offsets of the pieces in flat (28:42), B (n) for knownB, room for flat."""
+        p: generated parameters [0:16 + n] (ff at 15, the link weights after it), then from b = 16 + n: c4, eps1,
+        eps2, b2, law (0 corrected, 1 printed, 2 knownB), bounded, lo, hi, phi2[5] (b + 8: b + 13), offsets of the
+        pieces in flat (b + 13: b + 27), B (n) for knownB, room for flat."""
         n = meas.shape[1]
         x1, x3, x4 = meas[0], meas[2], meas[3]
-        o = p[_BS_P:_BS_P + 14]
+        b = _BS_G + n
+        o = p[b + 13:b + 27]
         z1_, z2_, om1_, x3s_, dx3_, psi1_, psi2_, Psi2_, z3_, x4s_, dx4_, J4_, A3_, Phi_ = (
             int(o[0]), int(o[1]), int(o[2]), int(o[3]), int(o[4]), int(o[5]), int(o[6]), int(o[7]), int(o[8]),
             int(o[9]), int(o[10]), int(o[11]), int(o[12]), int(o[13]))
-        c4, eps1, eps2, b2, law = p[15], p[16], p[17], p[18], int(p[19])
-        gamma, sigma, nu = p[5], p[6], p[7]
+        c4, eps1, eps2, b2, law = p[b], p[b + 1], p[b + 2], p[b + 3], int(p[b + 4])
+        gamma, sigma, nu, ff = p[5], p[6], p[7], p[15]
         th = st[0]
         ee = 0.0
-        x3x3 = 0.0
+        dd = 0.0
         z4z4 = 0.0
         cross = 0.0
         for i in range(n):
             e = x1[i] - x3[i]
             ee += e * e
-            x3x3 += x3[i] * x3[i]
+            d = x3[i] - x1[i] if ff != 0.0 else x3[i]  # |x3 - ff x1|^2 of Lemma 2 (evaluate's d3)
+            dd += d * d
             z4 = x4[i] - flat[x4s_ + i]
             z4z4 += z4 * z4
             cross += flat[z3_ + i] * flat[dx3_ + i]
         j4 = 0.0
         for i in range(n * n):
             j4 += flat[J4_ + i] ** 2
-        psi3 = b2**2 * j4 * (x3x3 + flat[Phi_]) / (2 * nu)
-        omega2 = ee / (2 * eps1) + phi_eval(p[23:28], x3, x4) / (2 * eps2) + psi3
+        psi3 = b2**2 * j4 * (dd + flat[Phi_]) / (2 * nu)
+        omega2 = ee / (2 * eps1) + phi_eval(p[b + 8:b + 13], x3, x4) / (2 * eps2) + psi3
         Psi = flat[Psi2_] + gamma * omega2 * z4z4
         thdot = Psi - sigma * th
         ww = 0.0
@@ -943,7 +959,7 @@ if numba is not None:
         elif law == 2:
             g = -(c4 + 0.5 + omega2 * th - gamma * omega2 * cross)
             for i in range(n):
-                u[i] = g * (x4[i] - flat[x4s_ + i]) + p[_BS_P + 14 + i] * (flat[A3_ + i] + flat[dx4_ + i] * thdot)
+                u[i] = g * (x4[i] - flat[x4s_ + i]) + p[b + 27 + i] * (flat[A3_ + i] + flat[dx4_ + i] * thdot)
         else:
             psi4 = b2**2 * aa / (2 * nu)
             psi3bar = psi3 - gamma * psi3 * cross
@@ -967,30 +983,35 @@ if numba is not None:
         sig[6 * n + 7] = Psi
         decay = np.exp(-sigma * dt)
         th = th * decay + Psi * (1 - decay) / sigma
-        if p[20] != 0.0:
-            th = min(max(th, p[21]), p[22])
+        if p[b + 5] != 0.0:
+            th = min(max(th, p[b + 6]), p[b + 7])
         st[0] = th
 
     @njit(cache=True)
     def bs_law_1(t, meas, ref, p, st, u, sig, dt):
-        flat = p[_BS_P + 14 + 1:]
-        _into(_bs_n1(meas[0], meas[1], meas[2], meas[3], ref[0], ref[1], ref[2], ref[3], st[0], _gen_params(p)), flat)
+        flat = p[_BS_G + 1 + _BS_K + 1:]
+        _into(_bs_n1(meas[0], meas[1], meas[2], meas[3], ref[0], ref[1], ref[2], ref[3], st[0], _gen_params_1(p)),
+              flat)
         _bs_finish(flat, meas, p, st, u, sig, dt)
 
     @njit(cache=True)
     def bs_law_2(t, meas, ref, p, st, u, sig, dt):
-        flat = p[_BS_P + 14 + 2:]
-        _into(_bs_n2(meas[0], meas[1], meas[2], meas[3], ref[0], ref[1], ref[2], ref[3], st[0], _gen_params(p)), flat)
+        flat = p[_BS_G + 2 + _BS_K + 2:]
+        _into(_bs_n2(meas[0], meas[1], meas[2], meas[3], ref[0], ref[1], ref[2], ref[3], st[0], _gen_params_2(p)),
+              flat)
         _bs_finish(flat, meas, p, st, u, sig, dt)
 
     @njit(cache=True)
     def bs_law_3(t, meas, ref, p, st, u, sig, dt):
-        flat = p[_BS_P + 14 + 3:]
-        _into(_bs_n3(meas[0], meas[1], meas[2], meas[3], ref[0], ref[1], ref[2], ref[3], st[0], _gen_params(p)), flat)
+        flat = p[_BS_G + 3 + _BS_K + 3:]
+        _into(_bs_n3(meas[0], meas[1], meas[2], meas[3], ref[0], ref[1], ref[2], ref[3], st[0], _gen_params_3(p)),
+              flat)
         _bs_finish(flat, meas, p, st, u, sig, dt)
 
 
 def backstepping_kernel(c) -> Kernel:
+    """Every law (corrected, printed, knownB) and option (cancel_a2, theta_bounds, x3_law, link_weight) of
+    BacksteppingController for n <= 3, from the generated code that its Python path evaluates."""
     from fjr_mujoco.controllers import _bs_generated as gen
     from fjr_mujoco.controllers.backstepping import BacksteppingOptions
     law = c.law
@@ -1009,13 +1030,15 @@ def backstepping_kernel(c) -> Kernel:
         at += size
     g = c.gains
     tb = c.options.theta_bounds
-    p = np.array([*law._p, g.c4, g.eps1, g.eps2, law.constants.b2, float(_BS_LAWS.index(law.law)),
-                  1.0 if tb is not None else 0.0, *(tb if tb is not None else (0.0, 0.0)),
-                  *_poly(law.bounds.phi2, "phi2", "backstepping"), *(float(offsets[k]) for k in _BS_PIECES),
-                  *(law.B if law.B is not None else np.zeros(n)), *np.zeros(at)], dtype=float)  # + room for flat
+    kernel = [g.c4, g.eps1, g.eps2, law.constants.b2, float(_BS_LAWS.index(law.law)),
+              1.0 if tb is not None else 0.0, *(tb if tb is not None else (0.0, 0.0)),
+              *_poly(law.bounds.phi2, "phi2", "backstepping"), *(float(offsets[k]) for k in _BS_PIECES)]
+    p = np.array([*law._p, *kernel, *(law.B if law.B is not None else np.zeros(n)), *np.zeros(at)],
+                 dtype=float)  # + room for flat
     _poly(law.bounds.phi0, "phi0", "backstepping")
     _poly(law.bounds.phi1, "phi1", "backstepping")
-    if len(law._p) != 15 or p.size != _BS_P + 14 + n + at:
+    if len(law._p) != _BS_G + n or len(gen.PARAMS_N[n]) != _BS_G + n or len(kernel) != _BS_K \
+            or p.size != _BS_G + n + _BS_K + n + at:
         raise ConfigError("backstepping: generated parameter vector has an unexpected length")
     return Kernel(f"backstepping{n}", globals()[fn], p, 1, lambda ctl: np.array([ctl.theta_hat]),
                   tuple((nm, (n,) if k else ()) for nm, k in BS_SIGNALS), needs_jerk=True)

@@ -20,8 +20,13 @@ if not casadi_pieces.available():
     pytest.skip("CasADi not installed (optional: fjr_mujoco[backstepping])", allow_module_level=True)
 CasadiPieces = casadi_pieces.CasadiPieces
 
-# c1, c2, c3, delta1, k_omega1, gamma, sigma, nu, s, ca2, a0, aq2, asin2, av2, av4 (all terms of phi active)
-P = (1.5, 3.0, 2.5, 0.005, 30.0, 0.00055, 0.0004, 1.0, 1.0, 0.0, 0.1, 1.0, 0.5, 0.2, 0.01)
+# c1, c2, c3, delta1, k_omega1, gamma, sigma, nu, s, ca2, a0, aq2, asin2, av2, av4 (all terms of phi active), ff
+P0 = (1.5, 3.0, 2.5, 0.005, 30.0, 0.00055, 0.0004, 1.0, 1.0, 0.0, 0.1, 1.0, 0.5, 0.2, 0.01, 0.0)
+
+
+def _with_weights(p, n):
+    """The printed x3* (19): ff = 0 (in p) and the link weights W = I appended (params(n))."""
+    return (*p, *([1.0] * n))
 
 
 def _point(rng, n):
@@ -42,7 +47,7 @@ def test_casadi_matches_generated_sympy_code(n, s, ca2):
     """Same expressions, two independent constructions (sympy expansion + CSE vs CasADi AD): agreement to 1e-12
     relative (observed ~1e-14; the pieces reach 1e6 in magnitude, so round-off differs in the last digits)."""
     rng = np.random.default_rng(n)
-    p = (*P[:8], s, ca2, *P[10:])
+    p = _with_weights((*P0[:8], s, ca2, *P0[10:]), n)
     c = CasadiPieces(n)
     assert tuple(c.layout) == tuple(gen.META[n]["layout"])
     for _ in range(5):
@@ -70,6 +75,7 @@ def test_casadi_jacobians_match_finite_differences(n):
     truncation error h^2 |x'''| and round-off eps |x| / h leave ~1e-7 relative; tolerance 1e-5)."""
     rng = np.random.default_rng(10 + n)
     c = CasadiPieces(n)
+    P = _with_weights(P0, n)
     a, th = _point(rng, n)
     a = [0.3 * v for v in a]  # moderate state: x4* reaches ~1e4 at unit-size points with these gains
     got = _split(c(*a, th, P), c.layout)
@@ -90,6 +96,7 @@ def test_a3_is_the_known_part_of_x4_star_rate(n):
     the directional derivative of x4* along (x2, ., x4, ., qd', qd'', qd''') with x2 fixed, by central differences."""
     rng = np.random.default_rng(20 + n)
     c = CasadiPieces(n)
+    P = _with_weights(P0, n)
     a, th = _point(rng, n)
     a = [0.3 * v for v in a]
     x1, x2, x3, x4, r0, r1, r2, r3 = a

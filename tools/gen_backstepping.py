@@ -1,27 +1,34 @@
-"""Generate the backstepping controller's expressions (Theorem 1, corrected) with sympy.
+"""Generate the backstepping controller's expressions (Theorem 1, corrected, and its x3* variants) with sympy.
 
-Run with a Python that has sympy (the project venv does not need it):
+Run with a Python that has sympy (a dev tool: ``pip install 'fjr_mujoco[dev]'``; the package never imports it):
 
     python3 tools/gen_backstepping.py 1 2 3 > fjr_mujoco/controllers/_bs_generated.py
 
 For n > 3 the controller does not need this tool: ``fjr_mujoco/controllers/_bs_casadi.py`` builds the same
 expressions by automatic differentiation at run time (CasADi, in milliseconds). The symbolic route explodes:
 measured (2-core machine shared with other jobs, ``nice``), n = 4 took 577 s wall (97 s CPU) and 66 MB, 708357
-raw operations, 3403 after CSE (n = 3: 38 s, 263494 / 2137); n = 5 unfinished after 28 min (stopped); see
-docs/controller_complexity.md.
+raw operations, 3403 after CSE (n = 3: 38 s, 263494 / 2137; before the x3* variants' parameters); n = 5
+unfinished after 28 min (stopped); see docs/controller_complexity.md.
 
-For n joints it builds, symbolically, z1, z2, omega1, x3* (19), its Jacobians, psi1, psi2 (Lemma 2, eq. 9,
-constructed explicitly, see docs/derivations.md), Psi2, x4* (26, with the tuning-function sign as a parameter
-``s``: s = +1 corrected, s = -1 printed; and ``ca2``: 1 cancels the known part A2 of x3*' in x4* instead of
-dominating it with psi2, a departure from Lemma 2, 0 is Theorem 1), dx4*/dtheta-hat and the Jacobians of x4*
-that make up F3. Everything
-is emitted as plain ``math`` code after common-subexpression elimination; the operation counts (sympy
-count_ops of the expression trees before and after CSE) are emitted too: the "explosion of complexity" measured.
+For n joints it builds, symbolically, z1, z2, omega1, x3* (19, or one of its variants below), its Jacobians,
+psi1, psi2 (Lemma 2, eq. 9, constructed explicitly, see docs/derivations.md), Psi2, x4* (26, with the
+tuning-function sign as a parameter ``s``: s = +1 corrected, s = -1 printed; and ``ca2``: 1 cancels the known
+part A2 of x3*' in x4* instead of dominating it with psi2, a departure from Lemma 2, 0 is Theorem 1),
+dx4*/dtheta-hat and the Jacobians of x4* that make up F3. Everything is emitted as plain ``math`` code after
+common-subexpression elimination; the operation counts (sympy count_ops of the expression trees before and after
+CSE) are emitted too: the "explosion of complexity" measured.
 
 Inputs of the generated function ``bs_n<n>(x1, x2, x3, x4, r0, r1, r2, r3, th, p)``: sequences of length n
-(link angle/rate, rotor angle/rate, qd, qd', qd'', qd'''), theta-hat, and the parameter tuple
-p = (c1, c2, c3, delta1, k_omega1, gamma, sigma, nu, s, ca2, a0, aq2, asin2, av2, av4), where phi0 + phi1 =
-a0 + aq2 |x1|^2 + asin2 |sin x1|^2 + av2 |x2|^2 + av4 |x2|^4.
+(link angle/rate, rotor angle/rate, qd, qd', qd'', qd'''), theta-hat, and the parameter tuple ``params(n)``
+p = (c1, c2, c3, delta1, k_omega1, gamma, sigma, nu, s, ca2, a0, aq2, asin2, av2, av4, ff, w_0, ..., w_{n-1}),
+where phi0 + phi1 = a0 + aq2 |x1|^2 + asin2 |sin x1|^2 + av2 |x2|^2 + av4 |x2|^4 and the first virtual control is
+
+    x3* = ff x1 - W (c2 + 1/2 + omega1 theta-hat) z2,   W = diag(w_0, ..., w_{n-1}) [s^2]
+
+(ff = 0, W = I: eq. 19 as printed; ``BacksteppingOptions.x3_law``, docs/derivations.md "Theorem 1 variants").
+With ff = 1 the bounds' phi0 bounds |C x2 + h|^2 without K x1, so Lemma 2's bound on the unknown
+x2' = M^-1 (K (x3 - x1) - C x2 - h - f1) is written with the spring deflection,
+|x2'|^2 <= kappa (|x3 - ff x1|^2 + phi0 + phi1), which psi1 (here) and psi3 (in the controller) carry.
 """
 
 from __future__ import annotations
@@ -32,27 +39,33 @@ import time
 import sympy as sp
 
 PARAMS = ("c1", "c2", "c3", "delta1", "k_omega1", "gamma", "sigma", "nu", "s", "ca2",
-          "a0", "aq2", "asin2", "av2", "av4")
+          "a0", "aq2", "asin2", "av2", "av4", "ff")  # then the n link weights w_0 .. w_{n-1}: params(n)
 OUTPUTS = ("z1", "z2", "omega1", "x3s", "dx3s_dth", "J3_x1", "J3_x2", "J3_r0", "J3_r1", "A2", "psi1", "psi2",
            "Psi2", "z3", "x4s", "dx4s_dth", "J4_x1", "J4_x2", "J4_x3", "J4_r0", "J4_r1", "J4_r2", "A3", "Phi")
+
+
+def params(n: int) -> tuple[str, ...]:
+    """The generated function's parameter names for n joints: PARAMS, then the link weights w_0 .. w_{n-1}."""
+    return PARAMS + tuple(f"w_{i}" for i in range(n))
 
 
 def build(n: int):
     vec = lambda nm: sp.Matrix(sp.symbols(f"{nm}_0:{n}", real=True))  # noqa: E731
     x1, x2, x3, x4, r0, r1, r2, r3 = (vec(k) for k in ("x1", "x2", "x3", "x4", "r0", "r1", "r2", "r3"))
     th = sp.Symbol("th", real=True)
-    c1, c2, c3, delta1, kw1, gamma, sigma, nu, s, ca2, a0, aq2, asin2, av2, av4 = sp.symbols(PARAMS, real=True)
+    c1, c2, c3, delta1, kw1, gamma, sigma, nu, s, ca2, a0, aq2, asin2, av2, av4, ff = sp.symbols(PARAMS, real=True)
+    W = sp.diag(*sp.symbols(params(n)[len(PARAMS):], real=True))
     sq = lambda v: (v.T * v)[0, 0]  # noqa: E731
     frob2 = lambda J: sum(e**2 for e in J)  # noqa: E731
     z1 = x1 - r0
     z2 = x2 - r1 + (c1 + 1) * z1
     Phi = a0 + aq2 * sq(x1) + asin2 * sum(sp.sin(e) ** 2 for e in x1) + av2 * sq(x2) + av4 * sq(x2) ** 2
     omega1 = Phi / delta1 + kw1
-    x3s = -(c2 + sp.Rational(1, 2) + omega1 * th) * z2                                   # (19)
+    x3s = ff * x1 - W * ((c2 + sp.Rational(1, 2) + omega1 * th) * z2)   # (19) for ff = 0, W = I; its variants
     J3 = {k: x3s.jacobian(v) for k, v in (("x1", x1), ("x2", x2), ("r0", r0), ("r1", r1))}
     dx3 = x3s.diff(th)
     A2 = J3["x1"] * x2 + J3["r0"] * r1 + J3["r1"] * r2         # known part of F2; F2 = A2 + J3_x2 x2'
-    psi1 = frob2(J3["x2"]) * (sq(x3) + Phi) / (2 * nu)
+    psi1 = frob2(J3["x2"]) * (sq(x3 - ff * x1) + Phi) / (2 * nu)  # |x2'|^2 <= kappa (|x3 - ff x1|^2 + Phi)
     psi2 = sq(A2) / (2 * nu)
     z3 = x3 - x3s
     Psi2 = gamma * omega1 * sq(z2) + gamma * psi1 * sq(z3)
@@ -93,7 +106,7 @@ def emit(n: int) -> tuple[str, dict]:
     ops["all_cse"] = int(sum(sp.count_ops(v) for _, v in repl) + sum(sp.count_ops(e) for e in red))
     ops["cse_temporaries"] = len(repl)
     lines = [f"def bs_n{n}(x1, x2, x3, x4, r0, r1, r2, r3, th, p):"]
-    lines.append(f"    {', '.join(PARAMS)} = p")
+    lines.append(f"    {', '.join(params(n))}, = p")
     for nm in ("x1", "x2", "x3", "x4", "r0", "r1", "r2", "r3"):
         lines.append(f"    {', '.join(f'{nm}_{i}' for i in range(n))}, = {nm}")
     pr = sp.printing.pycode
@@ -116,7 +129,8 @@ def main(ns: list[int]) -> None:
         print(code)
         meta[n] = m
         print(f"generated n={n}: {m['ops']}", file=sys.stderr)
-    print(f"PARAMS = {PARAMS!r}")
+    print(f"PARAMS = {PARAMS!r}  # then the n link weights (PARAMS_N)")
+    print(f"PARAMS_N = {{{', '.join(f'{n}: {params(n)!r}' for n in ns)}}}")
     print(f"OUTPUTS = {OUTPUTS!r}")
     print(f"META = {meta!r}")
     print(f"FUNCTIONS = {{{', '.join(f'{n}: bs_n{n}' for n in ns)}}}")

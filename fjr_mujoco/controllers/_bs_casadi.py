@@ -3,7 +3,8 @@
 The same expressions as tools/gen_backstepping.py (sympy, shipped for n = 1..3 in ``_bs_generated.py``), in the
 same output order and layout, so :class:`fjr_mujoco.controllers.backstepping.BacksteppingLaw` can use either;
 ``tests/test_backstepping_n.py`` checks that the two agree for n = 1..3 and the Jacobians against finite
-differences for n = 4..7. Building takes milliseconds (no symbolic expansion: CasADi's SX graph with its own
+differences for n = 4..7 (the x3* variants, parameters ff and w: also tests/test_backstepping_variants.py).
+Building takes milliseconds (no symbolic expansion: CasADi's SX graph with its own
 common subexpressions), where sympy took 3, 12, 38 s for n = 1, 2, 3 and about 10 min for n = 4
 (docs/controller_complexity.md). CasADi is an optional dependency (``pip install fjr_mujoco[backstepping]``).
 """
@@ -17,9 +18,15 @@ import numpy as np
 from fjr_mujoco.errors import ConfigError
 
 PARAMS = ("c1", "c2", "c3", "delta1", "k_omega1", "gamma", "sigma", "nu", "s", "ca2",
-          "a0", "aq2", "asin2", "av2", "av4")
+          "a0", "aq2", "asin2", "av2", "av4", "ff")  # then the n link weights w_0 .. w_{n-1}: params(n)
 OUTPUTS = ("z1", "z2", "omega1", "x3s", "dx3s_dth", "J3_x1", "J3_x2", "J3_r0", "J3_r1", "A2", "psi1", "psi2",
            "Psi2", "z3", "x4s", "dx4s_dth", "J4_x1", "J4_x2", "J4_x3", "J4_r0", "J4_r1", "J4_r2", "A3", "Phi")
+
+
+def params(n: int) -> tuple[str, ...]:
+    """Parameter names for n joints, as tools/gen_backstepping.params: PARAMS, then the link weights w_0 .. w_{n-1}
+    of the x3* variants (x3* = ff x1 - W (c2 + 1/2 + omega1 theta-hat) z2, W = diag(w))."""
+    return PARAMS + tuple(f"w_{i}" for i in range(n))
 
 
 def available() -> bool:
@@ -42,14 +49,15 @@ def _casadi():
 @cache
 def build(n: int):
     """(function, layout, shapes): ``function(X)``, X = concatenation of x1, x2, x3, x4, r0, r1, r2, r3 (n each),
-    th and p (len(PARAMS)), returns every output of OUTPUTS flattened (matrices row-major, as the sympy code)
+    th and p (len(params(n))), returns every output of OUTPUTS flattened (matrices row-major, as the sympy code)
     into one vector; layout [(name, size)]."""
     ca = _casadi()
     SX = ca.SX
     x1, x2, x3, x4, r0, r1, r2, r3 = (SX.sym(k, n) for k in ("x1", "x2", "x3", "x4", "r0", "r1", "r2", "r3"))
     th = SX.sym("th")
-    p = SX.sym("p", len(PARAMS))
-    c1, c2, c3, delta1, kw1, gamma, sigma, nu, s, ca2, a0, aq2, asin2, av2, av4 = (p[i] for i in range(len(PARAMS)))
+    p = SX.sym("p", len(params(n)))
+    c1, c2, c3, delta1, kw1, gamma, sigma, nu, s, ca2, a0, aq2, asin2, av2, av4, ff = (p[i] for i in range(len(PARAMS)))
+    w = p[len(PARAMS):]
 
     def sq(v):
         return ca.dot(v, v)
@@ -61,11 +69,11 @@ def build(n: int):
     z2 = x2 - r1 + (c1 + 1) * z1
     Phi = a0 + aq2 * sq(x1) + asin2 * ca.sumsqr(ca.sin(x1)) + av2 * sq(x2) + av4 * sq(x2) ** 2
     omega1 = Phi / delta1 + kw1
-    x3s = -(c2 + 0.5 + omega1 * th) * z2                                                   # (19)
+    x3s = ff * x1 - w * ((c2 + 0.5 + omega1 * th) * z2)        # (19) for ff = 0, w = 1; its variants
     J3 = {k: ca.jacobian(x3s, v) for k, v in (("x1", x1), ("x2", x2), ("r0", r0), ("r1", r1))}
     dx3 = ca.jacobian(x3s, th)
     A2 = J3["x1"] @ x2 + J3["r0"] @ r1 + J3["r1"] @ r2
-    psi1 = frob2(J3["x2"]) * (sq(x3) + Phi) / (2 * nu)
+    psi1 = frob2(J3["x2"]) * (sq(x3 - ff * x1) + Phi) / (2 * nu)  # |x2'|^2 <= kappa (|x3 - ff x1|^2 + Phi)
     psi2 = sq(A2) / (2 * nu)
     z3 = x3 - x3s
     Psi2 = gamma * omega1 * sq(z2) + gamma * psi1 * sq(z3)

@@ -15,12 +15,20 @@ For n joints, x1 = q1, x2 = q1', x3 = q2, x4 = q2', one scalar estimate theta-ha
       psi3bar = psi3 - gamma psi3 z3^T dx3*/dtheta-hat                                                        (32)
     known B ("knownB", B = J assumed known: a departure from Assumption 2, which gives only b1, b2):
       u = -(c4 + 1/2 + omega2 theta-hat - gamma omega2 z3^T dx3*/dtheta-hat) z4 + B (A3 + dx4*/dtheta-hat th')
-``BacksteppingOptions`` holds further named departures (cancel A2 in x4*, theta-hat projection).
     theta-hat' = Psi - sigma theta-hat                                                                        (20)
+``BacksteppingOptions`` holds further named departures (cancel A2 in x4*, theta-hat projection) and the variants of
+the first virtual control, ``x3_law`` (the same step as the DSC's ``DSCOptions.law``; docs/derivations.md,
+"Theorem 1 variants"), whose change the generated derivatives carry into A2, J3, psi1, x4*, A3, J4, dx4*/dtheta-hat:
+
+    printed             x3* = -G1 z2,   G1 = c2 + 1/2 + omega1 theta-hat                                      (19)
+    feedforward         x3* = x1 - G1 z2      (phi0 bounds |C x2 + h|^2 without K x1; psi1, psi3 use |x3 - x1|^2)
+    scaled              x3* = -W G1 z2        (W = link_weight [s^2], a number or per-joint: G1 becomes a rate)
+    feedforward_scaled  x3* = x1 - W G1 z2
 
 s = +1 in the corrected law (the printed minus sign in (26) adds the theta-hat' term instead of cancelling it).
 Lemma 2's functions, constructed explicitly (x2' = M^-1 (K x3 - C x2 - h - K x1 - f1) is the only unknown
-signal; |x2'|^2 <= kappa (|x3|^2 + phi0 + phi1), kappa = 3 max(k2^2, theta0, theta1)/m1^2 <= theta):
+signal; |x2'|^2 <= kappa (|x3|^2 + phi0 + phi1), kappa = 3 max(k2^2, theta0, theta1)/m1^2 <= theta; the
+feed-forward variants write x2' = M^-1 (K (x3 - x1) - C x2 - h - f1) and use |x3 - x1|^2 in place of |x3|^2):
 
     F2 = A2 + J3 x2',  J3 = dx3*/dx2,  A2 = dx3*/dx1 x2 + dx3*/dqd qd' + dx3*/dqd' qd''
     psi1 = |J3|_F^2 (|x3|^2 + phi0 + phi1)/(2 nu),  psi2 = |A2|^2/(2 nu) => -z3^T F2 <= |z3|^2 (psi1 th + psi2) + nu
@@ -51,6 +59,7 @@ from fjr_mujoco.reference import Reference, RefSample
 
 LAWS = ("corrected", "printed", "knownB")
 BACKENDS = ("auto", "generated", "casadi")
+X3_LAWS = ("printed", "feedforward", "scaled", "feedforward_scaled")  # the names of DSCOptions.law
 
 
 @dataclass(frozen=True)
@@ -61,11 +70,20 @@ class BacksteppingOptions:
         cancelled instead of dominated by Lemma 2's psi2 |z3|^2 (standard backstepping; no plant constant needed).
     theta_bounds: ``None`` or ``(lo, hi)``: projection of theta-hat onto [lo, hi] after each update.
     rotor_inertia: B (n,) for ``law="knownB"``; None takes B = b2 I, allowed only when b1 == b2 is given.
+    x3_law: the first virtual control, one of ``X3_LAWS`` (module docstring; the names and checks of
+        ``DSCOptions.law``): ``"printed"`` is eq. (19) (the default, whatever ``law`` is); ``"feedforward"`` adds
+        the measured link angle x1 (the bounds' phi0 must then bound |C x2 + h|^2 without K x1:
+        :func:`fjr_mujoco.tuning.feedforward_design`); ``"scaled"`` multiplies the feedback part by
+        ``link_weight``; ``"feedforward_scaled"`` does both.
+    link_weight: W [s^2] for the scaled laws (required there, refused otherwise): a positive number, or a tuple
+        of n positive numbers for a per-joint (diagonal) weight (:func:`fjr_mujoco.tuning.link_modes`).
     """
 
     cancel_a2: bool = False
     theta_bounds: tuple[float, float] | None = None
     rotor_inertia: tuple[float, ...] | None = None
+    x3_law: str = "printed"
+    link_weight: float | tuple[float, ...] | None = None
 
     def __post_init__(self):
         if self.theta_bounds is not None:
@@ -75,6 +93,37 @@ class BacksteppingOptions:
                                 f"{self.theta_bounds}")
         if self.rotor_inertia is not None and not all(np.isfinite(b) and b > 0 for b in self.rotor_inertia):
             raise GainError(f"BacksteppingOptions: rotor_inertia must be > 0, got {self.rotor_inertia}")
+        if self.x3_law not in X3_LAWS:
+            raise GainError(f"BacksteppingOptions: x3_law must be one of {X3_LAWS}, got {self.x3_law!r}")
+        if self.scaled:
+            w = self.link_weight
+            vals = w if isinstance(w, tuple) else (w,)
+            if w is None or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+                                    and v > 0 for v in vals):
+                raise GainError(f"BacksteppingOptions: x3_law {self.x3_law!r} needs link_weight > 0 [s^2] (a "
+                                f"number, about 1 / max lambda(M^-1 K), or a tuple of n per-joint weights), got {w!r}")
+        elif self.link_weight is not None:
+            raise GainError(f"BacksteppingOptions: link_weight is used only by the scaled x3 laws, got "
+                            f"{self.link_weight!r} with x3_law {self.x3_law!r}")
+
+    @property
+    def feedforward(self) -> bool:
+        """x3* carries the measured link angle x1."""
+        return self.x3_law in ("feedforward", "feedforward_scaled")
+
+    @property
+    def scaled(self) -> bool:
+        """x3*'s feedback part is weighted by link_weight."""
+        return self.x3_law in ("scaled", "feedforward_scaled")
+
+    def weights(self, n: int) -> np.ndarray:
+        """(n,) the diagonal of W (ones for the unscaled laws); a tuple must have n entries."""
+        w = self.link_weight if self.scaled else 1.0
+        if isinstance(w, tuple):
+            if len(w) != n:
+                raise GainError(f"BacksteppingOptions: link_weight has {len(w)} entries, the robot {n} joints")
+            return np.asarray(w, float)
+        return np.full(n, float(w))
 
 
 @dataclass(frozen=True)
@@ -255,9 +304,10 @@ class BacksteppingLaw:
             self._fn = CasadiPieces(n)
             self._layout, self._shapes = self._fn.layout, self._fn.shapes
         g = gains
+        self._ff = 1.0 if options.feedforward else 0.0
         self._p = (g.c1, g.c2, g.c3, g.delta1, g.k_omega1, g.gamma, g.sigma, g.nu,
                    -1.0 if law == "printed" else 1.0, 1.0 if options.cancel_a2 else 0.0,
-                   *_phi_sum_coefficients(bounds))
+                   *_phi_sum_coefficients(bounds), self._ff, *(float(w) for w in options.weights(n)))
 
     def pieces(self, x1, x2, x3, x4, r0, r1, r2, r3, th: float) -> dict[str, np.ndarray | float]:
         """All generated outputs (see tools/gen_backstepping.OUTPUTS) as arrays of their shapes."""
@@ -277,7 +327,8 @@ class BacksteppingLaw:
         z3, dx3 = P["z3"], P["dx3s_dth"]
         z4 = x4 - P["x4s"]
         e = x1 - x3
-        psi3 = b2**2 * float(np.sum(P["J4_x2"] ** 2)) * (float(x3 @ x3) + P["Phi"]) / (2 * g.nu)
+        d3 = x3 - x1 if self._ff else x3  # |x2'|^2 <= kappa (|x3 - ff x1|^2 + phi0 + phi1) (Lemma 2)
+        psi3 = b2**2 * float(np.sum(P["J4_x2"] ** 2)) * (float(d3 @ d3) + P["Phi"]) / (2 * g.nu)
         omega2 = float(e @ e) / (2 * g.eps1) + self.bounds.phi2(x3, x4) / (2 * g.eps2) + psi3
         Psi = P["Psi2"] + g.gamma * omega2 * float(z4 @ z4)
         thdot = Psi - g.sigma * th
