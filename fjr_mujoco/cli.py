@@ -63,7 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
     from fjr_mujoco.run import GAIN_CHOICES
     r.add_argument("--gains", default=None, choices=GAIN_CHOICES,
                    help="dsc gains: printed (the paper's Sec. 5 values) or suggested (fjr_mujoco.tuning, scaled to the "
-                        "model; also lowers dt to what the rule needs); default: printed with --case or on a "
+                        "model; also lowers dt to what the rule needs); backstepping: printed or suggested "
+                        "(tuning.suggest_backstepping at the run's dt); default: printed with --case or on a "
                         "single-joint model (the paper's setting), else suggested")
     r.add_argument("--filter-init", default="eq37", help="DSC filter initial values: eq37 (default) or printed")
     r.add_argument("--theta-bounds", type=float, nargs=2, metavar=("LO", "HI"), default=None,
@@ -74,8 +75,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="DSC first virtual control: printed (eq. 41), feedforward, scaled or feedforward_scaled "
                         "(derived variants, docs/derivations.md, gains from their rule at the run's dt); default: "
                         "printed on one joint or with --case, feedforward_scaled on arms")
+    r.add_argument("--x3-law", default=None,
+                   help="backstepping first virtual control: printed (eq. 19), feedforward, scaled or "
+                        "feedforward_scaled (the DSC variants' derivation for Theorem 1, docs/derivations.md; gains "
+                        "from tuning.suggest_backstepping at the run's dt); default: printed on one joint or with "
+                        "--case, feedforward_scaled on arms")
     r.add_argument("--link-weight", default="per-joint",
-                   help="scaled DSC variants: per-joint (default) or scalar link weight")
+                   help="scaled DSC and backstepping variants: per-joint (default) or scalar link weight")
     r.add_argument("--cancel-a2", action="store_true",
                    help="backstepping: cancel the known part A2 of x3*' in x4* instead of dominating it (departure)")
     r.add_argument("--bounds", default=None,
@@ -243,7 +249,7 @@ def run_spec_from_args(a: argparse.Namespace):
                    gain=tuple(sorted(_gain_pairs(a.gain).items())), bounds=a.bounds,
                    design_box=tuple(a.design_box) if a.design_box else None, filter_init=a.filter_init,
                    theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None, law=a.law, cancel_a2=a.cancel_a2,
-                   dsc_law=a.dsc_law, link_weight=a.link_weight,
+                   dsc_law=a.dsc_law, x3_law=a.x3_law, link_weight=a.link_weight,
                    transient=a.transient, record_every=a.record_every, record_rate=a.record_rate, backend=a.backend,
                    allow_large_dt=a.allow_large_dt,
                    max_steps=a.max_steps)

@@ -97,8 +97,11 @@ class RunSpec:
     law: backstepping's law ("corrected" | "printed" | "knownB"). dsc_law: the first virtual control of the DSC
     law (:data:`fjr_mujoco.controllers.dsc.LAWS`; None: "printed" on one joint, with a case or with explicit
     ``gains``, else :data:`fjr_mujoco.tuning.ARM_LAW`), whose variants take their gains from
-    :func:`fjr_mujoco.tuning.suggest_law` at the run's step; link_weight: "per-joint" or "scalar" weight of the
-    scaled variants.
+    :func:`fjr_mujoco.tuning.suggest_law` at the run's step; x3_law: the same variants of backstepping's first
+    virtual control (:data:`fjr_mujoco.controllers.backstepping.X3_LAWS`; None: "printed", eq. 19, on one joint,
+    with a case or with explicit ``gains``, else :data:`fjr_mujoco.tuning.ARM_LAW`), whose gains then come from
+    :func:`fjr_mujoco.tuning.suggest_backstepping` at the run's step; link_weight: "per-joint" or "scalar" weight
+    of the scaled variants (both controllers).
     record_every: one record row every that many physics steps; record_rate [Hz]: instead, about that many rows per
     simulated second (inf: every step); neither: min(the control rate, 1 kHz), so a record's size does not grow
     with 1/dt. The divergence test and the peak torque see every step either way. backend: "auto" (the compiled
@@ -122,6 +125,7 @@ class RunSpec:
     law: str = "corrected"
     cancel_a2: bool = False
     dsc_law: str | None = None
+    x3_law: str | None = None
     link_weight: str = "per-joint"
     reference: ReferenceSpec = field(default_factory=ReferenceSpec)
     transient: float | None = None
@@ -182,6 +186,12 @@ class RunSpec:
         from fjr_mujoco.controllers.dsc import LAWS
         if self.dsc_law is not None and self.dsc_law not in LAWS:
             raise ConfigError(f"dsc law '{self.dsc_law}' (--dsc-law) is unknown; choose one of {', '.join(LAWS)}")
+        from fjr_mujoco.controllers.backstepping import X3_LAWS
+        if self.x3_law is not None and self.x3_law not in X3_LAWS:
+            raise ConfigError(f"x3 law '{self.x3_law}' (--x3-law) is unknown; choose one of {', '.join(X3_LAWS)}")
+        if self.x3_law is not None and self.controller != "backstepping":
+            raise ConfigError(f"x3 law (--x3-law) applies to the backstepping controller, not to '{self.controller}' "
+                              "(the DSC's variants: --dsc-law)")
         if self.link_weight not in ("per-joint", "scalar"):
             raise ConfigError(f"link weight '{self.link_weight}' (--link-weight) is unknown; choose per-joint or "
                               "scalar")
@@ -212,6 +222,7 @@ class RunPlan:
     record_every: int
     steps: int
     notes: tuple[str, ...]
+    bs_options: object | None = None  # BacksteppingOptions of a backstepping x3* variant (x3_law, link weight)
 
     @property
     def dt(self) -> float:
@@ -282,7 +293,9 @@ def _dsc(plan: RunPlan):
 
 def _bs_gains(parts: dict):
     from fjr_mujoco.controllers.backstepping import BacksteppingGains
-    return BacksteppingGains()
+    from fjr_mujoco.tuning import BacksteppingSuggestion
+    sug = parts["suggestion"]
+    return sug.gains if isinstance(sug, BacksteppingSuggestion) else BacksteppingGains()
 
 
 def _backstepping(plan: RunPlan):
@@ -295,8 +308,9 @@ def _backstepping(plan: RunPlan):
     )
     s, robot = plan.spec, plan.robot
     constants = paper_case_constants(s.case) if s.case else BacksteppingBounds(b2=float(max(robot.rotor_inertia)))
-    options = BacksteppingOptions(cancel_a2=s.cancel_a2, theta_bounds=s.theta_bounds,
-                                  rotor_inertia=tuple(float(b) for b in robot.rotor_inertia))
+    base = plan.bs_options if plan.bs_options is not None else BacksteppingOptions()
+    options = replace(base, cancel_a2=s.cancel_a2, theta_bounds=s.theta_bounds,
+                      rotor_inertia=tuple(float(b) for b in robot.rotor_inertia))
     return BacksteppingController(robot.n, plan.bounds, constants, plan.gains, law=s.law, options=options)
 
 
@@ -410,6 +424,10 @@ def plan_run(spec: RunSpec) -> RunPlan:
     dsc_family = entry.uses_gain_rule
     # explicit gains (printed: the paper's; suggested: the printed law's rule) mean the printed law
     dsc_law = s.dsc_law or ("printed" if s.case is not None or robot.n == 1 or s.gains is not None else ARM_LAW)
+    bs = s.controller == "backstepping"  # Theorem 1: the same variants of the first virtual control (x3_law)
+    x3_law = s.x3_law or ("printed" if s.case is not None or robot.n == 1 or s.gains is not None else ARM_LAW)
+    derived = (dsc_family and dsc_law != "printed") or (bs and x3_law != "printed")
+    derived_name = f"the {dsc_law} law's" if dsc_family else f"the backstepping {x3_law} x3 law's"
     if s.case is not None:
         from fjr_mujoco.paper import paper_bounds, paper_case
         if robot.n != 1:
@@ -432,10 +450,10 @@ def plan_run(spec: RunSpec) -> RunPlan:
     else:
         from fjr_mujoco.design import design_bounds
         q_range = s.design_box
-        if q_range is None and dsc_family and dsc_law != "printed":
+        if q_range is None and derived:
             q_range = s.reference.visited_box(centre)
             notes.append(f"bounds designed on the box the reference visits, widened by {BOX_MARGIN:g} rad: q in "
-                         f"[{q_range[0]:.3g}, {q_range[1]:.3g}] rad (the {dsc_law} law's default; --design-box to "
+                         f"[{q_range[0]:.3g}, {q_range[1]:.3g}] rad ({derived_name} default; --design-box to "
                          "change)")
         design = design_bounds(robot, q_range=q_range)
         bounds = design.bounding_functions()
@@ -445,6 +463,7 @@ def plan_run(spec: RunSpec) -> RunPlan:
     suggestion = None
     dt = s.dt
     dsc_options = None
+    bs_options = None
     if dsc_family and dsc_law != "printed":
         # a derived variant of Theorem 2 (docs/derivations.md): its gains come from the rule that starts from
         # the affordable step, never the paper's
@@ -465,9 +484,35 @@ def plan_run(spec: RunSpec) -> RunPlan:
                      f"for the paper's): {suggestion.summary()}")
         dsc_options = replace(suggestion.options, filter_init=s.filter_init, theta_bounds=s.theta_bounds)
         gains_choice = "suggested"
+    elif bs and (x3_law != "printed" or s.gains == "suggested"):
+        # a derived variant of Theorem 1 (docs/derivations.md, "Theorem 1 variants"), or the printed x3* (19) with
+        # explicitly suggested gains: the gains of tuning.suggest_backstepping at the run's step
+        if s.gains == "printed":
+            raise ConfigError(f"x3 law '{x3_law}' takes its gains from its own rule (tuning.suggest_backstepping); "
+                              "gains 'printed' go with the printed law (--x3-law printed)")
+        if design is None:
+            raise ConfigError(f"backstepping x3 law '{x3_law}' with the rule's gains needs the designed bounds "
+                              "(bounds 'design')")
+        from fjr_mujoco.tuning import suggest_backstepping
+        if dt is None:
+            dt = affordable_dt(robot)
+            notes.append(f"dt = {dt:g} s for the backstepping {x3_law} x3 law: min(the model's "
+                         f"{robot.model.opt.timestep:g} s, 0.01 / omega_max = {0.01 / robot.fastest_mode():.3g} s on "
+                         "the 1-2-5 scale), as the DSC variants; set dt to trade error for speed")
+        suggestion = suggest_backstepping(robot, design, dt=dt, x3_law=x3_law,
+                                          per_joint=s.link_weight == "per-joint", cancel_a2=s.cancel_a2)
+        bounds = suggestion.bounds
+        what = ("a derived variant of Theorem 1 (not the printed eq. 19; --x3-law printed for the paper's)"
+                if x3_law != "printed" else "the printed eq. (19)")
+        notes.append(f"law: {x3_law}, {what}: {suggestion.summary()}")
+        bs_options = suggestion.options
+        gains_choice = "suggested"
     else:
         gains_choice = s.gains or ("printed" if s.case is not None or robot.n == 1 or not dsc_family
                                    else "suggested")
+        if bs and robot.n > 1 and s.case is None:
+            notes.append("law: backstepping with the printed x3* (19) and the paper's gains (the arms' default is "
+                         f"the derived variant {ARM_LAW} with its rule's gains: --x3-law {ARM_LAW})")
     if dsc_family and dsc_law == "printed":
         from fjr_mujoco.controllers import DSCOptions
         dsc_options = DSCOptions(filter_init=s.filter_init, theta_bounds=s.theta_bounds)
@@ -501,7 +546,7 @@ def plan_run(spec: RunSpec) -> RunPlan:
     dt = float(robot.model.opt.timestep)
     reference = s.reference.build(robot.n, centre)
     robot.check_reference_in_ranges(reference, s.duration)  # refused, naming the joint and its range
-    rule_gains = suggestion is not None and dsc_law == "printed"
+    rule_gains = dsc_family and suggestion is not None and dsc_law == "printed"
     initial = s.initial or ("consistent" if rule_gains else "reference")
     if s.initial is None:
         notes.append(f"initial state: {initial} (the default " + ("with the printed law's gain rule)" if rule_gains
@@ -525,7 +570,8 @@ def plan_run(spec: RunSpec) -> RunPlan:
                      "test and the peak torque still see every step)")
     plan = RunPlan(spec=s, robot=robot, bounds=bounds, design=design, suggestion=suggestion, gains=gains,
                    reference=reference, disturbance=disturbance, initial=initial, transient=transient,
-                   dsc_options=dsc_options, record_every=record_every, steps=steps, notes=tuple(notes))
+                   dsc_options=dsc_options, record_every=record_every, steps=steps, notes=tuple(notes),
+                   bs_options=bs_options)
     if steps > s.max_steps:
         cost = measured_step_cost(plan)
         estimate = (f"about {steps * cost / 3600:.3g} h at the {cost * 1e6:.3g} us/step measured on this machine"

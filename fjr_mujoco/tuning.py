@@ -477,3 +477,193 @@ def _box_max_single(design: BoundDesign, which: str, n_samples: int = 2000) -> f
     rng = np.random.default_rng(0)
     q, v = design.box.sample(n_samples, rng)
     return float(np.max(_phi_values(getattr(design, which), q, v)))
+
+
+# ---- Theorem 1 (adaptive backstepping) with the same x3* variants (docs/derivations.md, "Theorem 1 variants") -----
+def linear_loop_backstepping(I: float, K: float, J: float, W: float, G1: float, a1: float, k3: float, k4: float, *,
+                             feedforward: bool = True, cancel_a2: bool = False, dt: float | None = None) -> np.ndarray:
+    """Eigenvalues of the linearised single-joint backstepping loop (state q1, q1', q2, q2'), theta-hat frozen,
+    Lemma 2's psi's left out (large nu), qd = 0: z2 = q1' + a1 q1, x3* = [q1] - W G1 z2, z3 = q2 - x3*,
+    x4* = -k3 z3 [+ A2], A2 = (ff - W G1 a1) q1' (the known part of x3*'), u = -k4 z4, z4 = q2' - x4*;
+    plant I q1'' = K (q2 - q1), J q2'' = u - K (q2 - q1). k3 = c3 + 1, k4 = c4 + 1/2 (+ omega2 theta-hat).
+
+    dt None: the continuous loop's eigenvalues [1/s]. dt: the sampled loop as the simulation runs it (zero-order
+    hold u, MuJoCo's semi-implicit Euler: q1', q2' first, then q1, q2 with the new rates), eigenvalues of the
+    one-step map (stable when all |z| < 1).
+    """
+    ff = 1.0 if feedforward else 0.0
+    e = np.eye(4)
+    z2 = e[1] + a1 * e[0]
+    x3s = ff * e[0] - W * G1 * z2
+    z3 = e[2] - x3s
+    x4s = -k3 * z3 + ((ff - W * G1 * a1) * e[1] if cancel_a2 else 0.0)
+    u = -k4 * (e[3] - x4s)
+    A = np.zeros((4, 4))
+    A[0, 1] = A[2, 3] = 1.0
+    A[1] = K / I * (e[2] - e[0])
+    A[3] = (u - K * (e[2] - e[0])) / J
+    if dt is None:
+        return np.linalg.eigvals(A)
+    P = np.eye(4)
+    P[1] += dt * A[1]
+    P[3] += dt * A[3]
+    P[0] = e[0] + dt * P[1]
+    P[2] = e[2] + dt * P[3]
+    return np.linalg.eigvals(P)
+
+
+@dataclass(frozen=True)
+class BacksteppingSuggestion:
+    """What :func:`suggest_backstepping` returns: gains and options for ``BacksteppingController``, the step they
+    are made for and what the rule predicts.
+
+    gains, options: for ``BacksteppingController(n, s.bounds, BacksteppingBounds(b2=...), s.gains,
+    options=s.options)``; link: the DSC rule's :class:`LawSuggestion` at the chosen bandwidth (the link stage
+    c1, c2, delta1, theta_hat0, gamma and the link weight come from it); dt [s]; bandwidth: the link loop's
+    fastest pole G1 lambda_max(W M^-1 K) [rad/s]; predicted_error: the link stage's quasi-static |z1| estimate
+    [rad] (the DSC rule's, the same first stage); report: every number.
+    """
+
+    x3_law: str
+    gains: object  # BacksteppingGains
+    options: object  # BacksteppingOptions
+    dt: float
+    bandwidth: float
+    predicted_error: float
+    link: LawSuggestion
+    report: dict
+
+    @property
+    def design(self) -> BoundDesign:
+        return self.link.design
+
+    @property
+    def bounds(self):
+        """BoundingFunctions for the controller (the feed-forward phi0 for the feed-forward laws)."""
+        return self.link.bounds
+
+    def summary(self) -> str:
+        r, g = self.report, self.gains
+        return (f"backstepping x3 law {self.x3_law!r} (fjr_mujoco.tuning.suggest_backstepping, from dt = "
+                f"{self.dt:.3g} s): link bandwidth {self.bandwidth:.4g} rad/s (the largest whose sampled linearised "
+                f"loop keeps damping >= {r['zeta_min']:g}), c1 = {g.c1:.4g}, c2 = {g.c2:.4g}, c3 = {g.c3:.4g}, "
+                f"c4 = {g.c4:.4g}, nu = {g.nu:.3g}, theta_hat0 = {g.theta_hat0:.4g}, link_weight = "
+                f"{_fmt_w(r['link_weight'])} s^2; sampled loop max |z| = {r['linear_max_abs_z']:.5f}, min damping "
+                f"{r['linear_min_damping']:.3f}; "
+                f"predicted quasi-static |z1| <= {self.predicted_error:.3g} rad")
+
+
+def suggest_backstepping(robot, design: BoundDesign, *, dt: float, x3_law: str = ARM_LAW, per_joint: bool = True,
+                         stage3: float = 0.25, rotor: float = 1.0, nu: float = 1e8, zeta_min: float = 0.05,
+                         cancel_a2: bool = False, n_lam: int = 5, **rule) -> BacksteppingSuggestion:
+    """Gains for Theorem 1's backstepping with an x3* variant (``BacksteppingOptions.x3_law``) at the step ``dt`` [s].
+
+    The law has no filters: x3*' and x4*' are differentiated analytically, but only their known parts can be
+    cancelled (``cancel_a2``) or dominated (Lemma 2's psi's); the unknown x2' = M^-1 (...) and the unknown rotor
+    inertia B leave the stage rates to separate the loops (docs/derivations.md, "Gain search"). The rule:
+      1. rotor velocity loop: c4 = ``rotor`` b1 / dt (c4 dt / b1 = 1, half the explicit limit 2 of u = -c4 z4
+         on the lightest rotor); z3 stage: c3 + 1 = ``stage3`` / dt (default 0.25). The start-up torque is
+         about c4 (c3 + 1) |z3(0)|, z3(0) = K^-1 g(q1) from the "reference" initial state (the rotor holds the
+         link statically, x3*(0) = q1(0)), so it grows as 1/dt^2: measured max |z1| / peak |u| (4 s runs)
+         two_link_planar at 5e-4 s, stage3 0.1 / 0.25 / 0.5: 4.8e-3 / 1.8e-3 / 1.1e-3 rad, 2.7e3 / 6.8e3 /
+         1.4e4 N m; three_link at 1e-4 s: 1.3e-3 / 8.3e-4 / 7.6e-4 rad, 4.1e3 / 1.0e4 / 2.0e4 N m; rotor 1.5
+         instead of 1 gains a factor ~1.5 in error for 1.5 in torque, and at stage3 = 1 no bandwidth is stable;
+      2. link stage from :func:`suggest` at a bandwidth w_l (c1, c2, delta1, theta_hat0, gamma, the link weight),
+         with w_l the largest (bisection, at most 1 / dt) for which every mode of the sampled linearised loop
+         (:func:`linear_loop_backstepping`; s = ln(z) / dt) has a damping ratio -Re(s) / |s| >= ``zeta_min``
+         (default 0.05; the rule's slow link pair is designed at 0.1, :func:`suggest`; |z| < 1 alone lands on
+         the stability boundary, a mode with Re(s) ~ 0 at ~1/dt), for every joint (its K_i and weight W_i),
+         lambda(W M^-1 K) at ``n_lam`` points of [lam_min, 1] (lam_max = 1 carries the design margin), the rotor
+         inertias b1 and b2, and G1 from c2 + 1/2 (theta-hat -> 0) to its design value;
+      3. nu = ``nu`` (default 1e8): Lemma 2's psi's scale as 1/nu; at nu = 1e4 (the single link's value) psi4
+         reaches 3e3 in the first step on two_link_planar and, added to c4, breaks the explicit rotor limit
+         (diverges within 1 ms), at 1e8 it stays below 1 (measured). Theorem 1's d grows by 2 nu (vacuous anyway).
+    ``rule`` goes to :func:`suggest` (c1, damping, c1_max, fast_separation, phi_share, adapt_rate, theta_growth,
+    qdd_max). Uses M(q) and K of the model for the weight (as :func:`link_modes`).
+    """
+    from fjr_mujoco.controllers.backstepping import X3_LAWS, BacksteppingGains, BacksteppingOptions
+
+    if x3_law not in X3_LAWS:
+        raise GainError(f"suggest_backstepping: x3_law must be one of {X3_LAWS}, got {x3_law!r}")
+    if not (np.isfinite(dt) and dt > 0):
+        raise GainError(f"suggest_backstepping: dt must be > 0, got {dt!r}")
+    for nm, v in (("stage3", stage3), ("rotor", rotor), ("nu", nu), ("zeta_min", zeta_min)):
+        if not (np.isfinite(v) and v > 0):
+            raise GainError(f"suggest_backstepping: {nm} must be > 0, got {v!r}")
+    ff, scaled = "feedforward" in x3_law, "scaled" in x3_law
+    des = feedforward_design(robot, design) if ff else design
+    modes = link_modes(robot, des) if per_joint and scaled else None
+    w_s2 = des.spring_mode_sq if np.isfinite(des.spring_mode_sq) else des.k2 / des.m1
+    k3 = stage3 / dt
+    c3 = k3 - 1.0
+    if c3 <= 0:
+        raise GainError(f"suggest_backstepping: c3 = stage3 / dt - 1 = {c3:.4g} must be > 0 (dt = {dt:.3g} s)")
+    c4 = rotor * des.b1 / dt
+    K = np.asarray(robot.stiffness, float)
+    if modes is not None:
+        Wn, W, lam_min = np.asarray(modes.weight), np.asarray(modes.weight), modes.lam_min
+    else:
+        Wn = np.full(robot.n, 1.0 / w_s2)  # lambda(Wn M^-1 K) <= 1 on the box, margins included
+        W = Wn if scaled else np.ones(robot.n)
+        lam_min = des.k1 / (des.m2 * w_s2)
+    lams = np.geomspace(lam_min, 1.0, n_lam)
+
+    def link(w_l: float) -> LawSuggestion | None:
+        try:
+            return suggest(des, law=x3_law, bandwidth=w_l, modes=modes, **rule)
+        except GainError:
+            return None  # the unscaled laws' floor G1 >= c2 + 1/2: this bandwidth is out of reach
+
+    def sampled(s: LawSuggestion) -> tuple[float, float]:
+        """(max |z|, min damping ratio) of the sampled linearised loop over the joints, modes, rotors and G1."""
+        g = s.gains
+        G1 = s.report["G1_max"]
+        zmax, zeta = 0.0, np.inf
+        for i in range(robot.n):
+            for lam in lams:
+                for J in (des.b1, des.b2):
+                    for G in (g.c2 + 0.5, G1):
+                        z = linear_loop_backstepping(K[i] * Wn[i] / lam, K[i], J, W[i], G, g.c1 + 1, k3, c4 + 0.5,
+                                                     feedforward=ff, cancel_a2=cancel_a2, dt=dt)
+                        zmax = max(zmax, float(np.max(np.abs(z))))
+                        sc = np.log(z.astype(complex)) / dt
+                        zeta = min(zeta, float(np.min(-sc.real / np.abs(sc))))
+        return zmax, zeta
+
+    def stable(w_l: float) -> bool:
+        s = link(w_l)
+        return s is not None and sampled(s)[1] >= zeta_min
+
+    hi = 1.0 / dt
+    if stable(hi):
+        w_l = hi
+    else:
+        lo = hi
+        while lo > 1e-6 * hi and not stable(lo):
+            lo /= 2
+        if not stable(lo):
+            raise GainError(f"suggest_backstepping: no link bandwidth up to 1/dt = {hi:.4g} rad/s gives a sampled "
+                            f"linearised loop with damping >= {zeta_min:g} for x3 law {x3_law!r} at dt = {dt:.3g} s "
+                            f"(c3 = {c3:.4g}, c4 = {c4:.4g}); use a scaled law or a smaller dt")
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+        w_l = lo
+    s = link(w_l)
+    g = s.gains
+    gains = BacksteppingGains(c1=g.c1, c2=g.c2, c3=c3, c4=c4, delta1=g.delta1, delta2=g.delta2, eps1=g.eps1,
+                              eps2=g.eps2, sigma=g.sigma, gamma=g.gamma, theta_hat0=g.theta_hat0, nu=nu)
+    lw = s.options.link_weight if scaled else None
+    options = BacksteppingOptions(cancel_a2=cancel_a2, x3_law=x3_law, link_weight=lw)
+    zmax, zeta = sampled(s)
+    report = {"rule": "fjr_mujoco.tuning.suggest_backstepping", "x3_law": x3_law, "dt": dt, "bandwidth": s.bandwidth,
+              "zeta_min": zeta_min, "stage3": stage3, "rotor": rotor,
+              "c3": c3, "c4": c4, "nu": nu, "cancel_a2": cancel_a2, "link_weight": lw if scaled else 1.0,
+              "lam_min": lam_min, "linear_max_abs_z": zmax, "linear_min_damping": zeta,
+              "linear_max_real_continuous": max(
+                  float(np.max(linear_loop_backstepping(K[i] * Wn[i] / lam, K[i], J, W[i], s.report["G1_max"],
+                                                        g.c1 + 1, k3, c4 + 0.5, feedforward=ff,
+                                                        cancel_a2=cancel_a2).real))
+                  for i in range(robot.n) for lam in lams for J in (des.b1, des.b2)),
+              "predicted_error": s.predicted_error, "gains": asdict(gains), "link_rule": s.report}
+    return BacksteppingSuggestion(x3_law, gains, options, dt, s.bandwidth, s.predicted_error, s, report)
