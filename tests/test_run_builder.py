@@ -73,7 +73,9 @@ def test_record_rate_sets_the_thinning_from_dt():
     ({"model": "two_link_paper", "case": "a"}, "single-link case; this model has 2 flexible joints"),
     ({"model": "single_link", "bounds": "assumption3"}, "bounds 'assumption3' is unknown without a paper case"),
     ({"model": "single_link", "case": "a", "bounds": "design"}, "not available with a paper case"),
-    ({"model": "single_link", "controller": "backstepping", "gains": "suggested"}, "not available for controller"),
+    ({"model": "single_link", "controller": "pd_gravity", "gains": "suggested"}, "not available for controller"),
+    ({"model": "two_link_planar", "controller": "backstepping", "gains": "printed", "x3_law": "scaled"},
+     "takes its gains from its own rule"),
 ])
 def test_bad_run_specs_are_refused_with_the_reason(kwargs, match):
     with pytest.raises(ConfigError, match=match):
