@@ -91,7 +91,8 @@ class RunSpec:
     model: a name under ``models/`` or a path to an MJCF file. controller: a key of :data:`CONTROLLERS`.
     case: the paper's single-link case ("a", "b"), single-joint models only. duration [s]; dt [s] (None: the
     model's, lowered to what the gain rule needs). gains: "printed" (the paper's Sec. 5 values) or "suggested"
-    (the DSC gain rule, :mod:`fjr_mujoco.tuning`). gain: overrides as (name, value) pairs. bounds: with a case
+    (the DSC gain rule, :mod:`fjr_mujoco.tuning`; for backstepping :func:`fjr_mujoco.tuning.suggest_backstepping`).
+    gain: overrides as (name, value) pairs. bounds: with a case
     "printed" | "assumption3", else "design" | "paper". design_box: (lo, hi) [rad] workspace of the bound design.
     initial: "reference" | "rest" | "consistent". transient [s]: start of the metrics window.
     law: backstepping's law ("corrected" | "printed" | "knownB"). dsc_law: the first virtual control of the DSC
@@ -400,10 +401,12 @@ def plan_run(spec: RunSpec) -> RunPlan:
     """Decide everything about ``spec`` on the nominal model; raises ConfigError/GainError/ModelError on bad input.
 
     Defaults (each recorded as a note when taken): bounds "printed" with a case, else designed on ``design_box``,
-    or the box the reference visits widened by BOX_MARGIN for the derived DSC laws, or the joint ranges; the DSC
+    or the box the reference visits widened by BOX_MARGIN for the derived laws, or the joint ranges; the DSC
     law printed on one joint, with a case or with explicit gains, else ARM_LAW with the gains of its rule at
-    :func:`affordable_dt`; the printed law's gains "printed" with a case or on one joint, else its rule (whose
-    time step is taken when it is below the model's); initial state "consistent" with the printed law's rule,
+    :func:`affordable_dt`; backstepping likewise (x3 law printed on one joint, with a case or with explicit
+    gains, else ARM_LAW with :func:`fjr_mujoco.tuning.suggest_backstepping` at :func:`affordable_dt`); the printed
+    law's gains "printed" with a case or on one joint, else its rule (whose time step is taken when it is below the
+    model's); initial state "consistent" with the printed law's rule,
     else "reference"; metrics window from min(5 s, duration / 4); one record row every ceil(steps / 1e6) steps.
     """
     from fjr_mujoco.robot import load_robot

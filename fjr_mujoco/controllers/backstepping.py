@@ -24,6 +24,8 @@ the first virtual control, ``x3_law`` (the same step as the DSC's ``DSCOptions.l
     feedforward         x3* = x1 - G1 z2      (phi0 bounds |C x2 + h|^2 without K x1; psi1, psi3 use |x3 - x1|^2)
     scaled              x3* = -W G1 z2        (W = link_weight [s^2], a number or per-joint: G1 becomes a rate)
     feedforward_scaled  x3* = x1 - W G1 z2
+Gains for the variants (and the printed x3*) from an affordable time step:
+:func:`fjr_mujoco.tuning.suggest_backstepping`.
 
 s = +1 in the corrected law (the printed minus sign in (26) adds the theta-hat' term instead of cancelling it).
 Lemma 2's functions, constructed explicitly (x2' = M^-1 (K x3 - C x2 - h - K x1 - f1) is the only unknown
