@@ -124,19 +124,15 @@ if fd.njit is not None:
         """CompositeController.compute. Constants: J, D1, Bm, kp, kd, kv (n each). sig: z1, u_slow, u_fast."""
         n, dp, ws, c, sc = _parts(p)
         J, D1, Bm, kp, kd, kv = c[0:n], c[n:2 * n], c[2 * n:3 * n], c[3 * n:4 * n], c[4 * n:5 * n], c[5 * n:6 * n]
-        M = _mat(sc, 0, n)
-        acc, macc, bias, zero = _vec(sc, 0, n), _vec(sc, 1, n), _vec(sc, 2, n), _vec(sc, 3, n)
+        acc, tau = _vec(sc, 0, n), _vec(sc, 1, n)
         q, v = meas[0], meas[1]
-        zero[:] = 0.0
         for i in range(n):
             e, de = q[i] - ref[0, i], v[i] - ref[1, i]
             acc[i] = ref[2, i] - kd[i] * de - kp[i] * e
             sig[i] = e
-        fd.crba(dp, ws, q, M)
-        _matvec(M, acc, macc)
-        fd.rnea(dp, ws, q, v, zero, bias, True)
+        fd.rnea(dp, ws, q, v, acc, tau, True)  # M acc + C v + h in one pass
         for i in range(n):
-            u_s = macc[i] + J[i] * acc[i] + bias[i] + (D1[i] + Bm[i]) * v[i]
+            u_s = tau[i] + J[i] * acc[i] + (D1[i] + Bm[i]) * v[i]
             u_f = kv[i] * (v[i] - meas[3, i])
             u[i] = u_s + u_f
             sig[n + i] = u_s

@@ -87,7 +87,7 @@ class CompositeController(Controller):
         q, v = meas.q1, meas.dq1
         e, de = q - ref.qd, v - ref.dqd
         acc = ref.ddqd - self.kd * de - self.kp * e
-        u_s = nm.dyn.M(q) @ acc + nm.J * acc + nm.dyn.bias(q, v) + (nm.D1 + nm.Bm) * v
+        u_s = nm.dyn.inverse_dynamics(q, v, acc) + nm.J * acc + (nm.D1 + nm.Bm) * v  # M acc + C v + h: one RNEA
         u_f = self.kv * (v - meas.dq2)
         return ControlOutput(u_s + u_f, {"z1": e, "u_slow": u_s, "u_fast": u_f})
 
