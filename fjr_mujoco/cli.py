@@ -162,6 +162,9 @@ def _add_sweep_parser(sub) -> None:
     s.add_argument("--dsc-law", default=None,
                    help="DSC law (printed, feedforward, scaled, feedforward_scaled; default as fjr run): the "
                         "variants take their gains from their own rule, see 'fjr run --help'")
+    s.add_argument("--x3-law", default=None,
+                   help="backstepping first virtual control (printed, feedforward, scaled, feedforward_scaled; "
+                        "default as fjr run), see 'fjr run --help'")
     s.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask distributed scheduler address (e.g. tcp://host:8786) instead of local processes")
     s.add_argument("--batch", type=int, default=16, metavar="N",
@@ -232,7 +235,8 @@ def _cmd_sweep(a: argparse.Namespace) -> int:
                       duration=a.duration, initial=a.initial, transient=a.transient,
                       theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None, bounds=a.bounds,
                       gains=a.gains,
-                      design_box=tuple(a.design_box) if a.design_box else None, dsc_law=a.dsc_law)
+                      design_box=tuple(a.design_box) if a.design_box else None, dsc_law=a.dsc_law,
+                      x3_law=a.x3_law)
     s = run_sweep(cfg, a.samples, a.out, workers=a.workers, scheduler=a.scheduler, progress=not a.no_progress,
                   figures=not a.no_figures, batch=a.batch)
     err = s["max_abs_error_total"] or {}

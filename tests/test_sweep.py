@@ -151,6 +151,17 @@ def test_design_box_reaches_the_nominal_design_and_the_sweep_identity(tmp_path):
         run_sweep(base, 2, tmp_path, workers=1, progress=False, figures=False)
 
 
+def test_x3_law_reaches_the_nominal_plan_and_the_identity():
+    """--x3-law (backstepping's variant) reaches the nominal plan the samples perturb, is part of the identity a
+    resumed sweep must match, and a sweep without it keeps its old identity (no x3_law key)."""
+    from fjr_mujoco.sweep import nominal_plan
+    base = SweepConfig(model="two_link_planar", spec=parse_spec({}), controller="backstepping", duration=1e-2)
+    assert "x3_law" not in base.identity()
+    assert nominal_plan(base).bs_options.x3_law == "feedforward_scaled"  # the arms' default, as fjr run
+    sc = replace(base, x3_law="scaled")
+    assert sc.identity()["x3_law"] == "scaled" and nominal_plan(sc).bs_options.x3_law == "scaled"
+
+
 def _cli(out: Path, seed: int = 0, samples: int = 10, batch: int = 16) -> list[str]:
     return [sys.executable, "-m", "fjr_mujoco.cli", "sweep", str(ROOT / "examples/specs/moderate_uncertainty.toml"),
             "--model", "single_link", "--samples", str(samples), "--seed", str(seed), "--duration", "1.5",

@@ -60,11 +60,12 @@ class SweepConfig:
     extra: dict = field(default_factory=dict)
     design_box: tuple[float, float] | None = None  # workspace (lo, hi) [rad] of the bound design (None: joint ranges)
     dsc_law: str | None = None  # DSC variant (fjr_mujoco.run.RunSpec.dsc_law; None: the builder's default)
+    x3_law: str | None = None  # backstepping variant (fjr_mujoco.run.RunSpec.x3_law; None: the builder's default)
 
     def identity(self) -> dict:
         """What a resumed sweep must share with the original (JSON-able)."""
         d = asdict(self)
-        for k in ("design_box", "dsc_law"):  # sweeps written before these options existed resume unchanged
+        for k in ("design_box", "dsc_law", "x3_law"):  # sweeps written before these options resume unchanged
             if d[k] is None:
                 del d[k]
         d["spec"] = {"description": self.spec.description,
@@ -77,7 +78,8 @@ class SweepConfig:
         return RunSpec(model=self.model, controller=self.controller, duration=self.duration, initial=self.initial,
                        gains=self.gains, bounds=None if self.bounds == "design" else self.bounds,  # the default
                        design_box=self.design_box,
-                       theta_bounds=self.theta_bounds, transient=self.transient, dsc_law=self.dsc_law)
+                       theta_bounds=self.theta_bounds, transient=self.transient, dsc_law=self.dsc_law,
+                       x3_law=self.x3_law)
 
 
 def nominal_plan(cfg: SweepConfig):
