@@ -16,9 +16,11 @@ Sections (issue 11's targets):
 Arms in section 1 use the tuning rule (fjr_mujoco.tuning) at its dt, the 'consistent' initial state and a rest-to-rest
 reference (home + 0.2 rad over 2 s; the printed gains diverge within milliseconds there, and a sinusoid's initial
 rate throws the rule's high gains at |u| > 1e8 within 3 steps on panda_flex); backstepping runs on the single
-link (tracking gains) and on the arms for as long as it lasts before its documented divergence (cost over the steps
-run). The five model-based baselines (compiled: fjr_mujoco.fast_baselines) run as the run builder makes them: its
-gains, its dt (the model's), its sinusoid about the model's centre, initial state 'reference'. Timings are wall times on
+link with its tracking gains. The rows marked "(run builder)" run as `fjr run MODEL --controller NAME` makes them:
+its gains, its dt, its sinusoid about the model's centre, initial state 'reference': the five model-based
+baselines (compiled: fjr_mujoco.fast_baselines) and on the arms the adaptive laws' defaults (DSC and backstepping
+feedforward_scaled; backstepping for n > 3 is built by CasADi and has no compiled form, so panda_flex has no
+backstepping row). Timings are wall times on
 whatever machine runs this; the machine this was written on (2 cores) was shared with other jobs: compare the
 ratios, which are measured back to back.
 """
@@ -44,7 +46,6 @@ from fjr_mujoco import fastpath
 from fjr_mujoco.batch import simulate_batch
 from fjr_mujoco.controllers import DSCController
 from fjr_mujoco.controllers.backstepping import (
-    BacksteppingBounds,
     BacksteppingController,
     BacksteppingGains,
     paper_case_constants,
@@ -79,11 +80,14 @@ BASELINES = ("pd_gravity", "torque_pd", "composite", "feedback_linearization", "
 
 
 def _baselines(name: str) -> list:
-    """The model-based baselines as the run builder makes them (its gains, dt, reference and initial state):
-    (label, robot at the run's dt, controller factory, reference, initial mode) each."""
+    """The model-based baselines, and on the arms the adaptive laws' defaults (the derived feedforward_scaled
+    variants of DSC and of backstepping, n <= 3 compiled), as the run builder makes them (its gains, dt, reference
+    and initial state): (label, robot at the run's dt, controller factory, reference, initial mode) each."""
     from fjr_mujoco.run import RunSpec, build_run, plan_run
     out = []
-    for c in BASELINES:
+    n = load_robot(name).n
+    adaptive = () if n == 1 else ("dsc", "backstepping") if n <= 3 else ("dsc",)
+    for c in (*adaptive, *BASELINES):
         plan = plan_run(RunSpec(model=name, controller=c, duration=1.0))
         out.append((f"{c} (run builder)", plan.robot, lambda plan=plan: build_run(plan).controller, plan.reference,
                     plan.initial))
@@ -114,10 +118,6 @@ def _setup(name: str):
     ref = PointToPoint(q0, q0 + 0.2, t0=0.0, duration=2.0)  # rest to rest: no initial rate for the high gains
     bf = design.bounding_functions()
     ctrls = {"dsc (tuning rule)": lambda: DSCController(n, bf, s.gains)}
-    if n <= 3:
-        consts = BacksteppingBounds(b2=float(max(robot.rotor_inertia)))
-        ctrls["backstepping"] = lambda: BacksteppingController(n, bf, consts, BacksteppingGains.tracking_single_link(),
-                                                               reference=ref)
     return rb, ctrls, ref, "consistent"
 
 
