@@ -1,4 +1,4 @@
-"""Trade-off of the paper's DSC law family on the arms: max |z1| against the time step the law needs.
+"""Trade-off of the paper's law family on the arms: max |z1| against the time step the law needs.
 
 For each arm and each law it runs the closed loop and plots max |z1| after the transient against dt:
   printed           the paper's Sec. 5 gains at the model's own time step (one point)
@@ -8,6 +8,9 @@ For each arm and each law it runs the closed loop and plots max |z1| after the t
   feedforward, scaled, feedforward_scaled: the variants of docs/derivations.md with tuning.suggest(dt=...), the
                     scaled ones with the per-joint weight of tuning.link_modes
   feedforward_scaled (scalar W): the same with one weight 1 / max lambda(M^-1 K) for every joint
+  backstepping <x3 law>: Theorem 1 with each x3* variant (BacksteppingOptions.x3_law) and the gains of
+                    tuning.suggest_backstepping at each dt (arms with n <= 3, the compiled loop; panda_flex's n = 7
+                    runs on the Python loop with CasADi at ~250 us per step and is left out of the grid)
 A grid point where the rule cannot reach the bandwidth for that dt (the unscaled laws' floor G1 > c2 + 1/2)
 is recorded as "unreachable" with the rule's reason; a diverged run as "diverged" (drawn at the top).
 Sinusoid references (phase i pi/4 per joint) as the per-model experiments use, initial state "consistent"
@@ -33,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from fjr_mujoco import tuning
+from fjr_mujoco.controllers.backstepping import BacksteppingBounds, BacksteppingController
 from fjr_mujoco.controllers.dsc import DSCController, DSCGains, DSCOptions
 from fjr_mujoco.design import design_bounds
 from fjr_mujoco.errors import FjrError, run_script
@@ -78,13 +82,14 @@ def _reference(arm: Arm, robot) -> Sinusoid:
     return Sinusoid(n, amplitude=arm.amplitude, omega=arm.omega, phase=np.arange(n) * np.pi / 4, offset=offset)
 
 
-def _run(robot, bounds, gains, options, ref, dt, duration, transient, initial) -> dict:
+def _run(robot, bounds, gains, options, ref, dt, duration, transient, initial, controller=None) -> dict:
     steps = duration / dt
     if steps > MAX_STEPS:
         return {"status": "skipped", "why": f"needs {steps:.3g} steps at dt = {dt:.3g} s", "dt": dt}
     t0 = time.perf_counter()
-    r = simulate(robot.with_timestep(dt), DSCController(robot.n, bounds, gains, options), ref, duration=duration,
-                 initial=initial, record_every=max(1, int(1e-3 / dt)))
+    c = controller if controller is not None else DSCController(robot.n, bounds, gains, options)
+    r = simulate(robot.with_timestep(dt), c, ref, duration=duration, initial=initial,
+                 record_every=max(1, int(1e-3 / dt)), backend="auto")
     m = metrics(r, t_transient=transient)
     out = {"status": "diverged" if r.diverged else "tracked", "dt": dt, "duration": duration,
            "max_abs_z1": m["max_abs_error"], "max_abs_z1_per_joint": m["max_abs_error_per_joint"],
@@ -130,6 +135,22 @@ def tradeoff(arm: Arm, quick: bool) -> dict:
             row.update(c1=s.gains.c1, bandwidth=s.bandwidth, predicted_error=s.predicted_error)
             rows[key].append(row)
             print(f"{arm.model} {key} dt={dt:.3g}: {row['status']} max|z1|={row.get('max_abs_z1')}", flush=True)
+    if robot.n <= 3:  # Theorem 1's variants (compiled for n <= 3; n > 3 runs on the Python loop at ~250 us/step)
+        for law in VARIANTS:
+            key = f"backstepping {law}"
+            rows[key] = []
+            for dt in arm.dts:
+                try:
+                    s = tuning.suggest_backstepping(robot, d, dt=dt, x3_law=law)
+                except FjrError as e:
+                    rows[key].append({"status": "unreachable", "dt": dt, "why": str(e)})
+                    continue
+                c = BacksteppingController(robot.n, s.bounds, BacksteppingBounds(b2=float(max(robot.rotor_inertia))),
+                                           s.gains, options=s.options)
+                row = _run(robot, None, None, None, ref, dt, dur, tr, "reference", controller=c)
+                row.update(c1=s.gains.c1, bandwidth=s.bandwidth, predicted_error=s.predicted_error)
+                rows[key].append(row)
+                print(f"{arm.model} {key} dt={dt:.3g}: {row['status']} max|z1|={row.get('max_abs_z1')}", flush=True)
     return {"arm": arm.__dict__, "duration": dur, "transient": tr, "rows": rows}
 
 
@@ -146,13 +167,15 @@ def plot(arm: Arm, res: dict, path: Path) -> None:
               and r.get("max_abs_z1") is not None and np.isfinite(r["max_abs_z1"])]
         bad = [r["dt"] for r in rows if r["status"] == "diverged"]
         unreachable = [r["dt"] for r in rows if r["status"] == "unreachable"]
-        col = f"C{i}"
+        col = plt.cm.tab20(i % 20)
+        bs = name.startswith("backstepping")  # Theorem 1: dashed, squares
         if unreachable:
+            why = "no bandwidth passes the rule's sampled-loop check" if bs else "bandwidth unreachable (G1 floor)"
             ax.plot(unreachable, [bottom] * len(unreachable), "v", mfc="none", color=col, ms=8,
-                    label=f"{name}: bandwidth unreachable (G1 floor)")
+                    label=f"{name}: {why}")
         if ok:
             x, y = zip(*ok, strict=True)
-            ax.plot(x, y, "o-", color=col, label=name)
+            ax.plot(x, y, "s--" if bs else "o-", color=col, label=name)
         if bad:
             ax.plot(bad, [top] * len(bad), "x", color=col, ms=9, label=f"{name}: diverged")
         skipped = [r for r in rows if r["status"] == "skipped"]
@@ -211,6 +234,9 @@ def _verdicts(arm: Arm, res: dict) -> list[str]:
             why = f"it runs only at dt = {low:.3g} s, below the affordable {arm.target_dt:g} s"
         elif best is not None:
             why = f"its best error at an affordable step is {best['max_abs_z1']:.3g} rad (dt = {best['dt']:.3g} s)"
+        elif any(r["status"] == "unreachable" for r in ok) and law.startswith("backstepping"):
+            why = "no link bandwidth passes tuning.suggest_backstepping's sampled-loop check (damping >= 0.05) " \
+                  "at those steps"
         elif any(r["status"] == "unreachable" for r in ok):
             why = "the rule cannot give it the link bandwidth those steps need: the unscaled laws' floor " \
                   "G1 > c2 + 1/2 = 1 s puts the fastest link pole above max lambda(M^-1 K)"
@@ -250,7 +276,7 @@ def _main(argv=None) -> int:
             allres[name] = res
             plot(ARMS[name], res, out / f"{name}.png")
             write_json(out / "results.json", allres)
-    lines = ["# DSC law family: max |z1| against the time step", "",
+    lines = ["# The paper's law family (DSC and backstepping): max |z1| against the time step", "",
              "Written by `python experiments/law_tradeoff.py` (figures: one PNG per model beside this file).", ""]
     for name, res in allres.items():
         lines += [f"## {name} ({res['duration']:g} s runs, metrics after {res['transient']:g} s)", "",
