@@ -1121,7 +1121,8 @@ if numba is not None:
 
 def backstepping_kernel(c) -> Kernel:
     """Every law (corrected, printed, knownB) and option (cancel_a2, theta_bounds, x3_law, link_weight) of
-    BacksteppingController for n <= 3, from the generated code that its Python path evaluates."""
+    BacksteppingController, from what its Python path evaluates: the sympy code for n <= 3 (backend "generated"),
+    else CasADi's graph written out as numba code (:mod:`fjr_mujoco._bs_numba`, any n)."""
     from fjr_mujoco.controllers import _bs_generated as gen
     from fjr_mujoco.controllers.backstepping import BacksteppingOptions
     law = c.law
@@ -1131,11 +1132,16 @@ def backstepping_kernel(c) -> Kernel:
     if law.law not in _BS_LAWS:
         raise ConfigError(f"backstepping: law {law.law!r} has no compiled form (compiled: {_BS_LAWS})")
     n = c.n
-    fn = {1: "bs_law_1", 2: "bs_law_2", 3: "bs_law_3"}.get(n)
-    if fn is None:
-        raise ConfigError(f"backstepping: compiled for n <= 3 joints (the generated expressions), got n = {n}")
+    casadi_form = law.backend == "casadi"  # the Python path evaluates CasADi's graph (n > 3, or asked for)
+    if casadi_form:
+        from fjr_mujoco import _bs_numba
+        pieces_layout = _bs_numba.layout(n)
+    else:
+        if n not in gen.META:
+            raise ConfigError(f"backstepping: no generated expressions for n = {n}")
+        pieces_layout = gen.META[n]["layout"]
     at, offsets = 0, {}
-    for name, size in gen.META[n]["layout"]:
+    for name, size in pieces_layout:
         offsets[name] = at
         at += size
     g = c.gains
@@ -1143,15 +1149,26 @@ def backstepping_kernel(c) -> Kernel:
     kernel = [g.c4, g.eps1, g.eps2, law.constants.b2, float(_BS_LAWS.index(law.law)),
               1.0 if tb is not None else 0.0, *(tb if tb is not None else (0.0, 0.0)),
               *_poly(law.bounds.phi2, "phi2", "backstepping"), *(float(offsets[k]) for k in _BS_PIECES)]
-    p = np.array([*law._p, *kernel, *(law.B if law.B is not None else np.zeros(n)), *np.zeros(at)],
-                 dtype=float)  # + room for flat
+    flat0 = _BS_G + n + _BS_K + n
+    nx = 8 * n + 1 + _BS_G + n if casadi_form else 0  # CasADi's packed input (x1 .. r3, theta-hat, parameters)
+    p = np.array([*law._p, *kernel, *(law.B if law.B is not None else np.zeros(n)), *np.zeros(at), *np.zeros(nx)],
+                 dtype=float)  # + room for flat (and for CasADi's input)
     _poly(law.bounds.phi0, "phi0", "backstepping")
     _poly(law.bounds.phi1, "phi1", "backstepping")
-    if len(law._p) != _BS_G + n or len(gen.PARAMS_N[n]) != _BS_G + n or len(kernel) != _BS_K \
-            or p.size != _BS_G + n + _BS_K + n + at:
+    n_params = len(_bs_casadi_params(n)) if casadi_form else len(gen.PARAMS_N[n])
+    if len(law._p) != _BS_G + n or n_params != _BS_G + n or len(kernel) != _BS_K or p.size != flat0 + at + nx:
         raise ConfigError("backstepping: generated parameter vector has an unexpected length")
-    return Kernel(f"backstepping{n}", globals()[fn], p, 1, lambda ctl: np.array([ctl.theta_hat]),
+    if casadi_form:
+        fn, key = _bs_numba.module(n, (flat0, at, flat0 + at)).bs_law, f"backstepping_casadi{n}"
+    else:
+        fn, key = globals()[{1: "bs_law_1", 2: "bs_law_2", 3: "bs_law_3"}[n]], f"backstepping{n}"
+    return Kernel(key, fn, p, 1, lambda ctl: np.array([ctl.theta_hat]),
                   tuple((nm, (n,) if k else ()) for nm, k in BS_SIGNALS), needs_jerk=True)
+
+
+def _bs_casadi_params(n: int) -> tuple[str, ...]:
+    from fjr_mujoco.controllers import _bs_casadi
+    return _bs_casadi.params(n)
 
 
 def nonideal_kernel(c) -> Kernel:
