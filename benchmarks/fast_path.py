@@ -19,10 +19,8 @@ rate throws the rule's high gains at |u| > 1e8 within 3 steps on panda_flex); ba
 link with its tracking gains. The rows marked "(run builder)" run as `fjr run MODEL --controller NAME` makes them:
 its gains, its dt, its sinusoid about the model's centre, initial state 'reference': the five model-based
 baselines (compiled: fjr_mujoco.fast_baselines) and on the arms the adaptive laws' defaults (DSC and backstepping
-feedforward_scaled; backstepping for n > 3 is built by CasADi and has no compiled form, so panda_flex has no
-backstepping row). Timings are wall times on
-whatever machine runs this; the machine this was written on (2 cores) was shared with other jobs: compare the
-ratios, which are measured back to back.
+feedforward_scaled; backstepping for n > 3 from CasADi's graph written out as numba code, fjr_mujoco._bs_numba).
+Timings are wall times on whatever machine runs this: compare the ratios, which are measured back to back.
 """
 
 from __future__ import annotations
@@ -81,12 +79,12 @@ BASELINES = ("pd_gravity", "torque_pd", "composite", "feedback_linearization", "
 
 def _baselines(name: str) -> list:
     """The model-based baselines, and on the arms the adaptive laws' defaults (the derived feedforward_scaled
-    variants of DSC and of backstepping, n <= 3 compiled), as the run builder makes them (its gains, dt, reference
+    variants of DSC and of backstepping), as the run builder makes them (its gains, dt, reference
     and initial state): (label, robot at the run's dt, controller factory, reference, initial mode) each."""
     from fjr_mujoco.run import RunSpec, build_run, plan_run
     out = []
     n = load_robot(name).n
-    adaptive = () if n == 1 else ("dsc", "backstepping") if n <= 3 else ("dsc",)
+    adaptive = () if n == 1 else ("dsc", "backstepping")
     for c in (*adaptive, *BASELINES):
         plan = plan_run(RunSpec(model=name, controller=c, duration=1.0))
         out.append((f"{c} (run builder)", plan.robot, lambda plan=plan: build_run(plan).controller, plan.reference,

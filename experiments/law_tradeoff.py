@@ -9,8 +9,8 @@ For each arm and each law it runs the closed loop and plots max |z1| after the t
                     scaled ones with the per-joint weight of tuning.link_modes
   feedforward_scaled (scalar W): the same with one weight 1 / max lambda(M^-1 K) for every joint
   backstepping <x3 law>: Theorem 1 with each x3* variant (BacksteppingOptions.x3_law) and the gains of
-                    tuning.suggest_backstepping at each dt (arms with n <= 3, the compiled loop; panda_flex's n = 7
-                    runs on the Python loop with CasADi at ~250 us per step and is left out of the grid)
+                    tuning.suggest_backstepping at each dt (the compiled loop; n > 3 from CasADi's graph,
+                    fjr_mujoco._bs_numba)
 A grid point where the rule cannot reach the bandwidth for that dt (the unscaled laws' floor G1 > c2 + 1/2)
 is recorded as "unreachable" with the rule's reason; a diverged run as "diverged" (drawn at the top).
 Sinusoid references (phase i pi/4 per joint) as the per-model experiments use, initial state "consistent"
@@ -135,22 +135,22 @@ def tradeoff(arm: Arm, quick: bool) -> dict:
             row.update(c1=s.gains.c1, bandwidth=s.bandwidth, predicted_error=s.predicted_error)
             rows[key].append(row)
             print(f"{arm.model} {key} dt={dt:.3g}: {row['status']} max|z1|={row.get('max_abs_z1')}", flush=True)
-    if robot.n <= 3:  # Theorem 1's variants (compiled for n <= 3; n > 3 runs on the Python loop at ~250 us/step)
-        for law in VARIANTS:
-            key = f"backstepping {law}"
-            rows[key] = []
-            for dt in arm.dts:
-                try:
-                    s = tuning.suggest_backstepping(robot, d, dt=dt, x3_law=law)
-                except FjrError as e:
-                    rows[key].append({"status": "unreachable", "dt": dt, "why": str(e)})
-                    continue
-                c = BacksteppingController(robot.n, s.bounds, BacksteppingBounds(b2=float(max(robot.rotor_inertia))),
-                                           s.gains, options=s.options)
-                row = _run(robot, None, None, None, ref, dt, dur, tr, "reference", controller=c)
-                row.update(c1=s.gains.c1, bandwidth=s.bandwidth, predicted_error=s.predicted_error)
-                rows[key].append(row)
-                print(f"{arm.model} {key} dt={dt:.3g}: {row['status']} max|z1|={row.get('max_abs_z1')}", flush=True)
+    # Theorem 1's variants (compiled: the sympy code for n <= 3, CasADi's graph above)
+    for law in VARIANTS:
+        key = f"backstepping {law}"
+        rows[key] = []
+        for dt in arm.dts:
+            try:
+                s = tuning.suggest_backstepping(robot, d, dt=dt, x3_law=law)
+            except FjrError as e:
+                rows[key].append({"status": "unreachable", "dt": dt, "why": str(e)})
+                continue
+            c = BacksteppingController(robot.n, s.bounds, BacksteppingBounds(b2=float(max(robot.rotor_inertia))),
+                                       s.gains, options=s.options)
+            row = _run(robot, None, None, None, ref, dt, dur, tr, "reference", controller=c)
+            row.update(c1=s.gains.c1, bandwidth=s.bandwidth, predicted_error=s.predicted_error)
+            rows[key].append(row)
+            print(f"{arm.model} {key} dt={dt:.3g}: {row['status']} max|z1|={row.get('max_abs_z1')}", flush=True)
     return {"arm": arm.__dict__, "duration": dur, "transient": tr, "rows": rows}
 
 

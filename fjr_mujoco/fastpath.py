@@ -25,7 +25,8 @@ mismatch raises :class:`LayoutError` and nothing is stepped.
 What compiles (:func:`unsupported` says why not, and ``simulate(backend="compiled")`` refuses with that reason):
 :class:`~fjr_mujoco.controllers.dsc.DSCController` (its options ``filter_init``, ``theta_bounds``; any other
 option at a non-default value is refused), :class:`~fjr_mujoco.controllers.backstepping.BacksteppingController`
-(every law and option; the sympy-generated expressions for n <= 3 are jitted as they are),
+(every law and option, any n: the sympy-generated expressions for n <= 3 are jitted as they are, CasADi's graph
+for n > 3 is written out as numba code by :mod:`fjr_mujoco._bs_numba`),
 with :class:`~fjr_mujoco.bounds.PolynomialBounds` bounding functions, the five model-based baselines on their
 nominal model (:mod:`fjr_mujoco.fast_baselines`), references :class:`~fjr_mujoco.reference.Sinusoid` and
 :class:`~fjr_mujoco.reference.PointToPoint` (degree 5), the Euler-family
