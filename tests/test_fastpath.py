@@ -433,13 +433,7 @@ def test_backstepping_refusals(single):
     ref = Sinusoid(1)
     with pytest.raises(ConfigError, match="own reference differs"):
         simulate(single.robot, _bs("a", ref=Sinusoid(1, amplitude=0.2))(), ref, duration=0.01, backend="compiled")
-    panda = load_robot("panda_flex")
-    from fjr_mujoco.controllers.backstepping import BacksteppingBounds, BacksteppingController
-    from fjr_mujoco.errors import ConfigError as CE
-    # n = 7: the Python law evaluates CasADi's expressions; the compiled path has the generated ones for n <= 3 only
-    c7 = BacksteppingController(panda.n, paper_bounds("a"), BacksteppingBounds(b2=1.0), reference=Sinusoid(panda.n))
-    with pytest.raises(CE, match="compiled for n <= 3 joints"):
-        simulate(panda, c7, Sinusoid(panda.n), duration=1e-4, backend="compiled")
+    # n > 3 compiles from CasADi's graph (fjr_mujoco._bs_numba): tests/test_bs_numba.py
 
 
 def test_estimate_step_cost_is_a_measured_speed(single):
