@@ -265,6 +265,41 @@ def test_step19_holds_along_trajectory_and_fails_on_mutated_laws(arm, rules, x3_
         assert np.max(_step19_margin(robot, des, r3, s, W, feedforward=True)) > 0
 
 
+def _x2_bound_ratio(robot, design, r, *, feedforward: bool, k_factor: float = 1.0) -> float:
+    """min over the recorded states of (3 / m1^2)(k2^2 |x3 - ff x1|^2 + theta0 phi0 + theta1 phi1) / |x2'|^2, x2' from
+    the plant's link equation M x2' = K (x3 - x1) - C x2 - h (stiffness times ``k_factor``: a wrong plant)."""
+    dyn = LinkDynamics(robot)
+    K = k_factor * robot.stiffness
+    ff = 1.0 if feedforward else 0.0
+    worst = np.inf
+    for i in range(len(r.time)):
+        q1, v1, q2 = r["q1"][i], r["dq1"][i], r["q2"][i]
+        acc = np.linalg.solve(dyn.M(q1), K * (q2 - q1) - dyn.bias(q1, v1))
+        d3 = q2 - ff * q1
+        rhs = 3 / design.m1**2 * (design.k2**2 * float(d3 @ d3) + design.theta0 * design.phi0(q1, v1)
+                                  + design.theta1 * design.phi1(q1, v1))
+        worst = min(worst, rhs / float(acc @ acc))
+    return worst
+
+
+@pytest.mark.parametrize("x3_law", ["feedforward_scaled", "scaled"])
+def test_lemma2_x2_bound_holds_along_trajectory(arm, rules, x3_law):
+    """Lemma 2's bound on the unknown x2' as the variants use it (docs/derivations.md, "Theorem 1 variants"):
+    |x2'|^2 <= (3 / m1^2)(k2^2 |x3 - ff x1|^2 + theta0 phi0 + theta1 phi1) (<= kappa (|x3 - ff x1|^2 + phi0 + phi1)),
+    phi0 without K x1 for the feed-forward law (tuning.feedforward_design), at every recorded state of 0.2 s at the
+    rule's gains (dt = 5e-4 s), x2' from the plant's link equation (two_link_planar has no link damping and no
+    disturbance here, asserted). Measured margins: 608 (feedforward_scaled) and 24 (scaled). The check can fail: the
+    same states with a plant whose K is 30 times what the design's k2 allows give 0.21 and 0.029."""
+    robot, _ = arm
+    assert not np.any(robot.model.dof_damping[robot.link_dof])
+    s = rules[x3_law]
+    r = _run(robot, _controller(robot, s), 0.2)
+    assert not r.diverged
+    ff = s.options.feedforward
+    assert _x2_bound_ratio(robot, s.design, r, feedforward=ff) > 1.0
+    assert _x2_bound_ratio(robot, s.design, r, feedforward=ff, k_factor=30.0) < 1.0
+
+
 # ---- compiled against Python ---------------------------------------------------------------------------------------
 def _assert_same(a, b, gain: float):
     """Every signal within TOL absolute + RTOL relative, except the torque: u = -(c4 + ...) z4 turns the last-bit
