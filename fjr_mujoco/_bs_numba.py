@@ -19,13 +19,6 @@ wherever the Python path evaluates CasADi (n > 3, or ``backend="casadi"``).
 
 from __future__ import annotations
 
-import hashlib
-import importlib.util
-import os
-import sys
-import tempfile
-from pathlib import Path
-
 from fjr_mujoco.errors import ConfigError
 
 _MODULES: dict[int, object] = {}
@@ -101,25 +94,19 @@ def module(n: int, offsets: tuple[int, int, int]):
     if key in _MODULES:
         return _MODULES[key]
     import casadi
-    import numba
+
+    from fjr_mujoco.fastpath import cached_module
 
     text, _ = _source(n, offsets)
-    h = hashlib.sha256("\n".join((text, casadi.__version__, numba.__version__)).encode()).hexdigest()[:16]
-    folder = Path(os.environ.get("FJR_CACHE_DIR", Path.home() / ".cache" / "fjr_mujoco")) / "laws"
-    folder.mkdir(parents=True, exist_ok=True)
-    name = f"fjr_bs_casadi_n{n}_{h}"
-    path = folder / f"{name}.py"
-    if not path.exists():
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod  # numba's cache and the callback template import it by name
-    spec.loader.exec_module(mod)
+    mod = cached_module(text, f"fjr_bs_casadi_n{n}", "laws", (casadi.__version__,))
     _MODULES[key] = mod
     return mod
+
+
+def params(n: int) -> tuple[str, ...]:
+    """Names of the law's parameters for n joints (CasADi's packed input after x1 .. r3 and theta-hat)."""
+    from fjr_mujoco.controllers import _bs_casadi
+    return _bs_casadi.params(n)
 
 
 def layout(n: int) -> tuple:

@@ -137,6 +137,25 @@ if njit is not None:
                 r[o + 2] * x + r[o + 5] * y + r[o + 8] * z)
 
     @njit(**JIT)
+    def _dual_to_child(wk, wp, o, ot, px, py, pz):
+        """The parent's spatial motion wp[o:o+6] (linear, angular) and its derivative wp[ot:ot+6] in the child's
+        frame (rotation wk[W_R], its derivative wk[W_RT], offset p): (lin, lin', ang, ang'), lin = R^T (lin_p - p x
+        ang_p), lin' = R'^T (lin_p - p x ang_p) + R^T (lin_p' - p x ang_p'), ang = R^T ang_p, ang' likewise."""
+        c = _cross(px, py, pz, wp[o + 3], wp[o + 4], wp[o + 5])
+        x = (wp[o] - c[0], wp[o + 1] - c[1], wp[o + 2] - c[2])
+        ct = _cross(px, py, pz, wp[ot + 3], wp[ot + 4], wp[ot + 5])
+        xt = (wp[ot] - ct[0], wp[ot + 1] - ct[1], wp[ot + 2] - ct[2])
+        lin = _mtv(wk, W_R, x[0], x[1], x[2])
+        r1 = _mtv(wk, W_RT, x[0], x[1], x[2])
+        r2 = _mtv(wk, W_R, xt[0], xt[1], xt[2])
+        lint = (r1[0] + r2[0], r1[1] + r2[1], r1[2] + r2[2])
+        ang = _mtv(wk, W_R, wp[o + 3], wp[o + 4], wp[o + 5])
+        r1 = _mtv(wk, W_RT, wp[o + 3], wp[o + 4], wp[o + 5])
+        r2 = _mtv(wk, W_R, wp[ot + 3], wp[ot + 4], wp[ot + 5])
+        angt = (r1[0] + r2[0], r1[1] + r2[1], r1[2] + r2[2])
+        return lin, lint, ang, angt
+
+    @njit(**JIT)
     def _joint_rotation(j, q, out, o, tangent, ot):
         """out[o:o+9] = placement.R exp(axis q) of joint row j; with ``tangent``, out[ot:ot+9] its derivative
         with respect to q (multiply by dq)."""
@@ -273,30 +292,8 @@ if njit is not None:
                 wp = w[par]
                 px, py, pz = j[POS], j[POS + 1], j[POS + 2]
                 # value: R^T (lin - p x ang), R^T ang; derivative: R'^T (...) + R^T (lin' - p x ang')
-                c = _cross(px, py, pz, wp[W_V + 3], wp[W_V + 4], wp[W_V + 5])
-                x = (wp[W_V] - c[0], wp[W_V + 1] - c[1], wp[W_V + 2] - c[2])
-                ct = _cross(px, py, pz, wp[W_VT + 3], wp[W_VT + 4], wp[W_VT + 5])
-                xt = (wp[W_VT] - ct[0], wp[W_VT + 1] - ct[1], wp[W_VT + 2] - ct[2])
-                vl = _mtv(wk, W_R, x[0], x[1], x[2])
-                r1 = _mtv(wk, W_RT, x[0], x[1], x[2])
-                r2 = _mtv(wk, W_R, xt[0], xt[1], xt[2])
-                vlt = (r1[0] + r2[0], r1[1] + r2[1], r1[2] + r2[2])
-                va = _mtv(wk, W_R, wp[W_V + 3], wp[W_V + 4], wp[W_V + 5])
-                r1 = _mtv(wk, W_RT, wp[W_V + 3], wp[W_V + 4], wp[W_V + 5])
-                r2 = _mtv(wk, W_R, wp[W_VT + 3], wp[W_VT + 4], wp[W_VT + 5])
-                vat = (r1[0] + r2[0], r1[1] + r2[1], r1[2] + r2[2])
-                c = _cross(px, py, pz, wp[W_A + 3], wp[W_A + 4], wp[W_A + 5])
-                x = (wp[W_A] - c[0], wp[W_A + 1] - c[1], wp[W_A + 2] - c[2])
-                ct = _cross(px, py, pz, wp[W_AT + 3], wp[W_AT + 4], wp[W_AT + 5])
-                xt = (wp[W_AT] - ct[0], wp[W_AT + 1] - ct[1], wp[W_AT + 2] - ct[2])
-                al = _mtv(wk, W_R, x[0], x[1], x[2])
-                r1 = _mtv(wk, W_RT, x[0], x[1], x[2])
-                r2 = _mtv(wk, W_R, xt[0], xt[1], xt[2])
-                alt = (r1[0] + r2[0], r1[1] + r2[1], r1[2] + r2[2])
-                aa = _mtv(wk, W_R, wp[W_A + 3], wp[W_A + 4], wp[W_A + 5])
-                r1 = _mtv(wk, W_RT, wp[W_A + 3], wp[W_A + 4], wp[W_A + 5])
-                r2 = _mtv(wk, W_R, wp[W_AT + 3], wp[W_AT + 4], wp[W_AT + 5])
-                aat = (r1[0] + r2[0], r1[1] + r2[1], r1[2] + r2[2])
+                vl, vlt, va, vat = _dual_to_child(wk, wp, W_V, W_VT, px, py, pz)
+                al, alt, aa, aat = _dual_to_child(wk, wp, W_A, W_AT, px, py, pz)
             sx, sy, sz = ux * qd, uy * qd, uz * qd
             stx, sty, stz = ux * dqd, uy * dqd, uz * dqd
             va = (va[0] + sx, va[1] + sy, va[2] + sz)

@@ -500,8 +500,6 @@ def _make_callback(law: Callable, layout: DataLayout):
     on-disk cache: a later process loads it instead of compiling it again (numba's cache does not follow
     changes in called functions, hence the hash).
     """
-    import hashlib
-    import importlib.util
     import inspect
     from pathlib import Path
 
@@ -522,27 +520,38 @@ def _make_callback(law: Callable, layout: DataLayout):
                     f"{SENS}, {words}, {WARN}, {NWARNING}  # @LAYOUT")
         lines.append(line)
     text = "\n".join(lines) + "\n"
-    h = hashlib.sha256()
     here = Path(__file__).parent
     called = [Path(__file__), here / "controllers" / "_bs_generated.py",  # the built-in laws and what they call
               here / "fast_dynamics.py"]
-    for part in (text, *(f.read_text() for f in called), Path(inspect.getsourcefile(law.py_func)).read_text(),
-                 mujoco.__version__, numba.__version__):
+    key = (*(f.read_text() for f in called), Path(inspect.getsourcefile(law.py_func)).read_text(), mujoco.__version__)
+    return cached_module(text, f"fjr_cb_{name}", "callbacks", key).callback
+
+
+def cached_module(text: str, prefix: str, subfolder: str, key: tuple[str, ...] = ()):
+    """Import the generated module source ``text`` from the cache folder (``FJR_CACHE_DIR``, default
+    ``~/.cache/fjr_mujoco``, then ``subfolder``), written there once (atomically) under ``prefix`` and a hash of the
+    text, ``key`` (what else its compiled form depends on) and numba's version, and registered in ``sys.modules``
+    under that name: numba's on-disk cache, and generated modules importing each other, find it by name."""
+    import hashlib
+    import importlib.util
+    from pathlib import Path
+
+    from fjr_mujoco.atomic import write_text
+
+    h = hashlib.sha256()
+    for part in (text, *key, numba.__version__):
         h.update(part.encode())
-    folder = Path(os.environ.get("FJR_CACHE_DIR", Path.home() / ".cache" / "fjr_mujoco")) / "callbacks"
+    folder = Path(os.environ.get("FJR_CACHE_DIR", Path.home() / ".cache" / "fjr_mujoco")) / subfolder
     folder.mkdir(parents=True, exist_ok=True)
-    modname = f"fjr_cb_{name}_{h.hexdigest()[:16]}"
-    path = folder / f"{modname}.py"
+    name = f"{prefix}_{h.hexdigest()[:16]}"
+    path = folder / f"{name}.py"
     if not path.exists():
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    spec = importlib.util.spec_from_file_location(modname, path)
+        write_text(path, text)
+    spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
-    sys.modules[modname] = module  # numba's cache loader looks the module up by name
+    sys.modules[name] = module
     spec.loader.exec_module(module)
-    return module.callback
+    return module
 
 
 _CALLBACKS: dict[tuple[str, DataLayout], object] = {}
@@ -1156,7 +1165,7 @@ def backstepping_kernel(c) -> Kernel:
                  dtype=float)  # + room for flat (and for CasADi's input)
     _poly(law.bounds.phi0, "phi0", "backstepping")
     _poly(law.bounds.phi1, "phi1", "backstepping")
-    n_params = len(_bs_casadi_params(n)) if casadi_form else len(gen.PARAMS_N[n])
+    n_params = len(_bs_numba.params(n)) if casadi_form else len(gen.PARAMS_N[n])
     if len(law._p) != _BS_G + n or n_params != _BS_G + n or len(kernel) != _BS_K or p.size != flat0 + at + nx:
         raise ConfigError("backstepping: generated parameter vector has an unexpected length")
     if casadi_form:
@@ -1165,11 +1174,6 @@ def backstepping_kernel(c) -> Kernel:
         fn, key = globals()[{1: "bs_law_1", 2: "bs_law_2", 3: "bs_law_3"}[n]], f"backstepping{n}"
     return Kernel(key, fn, p, 1, lambda ctl: np.array([ctl.theta_hat]),
                   tuple((nm, (n,) if k else ()) for nm, k in BS_SIGNALS), needs_jerk=True)
-
-
-def _bs_casadi_params(n: int) -> tuple[str, ...]:
-    from fjr_mujoco.controllers import _bs_casadi
-    return _bs_casadi.params(n)
 
 
 def nonideal_kernel(c) -> Kernel:
