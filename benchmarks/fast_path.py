@@ -136,7 +136,7 @@ def open_loop_costs(robot, u_rows: np.ndarray, steps: int) -> tuple[float, float
     return t_roll / steps, t_step / steps
 
 
-def section_step_cost(steps: int, py_steps: int, repeats: int) -> dict:
+def section_step_cost(steps: int, py_steps: int, repeats: int, models=(), controllers=()) -> dict:
     emit("## 1. Cost per physics step (recording at the default rate)")
     emit()
     emit(f"N = {steps} steps compiled (a run that diverges sooner: 90 % of the steps to its divergence, so that every "
@@ -151,7 +151,11 @@ def section_step_cost(steps: int, py_steps: int, repeats: int) -> dict:
     emit("|---|---|---|---|---|---|---|---|---|---|---|---|")
     per_joint = {}
     for name in available_models():
+        if models and name not in models:
+            continue
         for cname, robot, make, ref, init in _runs(name):
+            if controllers and not any(cname.startswith(c) for c in controllers):
+                continue
             dt = float(robot.model.opt.timestep)
             simulate(robot, make(), ref, duration=10 * dt, initial=init, backend="compiled")  # compile / load
             r = simulate(robot, make(), ref, duration=steps * dt, initial=init, backend="compiled")
@@ -421,6 +425,10 @@ def main(argv=None) -> int:
     ap.add_argument("--sweep-batch", type=int, default=250)
     ap.add_argument("--repeats", type=int, default=3, help="repetitions in sections 1 and 2 (minimum reported)")
     ap.add_argument("--only", default="123456", help="sections to run, e.g. 13")
+    ap.add_argument("--models", default="", help="section 1: only these models (comma-separated)")
+    ap.add_argument("--controllers", default="", 
+                    help="section 1: only controllers starting with these (comma-separated)")
+    ap.add_argument("--out", type=Path, default=OUT, help=f"where to write the tables (default {OUT})")
     a = ap.parse_args(argv)
     emit("# Compiled closed loop: benchmark (benchmarks/fast_path.py)")
     emit()
@@ -429,7 +437,8 @@ def main(argv=None) -> int:
          "Timings are wall times on a shared machine (other jobs running): compare ratios measured back to back.")
     emit()
     if "1" in a.only:
-        section_step_cost(a.steps, a.py_steps, a.repeats)
+        section_step_cost(a.steps, a.py_steps, a.repeats, models=tuple(filter(None, a.models.split(","))),
+                          controllers=tuple(filter(None, a.controllers.split(","))))
     if "2" in a.only:
         section_batch(a.batch, a.threads, 5.0, a.repeats)
     if "3" in a.only:
@@ -440,9 +449,9 @@ def main(argv=None) -> int:
         section_memory(a.memory_duration)
     if "6" in a.only:
         section_sweep(a.sweep, a.sweep_batch, a.threads)
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text("\n".join(LINES) + "\n")
-    print(f"wrote {OUT}")
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text("\n".join(LINES) + "\n")
+    print(f"wrote {a.out}")
     return 0
 
 

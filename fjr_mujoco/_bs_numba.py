@@ -2,19 +2,20 @@
 
 :func:`fjr_mujoco.controllers._bs_casadi.build` gives the law's pieces (z1 .. A3, Phi; the same outputs and layout as
 the sympy code of ``_bs_generated.py``) as a CasADi ``SX`` function, which the Python path evaluates with CasADi's
-virtual machine. Here the same function's instruction list (``Function.instruction_id/input/output/constant``) is
-written out as one Python statement per instruction, in CasADi's order (inputs, +, -, *, /, negation, x*x, 2*x,
-sin, cos, constants, outputs into the dense output vector with the structural zeros written as 0.0), into a module
-in the cache folder (``FJR_CACHE_DIR``, default ``~/.cache/fjr_mujoco``, under a name hashed from its text), and
-compiled by numba with its on-disk cache: the first run for a given n compiles it (about 12 s for n = 7, 10,463
-instructions; 3 s for n = 3), later processes load it. Each operation is the IEEE operation CasADi performs, so the
+virtual machine. Here the same function is written out by :func:`fjr_mujoco._sx_numba.numba_source` (one Python
+statement per instruction, in CasADi's order) into a module in the cache folder (``FJR_CACHE_DIR``, default
+``~/.cache/fjr_mujoco``, under a name hashed from its text), and compiled by numba with its on-disk cache: the first
+run for a given n compiles it (about 12 s for n = 7, 8,618 instructions after CasADi's common-subexpression
+elimination; 3 s for n = 3), later processes load it. Each operation is the IEEE operation CasADi performs, so the
 outputs are bit for bit CasADi's (``tests/test_bs_numba.py``).
 
 The module also holds the kernel law :func:`bs_law` (the signature of :class:`fjr_mujoco.fastpath.Kernel`): it packs
 the measurement, the reference, theta-hat and the generated parameters into CasADi's input vector (in the kernel's
 parameter array, after the room for the pieces), evaluates the pieces and hands them to
-``fastpath._bs_finish``, as the sympy path does for n <= 3. Used by :func:`fjr_mujoco.fastpath.backstepping_kernel`
-wherever the Python path evaluates CasADi (n > 3, or ``backend="casadi"``).
+``fastpath._bs_finish``, as the sympy path does for n <= 3. It has no on-disk cache of its own: it is compiled into
+the control callback, whose cache key covers fastpath (a cached ``bs_law`` would keep an old ``_bs_finish``). Used
+by :func:`fjr_mujoco.fastpath.backstepping_kernel` wherever the Python path evaluates CasADi (n > 3, or
+``backend="casadi"``).
 """
 
 from __future__ import annotations
@@ -28,28 +29,10 @@ def _source(n: int, offsets: tuple[int, int, int]) -> tuple[str, tuple]:
     """The module text for n joints and the kernel's parameter offsets (flat, its size, X), and the layout."""
     import casadi as ca
 
+    from fjr_mujoco._sx_numba import numba_source
     from fjr_mujoco.controllers import _bs_casadi
 
     f, layout, _ = _bs_casadi.build(n)
-    rows = [int(r) for r in f.sparsity_out(0).row()]
-    unary = {ca.OP_NEG: "-{0}", ca.OP_SQ: "{0} * {0}", ca.OP_TWICE: "2.0 * {0}", ca.OP_SIN: "math.sin({0})",
-             ca.OP_COS: "math.cos({0})", ca.OP_ASSIGN: "{0}"}
-    binary = {ca.OP_ADD: "+", ca.OP_SUB: "-", ca.OP_MUL: "*", ca.OP_DIV: "/"}
-    body = [f"    Y[{r}] = 0.0" for r in sorted(set(range(f.numel_out(0))) - set(rows))]  # structural zeros
-    for k in range(f.n_instructions()):
-        op, i, o = f.instruction_id(k), f.instruction_input(k), f.instruction_output(k)
-        if op == ca.OP_INPUT:
-            body.append(f"    w{o[0]} = X[{i[1]}]")
-        elif op == ca.OP_OUTPUT:
-            body.append(f"    Y[{rows[o[1]]}] = w{i[0]}")
-        elif op == ca.OP_CONST:
-            body.append(f"    w{o[0]} = {float(f.instruction_constant(k))!r}")
-        elif op in binary:
-            body.append(f"    w{o[0]} = w{i[0]} {binary[op]} w{i[1]}")
-        elif op in unary:
-            body.append(f"    w{o[0]} = " + unary[op].format(f"w{i[0]}"))
-        else:
-            raise ConfigError(f"backstepping n = {n}: CasADi instruction {op} has no compiled form")
     flat, at, x0 = offsets
     nx = f.nnz_in(0)
     if f.numel_out(0) != at or f.sparsity_in(0).nnz() != f.numel_in(0):
@@ -66,12 +49,9 @@ from fjr_mujoco.fastpath import _bs_finish
 N, NG, OFF_FLAT, AT, OFF_X, NX = {n}, {nx - 8 * n - 1}, {flat}, {at}, {x0}, {nx}
 
 
-@njit(cache=True, error_model="numpy")
-def pieces(X, Y):
-{chr(10).join(body)}
+{numba_source(f, "pieces")}
 
-
-@njit(cache=True)
+@njit  # no on-disk cache: compiled into the control callback, whose key covers what it calls (fastpath)
 def bs_law(t, meas, ref, p, st, u, sig, dt):
     X = p[OFF_X:OFF_X + NX]
     for r in range(4):

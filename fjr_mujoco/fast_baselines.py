@@ -1,32 +1,44 @@
 """Compiled kernels of the five model-based baselines, for the compiled closed loop (:mod:`fjr_mujoco.fastpath`).
 
-Each law is the controller's ``compute`` followed by ``advance``, written element by element in the Python
-reference's order of operations, on the controller's own nominal model: the ``pin.Model`` it holds
-(``controller.nominal.dyn.model``) flattened by :func:`fjr_mujoco.fast_dynamics.model_params`, and its K, J, Bm, D1.
-Never MuJoCo's ``qM``/``qfrc_bias``: those are the plant's (possibly perturbed, rotors included).
+Each law is the controller's ``compute`` followed by ``advance``, on the controller's own nominal model: the
+``pin.Model`` it holds (``controller.nominal.dyn.model``) flattened by :func:`fjr_mujoco.fast_dynamics.model_params`,
+and its K, J, Bm, D1. Never MuJoCo's ``qM``/``qfrc_bias``: those are the plant's (possibly perturbed, rotors
+included). A law is two parts:
+
+* **the model's dynamics** it needs, as one or two CasADi graphs built by running
+  :mod:`fjr_mujoco.fast_dynamics`' RNEA, its forward-mode derivative and CRBA on ``SX``
+  (:mod:`fjr_mujoco._sx_numba`): entries of the model that are exactly 0 or +-1 stay numbers and drop out, every
+  other entry is a symbol whose value the kernel's parameters carry. Written out as straight-line numba code
+  (``dyn0``, ``dyn1``) in a module of the cache folder, compiled once per *model structure*: a perturbed mass,
+  length, inertia, K or D1 reuses the compiled code. Against the generic loops of :mod:`fjr_mujoco.fast_dynamics`
+  this cuts the dynamics' cost 3-10 times (panda_flex: RNEA 171 against 729 ns, this machine).
+* **the glue** (``<law>_glue`` here, copied into that module as its ``law``, which calls the generated functions
+  by name), written element by element in the Python reference's order of operations.
 
 =========================  ====================================================================================
-pd_gravity (Tomei 1991)    h(qd) by the RNEA at rest
-torque_pd (Albu-Schaeffer) h(qd) by the RNEA at rest
-composite (Spong 1987)     M(q1) by the CRBA, C q1' + h by the RNEA
-feedback_linearization     M, C q1' + h; T_q q1' + T_v q1'' and the first-order term T_q v + T_v a + M j along
-                           the Taylor path by forward-mode RNEA (exact where Python uses Pinocchio's analytical
-                           derivatives), N2 by the same central difference with the same step as the Python code;
-                           the reference up to the snap (``Kernel.needs_snap``)
-command_filtered           M, C q1' + h, G2 = M^-1 K; the filters' exact zero-order-hold map (scipy's ``expm``)
-                           and the compensators' decays exp(-k dt) precomputed per control period (``at_period``)
+pd_gravity (Tomei 1991)    dyn0: h(qd) by the RNEA at rest
+torque_pd (Albu-Schaeffer) dyn0: h(qd) by the RNEA at rest
+composite (Spong 1987)     dyn0: M(q1) acc + C q1' + h by one RNEA
+feedback_linearization     dyn0: M (CRBA), C q1' + h, a = M^-1 (...), T_q q1' + T_v q1'' by forward-mode RNEA
+                           (exact where Python uses Pinocchio's analytical derivatives), j = M^-1 (...); dyn1:
+                           the first-order term T_q v + T_v a + M j at both ends of the Taylor path; N2 by the same
+                           central difference with the same step as the Python code; the reference up to the snap
+                           (``Kernel.needs_snap``)
+command_filtered           dyn0: M, f2 = -M^-1 (C x2 + h + D1 x2 + K x1), G2 = M^-1 K; G2^-1 b as K^-1 M b;
+                           the filters' exact zero-order-hold map (scipy's ``expm``) and the compensators' decays
+                           exp(-k dt) precomputed per control period (``at_period``)
 =========================  ====================================================================================
 
-Linear systems are solved by :func:`fjr_mujoco.fast_dynamics.lu_solve` (partial pivoting, as LAPACK's gesv that
-``np.linalg.solve`` calls). What differs from Python is rounding only: Pinocchio's and this RNEA order their
-sums differently, BLAS's matrix products and LAPACK's solves likewise; ``tests/test_fast_baselines.py`` bounds
+Linear systems with M are solved by Gaussian elimination without pivoting (``_sx_numba.factor``; M is symmetric
+positive definite). What differs from Python is rounding only: Pinocchio's and this RNEA order their sums
+differently, BLAS's matrix products and LAPACK's pivoted solves likewise; ``tests/test_fast_baselines.py`` bounds
 the effect on whole runs.
 
-Parameter vector of every kernel: ``[n, dyn_at, ws_at, scratch_at, constants...]`` then the model
-(:func:`~fjr_mujoco.fast_dynamics.model_params`), the dynamics workspace and the law's own scratch (matrices and
-vectors it writes every call): a law allocates nothing. The laws are jitted without numba's on-disk cache: they
-are compiled into the control callback, whose cache key covers this module and :mod:`fjr_mujoco.fast_dynamics`
-(numba's own cache would not notice a change in the called dynamics).
+Parameter vector of every kernel: ``[n, constants_at, X0_at, Y0_at, X1_at, Y1_at, scratch_at, 0, constants...,
+X0, Y0, X1, Y1, scratch]``: X and Y are the generated functions' inputs and outputs (each X ends with the model's
+symbol values, which the glue never writes), the scratch holds the vectors a law writes every call: a law
+allocates nothing. The glue is jitted without numba's on-disk cache: it is compiled into the control callback,
+whose cache key covers this module (numba's own cache would not notice a change in it).
 """
 
 from __future__ import annotations
@@ -36,6 +48,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from fjr_mujoco import _sx_numba as sxn
 from fjr_mujoco import fast_dynamics as fd
 from fjr_mujoco.errors import ConfigError
 
@@ -43,21 +56,17 @@ if TYPE_CHECKING:
     from fjr_mujoco.fastpath import Kernel
 
 LAW_JIT = dict(error_model="numpy", boundscheck=False)  # see fast_dynamics.JIT; no cache (module docstring)
-MATS, VECS = 4, 24  # the law scratch: n x n matrices and n-vectors
+MATS, VECS = 0, 16  # the law scratch: n x n matrices and n-vectors
 
 if fd.njit is not None:
     njit = fd.njit
 
     @njit(**LAW_JIT)
     def _parts(p):
-        """(n, model, dynamics workspace, constants from index 4, law scratch) of a kernel parameter vector."""
+        """(n, constants, X0, Y0, X1, Y1, law scratch) of a kernel parameter vector (layout: module docstring)."""
         n = int(p[0])
-        d0, w0, s0 = int(p[1]), int(p[2]), int(p[3])
-        return n, p[d0:w0], p[w0:s0], p[4:d0], p[s0:]
-
-    @njit(**LAW_JIT)
-    def _mat(sc, k, n):
-        return sc[k * n * n:(k + 1) * n * n].reshape((n, n))
+        c0, x0, y0, x1, y1, s0 = int(p[1]), int(p[2]), int(p[3]), int(p[4]), int(p[5]), int(p[6])
+        return n, p[c0:x0], p[x0:y0], p[y0:x1], p[x1:y1], p[y1:s0], p[s0:]
 
     @njit(**LAW_JIT)
     def _vec(sc, k, n):
@@ -86,15 +95,15 @@ if fd.njit is not None:
                 return m
         return m
 
-    # ---- pd_gravity and torque_pd: gravity compensation at qd ---------------------------------------------------
+    # ---- pd_gravity and torque_pd: gravity compensation at qd (dyn0: qd -> h(qd)) ------------------------------
     @njit(**LAW_JIT)
-    def pd_gravity_law(t, meas, ref, p, st, u, sig, dt):
+    def pd_gravity_glue(dyn0, dyn1, t, meas, ref, p, st, u, sig, dt):
         """PDGravityController.compute. Constants: K, kp, kd (n each). sig: z1, q2d."""
-        n, dp, ws, c, sc = _parts(p)
+        n, c, X, g, _, _, _ = _parts(p)
         K, kp, kd = c[0:n], c[n:2 * n], c[2 * n:3 * n]
-        g, zero = _vec(sc, 0, n), _vec(sc, 1, n)
-        zero[:] = 0.0
-        fd.rnea(dp, ws, ref[0], zero, zero, g, True)
+        for i in range(n):
+            X[i] = ref[0, i]
+        dyn0(X, g)
         for i in range(n):
             q2d = ref[0, i] + g[i] / K[i]
             u[i] = kp[i] * (q2d - meas[2, i]) - kd[i] * meas[3, i] + g[i]
@@ -102,13 +111,13 @@ if fd.njit is not None:
             sig[n + i] = q2d
 
     @njit(**LAW_JIT)
-    def torque_pd_law(t, meas, ref, p, st, u, sig, dt):
+    def torque_pd_glue(dyn0, dyn1, t, meas, ref, p, st, u, sig, dt):
         """TorquePDController.compute. Constants: K, kp, kd, kt (n each). sig: z1, tau_J, u_theta."""
-        n, dp, ws, c, sc = _parts(p)
+        n, c, X, g, _, _, _ = _parts(p)
         K, kp, kd, kt = c[0:n], c[n:2 * n], c[2 * n:3 * n], c[3 * n:4 * n]
-        g, zero = _vec(sc, 0, n), _vec(sc, 1, n)
-        zero[:] = 0.0
-        fd.rnea(dp, ws, ref[0], zero, zero, g, True)
+        for i in range(n):
+            X[i] = ref[0, i]
+        dyn0(X, g)
         for i in range(n):
             q2d = ref[0, i] + g[i] / K[i]
             tau_j = K[i] * (meas[2, i] - meas[0, i])
@@ -118,21 +127,22 @@ if fd.njit is not None:
             sig[n + i] = tau_j
             sig[2 * n + i] = u_theta
 
-    # ---- composite ---------------------------------------------------------------------------------------------
+    # ---- composite (dyn0: q, v, acc -> M acc + C v + h in one RNEA) ----------------------------------------------
     @njit(**LAW_JIT)
-    def composite_law(t, meas, ref, p, st, u, sig, dt):
+    def composite_glue(dyn0, dyn1, t, meas, ref, p, st, u, sig, dt):
         """CompositeController.compute. Constants: J, D1, Bm, kp, kd, kv (n each). sig: z1, u_slow, u_fast."""
-        n, dp, ws, c, sc = _parts(p)
+        n, c, X, tau, _, _, _ = _parts(p)
         J, D1, Bm, kp, kd, kv = c[0:n], c[n:2 * n], c[2 * n:3 * n], c[3 * n:4 * n], c[4 * n:5 * n], c[5 * n:6 * n]
-        acc, tau = _vec(sc, 0, n), _vec(sc, 1, n)
         q, v = meas[0], meas[1]
         for i in range(n):
             e, de = q[i] - ref[0, i], v[i] - ref[1, i]
-            acc[i] = ref[2, i] - kd[i] * de - kp[i] * e
+            X[i] = q[i]
+            X[n + i] = v[i]
+            X[2 * n + i] = ref[2, i] - kd[i] * de - kp[i] * e
             sig[i] = e
-        fd.rnea(dp, ws, q, v, acc, tau, True)  # M acc + C v + h in one pass
+        dyn0(X, tau)
         for i in range(n):
-            u_s = tau[i] + J[i] * acc[i] + (D1[i] + Bm[i]) * v[i]
+            u_s = tau[i] + J[i] * X[2 * n + i] + (D1[i] + Bm[i]) * v[i]
             u_f = kv[i] * (v[i] - meas[3, i])
             u[i] = u_s + u_f
             sig[n + i] = u_s
@@ -140,50 +150,40 @@ if fd.njit is not None:
 
     # ---- feedback linearisation --------------------------------------------------------------------------------
     @njit(**LAW_JIT)
-    def _first_order(dp, ws, q, v, a, j, s, qs, vs, as_, tau, out):
-        """FeedbackLinearizationController.snap_free_term's first(s): T_q vs + T_v as + M j at the Taylor path's
-        point s [s] (q(s) = q + s v + s^2/2 a + s^3/6 j, its rate and acceleration), into out."""
-        c2 = s * s / 2
-        c3 = math.pow(s, 3.0) / 6
-        for i in range(q.size):
-            qs[i] = q[i] + s * v[i] + c2 * a[i] + c3 * j[i]
-            vs[i] = v[i] + s * a[i] + c2 * j[i]
-            as_[i] = a[i] + s * j[i]
-        fd.rnea_dir(dp, ws, qs, vs, as_, vs, as_, j, tau, out)
-
-    @njit(**LAW_JIT)
-    def feedback_linearization_law(t, meas, ref, p, st, u, sig, dt):
-        """FeedbackLinearizationController.compute (link_derivatives, snap_free_term). Constants: K, J, Bm, D1
-        (n each), k0, k1, k2, k3, second_order_step. ref: rows qd .. qd'''' (5, n). sig: z1, e1, e2, e3."""
-        n, dp, ws, c, sc = _parts(p)
+    def feedback_linearization_glue(dyn0, dyn1, t, meas, ref, p, st, u, sig, dt):
+        """FeedbackLinearizationController.compute (link_derivatives, snap_free_term). dyn0: q, v, q2, q2' -> a, j,
+        M (row-major); dyn1: q, v, a, j and (s, s^2/2, s^3/6) for s = h, -h -> the first-order term at both ends.
+        Constants: K, J, Bm, D1 (n each), k0, k1, k2, k3, second_order_step. ref: rows qd to the snap (5, n).
+        sig: z1, e1, e2, e3."""
+        n, c, X0, Y0, X1, Y1, sc = _parts(p)
         K, J, Bm, D1 = c[0:n], c[n:2 * n], c[2 * n:3 * n], c[3 * n:4 * n]
         k0, k1, k2, k3, step = c[4 * n], c[4 * n + 1], c[4 * n + 2], c[4 * n + 3], c[4 * n + 4]
-        M, lu = _mat(sc, 0, n), _mat(sc, 1, n)
-        piv, zero, bias, b, a, tau = (_vec(sc, 0, n), _vec(sc, 1, n), _vec(sc, 2, n), _vec(sc, 3, n),
-                                      _vec(sc, 4, n), _vec(sc, 5, n))
-        d, jv, qs, vs, as_, fp, fm, mw = (_vec(sc, 6, n), _vec(sc, 7, n), _vec(sc, 8, n), _vec(sc, 9, n),
-                                          _vec(sc, 10, n), _vec(sc, 11, n), _vec(sc, 12, n), _vec(sc, 13, n))
+        b, mw = _vec(sc, 0, n), _vec(sc, 1, n)
         q, v, q2, dq2 = meas[0], meas[1], meas[2], meas[3]
-        zero[:] = 0.0
-        # link_derivatives: a = M^-1 (tau_s - C v - h - D1 v), j = M^-1 (K (q2' - v) - T_q v - T_v a - D1 a)
-        fd.crba(dp, ws, q, M)
-        fd.rnea(dp, ws, q, v, zero, bias, True)
         for i in range(n):
-            b[i] = K[i] * (q2[i] - q[i]) - bias[i] - D1[i] * v[i]
-        fd.lu_factor(M, lu, piv)
-        fd.lu_solve(lu, piv, b, a)
-        fd.rnea_dir(dp, ws, q, v, a, v, a, zero, tau, d)
-        for i in range(n):
-            b[i] = K[i] * (dq2[i] - v[i]) - d[i] - D1[i] * a[i]
-        fd.lu_solve(lu, piv, b, jv)
+            X0[i] = q[i]
+            X0[n + i] = v[i]
+            X0[2 * n + i] = q2[i]
+            X0[3 * n + i] = dq2[i]
+        dyn0(X0, Y0)  # link_derivatives: a = M^-1 (tau_s - C v - h - D1 v), j = M^-1 (K (q2' - v) - T_q v - ...)
+        a, jv, M = Y0[0:n], Y0[n:2 * n], Y0[2 * n:2 * n + n * n].reshape((n, n))
         # snap_free_term: central difference of the first-order term along the Taylor path, the Python step
         scale = 1.0
         for x in (_max_abs(v), _max_abs(a) ** 0.5, _max_abs(jv) ** (1 / 3)):
             if x > scale:  # Python's max(): a NaN never replaces the running value
                 scale = x
         h = step / scale
-        _first_order(dp, ws, q, v, a, jv, h, qs, vs, as_, tau, fp)
-        _first_order(dp, ws, q, v, a, jv, -h, qs, vs, as_, tau, fm)
+        for i in range(n):
+            X1[i] = q[i]
+            X1[n + i] = v[i]
+            X1[2 * n + i] = a[i]
+            X1[3 * n + i] = jv[i]
+        for k in range(2):
+            s = h if k == 0 else -h
+            X1[4 * n + 3 * k] = s
+            X1[4 * n + 3 * k + 1] = s * s / 2
+            X1[4 * n + 3 * k + 2] = math.pow(s, 3.0) / 6
+        dyn1(X1, Y1)
         # compute: w = qd'''' - k3 e3 - k2 e2 - k1 e1 - k0 e0, q2'' = a + K^-1 (M w + N2 + D1 j)
         for i in range(n):
             e0, e1, e2, e3 = q[i] - ref[0, i], v[i] - ref[1, i], a[i] - ref[2, i], jv[i] - ref[3, i]
@@ -194,47 +194,34 @@ if fd.njit is not None:
             sig[3 * n + i] = e3
         _matvec(M, b, mw)
         for i in range(n):
-            n2 = (fp[i] - fm[i]) / (2 * h)
+            n2 = (Y1[i] - Y1[n + i]) / (2 * h)
             ddq2 = a[i] + (mw[i] + n2 + D1[i] * jv[i]) / K[i]
             u[i] = J[i] * ddq2 + Bm[i] * dq2[i] + K[i] * (q2[i] - q[i])
 
     # ---- command-filtered backstepping -------------------------------------------------------------------------
     @njit(**LAW_JIT)
-    def command_filtered_law(t, meas, ref, p, st, u, sig, dt):
-        """CommandFilteredController.compute then advance. Constants: K, J, Bm, D1, k1, k2, k3, k4 (n each), w,
-        filter_input (1.0: that compensator form, else cascade), wn, zeta, then (filled by
-        command_filtered_at_period) the filter map phi[0, 0:3], phi[1, 0:3] and exp(-k_i dt) for the three
-        compensators (3 n). st: xc (3, n), dxc (3, n), xi (3, n) row-major. sig: z1, z2, z3, z4, v1, xi1."""
-        n, dp, ws, c, sc = _parts(p)
-        K, J, Bm, D1 = c[0:n], c[n:2 * n], c[2 * n:3 * n], c[3 * n:4 * n]
+    def command_filtered_glue(dyn0, dyn1, t, meas, ref, p, st, u, sig, dt):
+        """CommandFilteredController.compute then advance. dyn0: x1, x2 -> f2 = -M^-1 (C x2 + h + D1 x2 + K x1),
+        G2 = M^-1 K and M (both row-major). Constants: K, J, Bm, D1, k1, k2, k3, k4 (n each), w, filter_input (1.0:
+        that compensator form, else cascade), wn, zeta, then (filled by command_filtered_at_period) the filter map
+        phi[0, 0:3], phi[1, 0:3] and exp(-k_i dt) for the three compensators (3 n). st: xc (3, n), dxc (3, n),
+        xi (3, n) row-major. sig: z1, z2, z3, z4, v1, xi1."""
+        n, c, X0, Y0, _, _, sc = _parts(p)
+        K, J, Bm = c[0:n], c[n:2 * n], c[2 * n:3 * n]
         kk = c[4 * n:8 * n].reshape((4, n))
         wgt, filt = c[8 * n], c[8 * n + 1]
         phi = c[8 * n + 4:8 * n + 10]
         dec = c[8 * n + 10:11 * n + 10].reshape((3, n))
         xc, dxc, xi = st[0:3 * n].reshape((3, n)), st[3 * n:6 * n].reshape((3, n)), st[6 * n:9 * n].reshape((3, n))
-        M, lu, G2, lug = _mat(sc, 0, n), _mat(sc, 1, n), _mat(sc, 2, n), _mat(sc, 3, n)
-        piv, pivg, zero, bias, b, f2 = (_vec(sc, 0, n), _vec(sc, 1, n), _vec(sc, 2, n), _vec(sc, 3, n),
-                                        _vec(sc, 4, n), _vec(sc, 5, n))
-        x3_0, tmp, gx, v2 = _vec(sc, 6, n), _vec(sc, 7, n), _vec(sc, 8, n), _vec(sc, 9, n)
-        x0 = sc[MATS * n * n + 10 * n:MATS * n * n + 13 * n].reshape((3, n))
+        b, tmp, gx, v2, x3_0 = _vec(sc, 0, n), _vec(sc, 1, n), _vec(sc, 2, n), _vec(sc, 3, n), _vec(sc, 4, n)
+        x0 = sc[MATS * n * n + 5 * n:MATS * n * n + 8 * n].reshape((3, n))
         x1, x2, x3, x4 = meas[0], meas[1], meas[2], meas[3]
         sub = 1.0 if filt != 0.0 else 0.0
-        zero[:] = 0.0
-        # _virtual: f2 = -M^-1 (C x2 + h + D1 x2 + K x1), G2 = M^-1 K
-        fd.crba(dp, ws, x1, M)
-        fd.rnea(dp, ws, x1, x2, zero, bias, True)
         for i in range(n):
-            b[i] = bias[i] + D1[i] * x2[i] + K[i] * x1[i]
-        fd.lu_factor(M, lu, piv)
-        fd.lu_solve(lu, piv, b, f2)
-        for i in range(n):
-            f2[i] = -f2[i]
-        for col in range(n):
-            for i in range(n):
-                b[i] = K[i] if i == col else 0.0
-            fd.lu_solve(lu, piv, b, tmp)
-            for i in range(n):
-                G2[i, col] = tmp[i]
+            X0[i] = x1[i]
+            X0[n + i] = x2[i]
+        dyn0(X0, Y0)  # _virtual's f2 and G2, and M
+        f2, G2, M = Y0[0:n], Y0[n:n + n * n].reshape((n, n)), Y0[n + n * n:n + 2 * n * n].reshape((n, n))
         for i in range(n):
             z1 = x1[i] - ref[0, i]
             v1 = z1 - xi[0, i]
@@ -246,8 +233,9 @@ if fd.njit is not None:
             sig[n + i] = z2
             sig[4 * n + i] = v1
             sig[5 * n + i] = xi[0, i]
-        fd.lu_factor(G2, lug, pivg)
-        fd.lu_solve(lug, pivg, b, x3_0)
+        _matvec(M, b, x3_0)  # G2^-1 b = K^-1 M b (G2 = M^-1 K, K diagonal)
+        for i in range(n):
+            x3_0[i] = x3_0[i] / K[i]
         for i in range(n):  # G2^T v2
             s = 0.0
             for r in range(n):
@@ -287,23 +275,145 @@ if fd.njit is not None:
 
 
 # ---------------------------------------------------------------------------------------------------------------
+# the model's dynamics as CasADi graphs (fjr_mujoco._sx_numba): (inputs, outputs) of one or two functions per law
+# ---------------------------------------------------------------------------------------------------------------
+def _sx_gravity(n, dp, ex):
+    import casadi as ca
+    q = ca.SX.sym("q", n)
+    g = sxn.rnea(dp, ca.vertsplit(q), [0.0] * n, [0.0] * n, True)
+    return [([q], [ca.vertcat(*g)])]
+
+
+def _sx_composite(n, dp, ex):
+    import casadi as ca
+    q, v, acc = ca.SX.sym("q", n), ca.SX.sym("v", n), ca.SX.sym("acc", n)
+    tau = sxn.rnea(dp, ca.vertsplit(q), ca.vertsplit(v), ca.vertsplit(acc), True)
+    return [([q, v, acc], [ca.vertcat(*tau)])]
+
+
+def _rows(M) -> list:
+    return [x for r in M for x in r]
+
+
+def _sx_feedback_linearization(n, dp, ex):
+    """dyn0: link_derivatives' a, j and M; dyn1: the first-order term T_q q' + T_v q'' + M q''' at the Taylor path's
+    points s = +-h (q(s) = q + s v + s^2/2 a + s^3/6 j, its rate and acceleration), s and its powers given."""
+    import casadi as ca
+    K, D1 = ex
+    ins = [ca.SX.sym(nm, n) for nm in ("q", "v", "q2", "dq2")]
+    q, v, q2, dq2 = (ca.vertsplit(x) for x in ins)
+    M = sxn.crba(dp, q)
+    lu = sxn.factor(M)
+    bias = sxn.rnea(dp, q, v, [0.0] * n, True)
+    a = sxn.solve(lu, [K[i] * (q2[i] - q[i]) - bias[i] - D1[i] * v[i] for i in range(n)])
+    _, d = sxn.rnea_dir(dp, q, v, a, v, a, [0.0] * n)
+    j = sxn.solve(lu, [K[i] * (dq2[i] - v[i]) - d[i] - D1[i] * a[i] for i in range(n)])
+    f0 = (ins, [ca.vertcat(*a), ca.vertcat(*j), ca.vertcat(*_rows(M))])
+    ins = [ca.SX.sym(nm, n) for nm in ("q", "v", "a", "j")] + [ca.SX.sym("s", 6)]
+    q, v, a, j, powers = (ca.vertsplit(x) for x in ins)
+    ends = []
+    for k in range(2):
+        s, c2, c3 = powers[3 * k], powers[3 * k + 1], powers[3 * k + 2]
+        qs = [q[i] + s * v[i] + c2 * a[i] + c3 * j[i] for i in range(n)]
+        vs = [v[i] + s * a[i] + c2 * j[i] for i in range(n)]
+        as_ = [a[i] + s * j[i] for i in range(n)]
+        ends.append(ca.vertcat(*sxn.rnea_dir(dp, qs, vs, as_, vs, as_, j)[1]))
+    return [f0, (ins, ends)]
+
+
+def _sx_command_filtered(n, dp, ex):
+    """dyn0: _virtual's f2 = -M^-1 (C x2 + h + D1 x2 + K x1), G2 = M^-1 K, and M."""
+    import casadi as ca
+    K, D1 = ex
+    ins = [ca.SX.sym("x1", n), ca.SX.sym("x2", n)]
+    x1, x2 = (ca.vertsplit(x) for x in ins)
+    M = sxn.crba(dp, x1)
+    lu = sxn.factor(M)
+    bias = sxn.rnea(dp, x1, x2, [0.0] * n, True)
+    f2 = sxn.solve(lu, [bias[i] + D1[i] * x2[i] + K[i] * x1[i] for i in range(n)])
+    cols = [sxn.solve(lu, [K[i] if i == col else 0.0 for i in range(n)]) for col in range(n)]
+    G2 = [[cols[c][r] for c in range(n)] for r in range(n)]
+    return [(ins, [ca.vertcat(*[-x for x in f2]), ca.vertcat(*_rows(G2)), ca.vertcat(*_rows(M))])]
+
+
+#: law -> (graph builder, whether K and D1 enter the graphs)
+_SX = {"pd_gravity": (_sx_gravity, False), "torque_pd": (_sx_gravity, False), "composite": (_sx_composite, False),
+       "feedback_linearization": (_sx_feedback_linearization, True),
+       "command_filtered": (_sx_command_filtered, True)}
+_MODULES: dict[tuple, tuple] = {}
+
+
+def _law_source(law: str) -> str:
+    """``<law>_glue``'s source as ``law(t, meas, ref, p, st, u, sig, dt)`` calling the module's ``dyn0`` and ``dyn1``:
+    called by name, not passed in, so the callback that calls it can be cached (numba cannot cache code that holds
+    a function object as a value)."""
+    import inspect
+    import textwrap
+    src = textwrap.dedent(inspect.getsource(globals()[f"{law}_glue"].py_func))
+    head = f"def {law}_glue(dyn0, dyn1, t, meas, ref, p, st, u, sig, dt):"
+    if head not in src:
+        raise ConfigError(f"fast_baselines: {law}_glue's signature is not {head!r}")
+    return src.replace(head, "def law(t, meas, ref, p, st, u, sig, dt):  # no on-disk cache: fastpath's callback")
+
+
+def generated(law: str, nominal):
+    """(module holding ``dyn0``, ``dyn1`` and ``law``, [(X words, Y words) of each dynamics function], the model's
+    symbol values) of ``law`` on ``nominal``: the graphs are built, written out and compiled once per model
+    structure (:func:`fjr_mujoco._sx_numba.model_symbols`) and process; numba's cache keeps the compiled
+    dynamics across processes."""
+    import casadi as ca
+
+    from fjr_mujoco.fastpath import cached_module
+    build, with_kd = _SX[law]
+    dp0 = fd.model_params(nominal.dyn.model, nominal.dyn._perm)
+    extra = (nominal.K, nominal.D1) if with_kd else ()
+    dp, ex, syms, vals, signature = sxn.model_symbols(dp0, *extra)
+    key = (law, signature)
+    if key not in _MODULES:
+        P = ca.vertcat(*syms) if syms else ca.SX(0, 1)
+        parts, sizes = [], []
+        for k, (ins, outs) in enumerate(build(nominal.n, dp, ex)):
+            f = ca.Function(f"dyn{k}", [*ins, P], outs, {"cse": True})
+            parts.append(sxn.numba_source(f, f"dyn{k}"))
+            sizes.append(sxn.sizes(f))
+        if len(parts) == 1:
+            parts.append("dyn1 = dyn0\n")
+        text = "\n".join([
+            f'"""Generated by fjr_mujoco.fast_baselines from CasADi {ca.__version__}: {law} on one model structure',
+            f'(n = {nominal.n}): its dynamics, then its glue as written in fast_baselines. Do not edit."""',
+            "# ruff: noqa", "import math", "", "from numba import njit", "",
+            "from fjr_mujoco.fast_baselines import LAW_JIT, MATS, _matvec, _max_abs, _parts, _vec", "", "",
+            "\n\n".join(parts), "", _law_source(law)])
+        mod = cached_module(text, f"fjr_{law}_n{nominal.n}", "laws", (ca.__version__,))
+        _MODULES[key] = (mod, sizes)
+    mod, sizes = _MODULES[key]
+    return mod, sizes, vals
+
+
+# ---------------------------------------------------------------------------------------------------------------
 # builders
 # ---------------------------------------------------------------------------------------------------------------
-def _params(nominal, constants: list) -> np.ndarray:
-    """[n, dyn_at, ws_at, scratch_at, constants..., model, dynamics workspace, law scratch] of ``nominal``."""
-    n = nominal.n
+HEADER = 8  # n, the starts of the constants, X0, Y0, X1, Y1 and the scratch, a spare word
+
+
+def _kernel_for(law: str, c, constants: list, nstate: int, pack, signals, **kw) -> Kernel:
+    """The Kernel of ``law`` on the controller's nominal model (parameter layout: module docstring)."""
+    from fjr_mujoco.fastpath import Kernel
+    n = c.nominal.n
+    mod, sizes, vals = generated(law, c.nominal)
     body = np.concatenate([np.atleast_1d(np.asarray(x, dtype=float)).ravel() for x in constants])
-    model = fd.model_params(nominal.dyn.model, nominal.dyn._perm)
-    d0 = 4 + body.size
-    w0 = d0 + model.size
-    s0 = w0 + fd.workspace_size(n)
-    scratch = np.zeros(MATS * n * n + VECS * n)
-    return np.concatenate([[n, d0, w0, s0], body, model, np.zeros(fd.workspace_size(n)), scratch])
-
-
-def _kernel(*args, **kw) -> Kernel:
-    from fjr_mujoco.fastpath import Kernel  # here: fastpath imports this module to register the builders
-    return Kernel(*args, **kw)
+    blocks = []
+    for nx, ny in (sizes + [(0, 0)])[:2]:
+        x = np.zeros(nx)
+        if nx:
+            x[nx - vals.size:] = vals  # the model's symbol values: the last input of every dynamics function
+        blocks += [x, np.zeros(ny)]
+    starts = np.cumsum([HEADER, body.size, *(b.size for b in blocks)])
+    head = np.zeros(HEADER)
+    head[0] = n
+    head[1:7] = starts[:6]
+    p = np.concatenate([head, body, *blocks, np.zeros(MATS * n * n + VECS * n)])
+    return Kernel(f"{law}_{mod.__name__}", mod.law, p, nstate, pack, signals, **kw)
 
 
 def _vector_signals(names: tuple[str, ...], n: int) -> tuple[tuple[str, tuple[int, ...]], ...]:
@@ -316,27 +426,25 @@ def _no_state(_controller) -> np.ndarray:
 
 def pd_gravity_kernel(c) -> Kernel:
     nm = c.nominal
-    return _kernel("pd_gravity", pd_gravity_law, _params(nm, [nm.K, c.kp, c.kd]), 0, _no_state,
-                  _vector_signals(("z1", "q2d"), c.n))
+    return _kernel_for("pd_gravity", c, [nm.K, c.kp, c.kd], 0, _no_state, _vector_signals(("z1", "q2d"), c.n))
 
 
 def torque_pd_kernel(c) -> Kernel:
     nm = c.nominal
-    return _kernel("torque_pd", torque_pd_law, _params(nm, [nm.K, c.kp, c.kd, c.kt]), 0, _no_state,
-                  _vector_signals(("z1", "tau_J", "u_theta"), c.n))
+    return _kernel_for("torque_pd", c, [nm.K, c.kp, c.kd, c.kt], 0, _no_state,
+                       _vector_signals(("z1", "tau_J", "u_theta"), c.n))
 
 
 def composite_kernel(c) -> Kernel:
     nm = c.nominal
-    return _kernel("composite", composite_law, _params(nm, [nm.J, nm.D1, nm.Bm, c.kp, c.kd, c.kv]), 0, _no_state,
-                  _vector_signals(("z1", "u_slow", "u_fast"), c.n))
+    return _kernel_for("composite", c, [nm.J, nm.D1, nm.Bm, c.kp, c.kd, c.kv], 0, _no_state,
+                       _vector_signals(("z1", "u_slow", "u_fast"), c.n))
 
 
 def feedback_linearization_kernel(c) -> Kernel:
     nm = c.nominal
-    p = _params(nm, [nm.K, nm.J, nm.Bm, nm.D1, *c.k, c.second_order_step])
-    return _kernel("feedback_linearization", feedback_linearization_law, p, 0, _no_state,
-                  _vector_signals(("z1", "e1", "e2", "e3"), c.n), needs_snap=True)
+    return _kernel_for("feedback_linearization", c, [nm.K, nm.J, nm.Bm, nm.D1, *c.k, c.second_order_step], 0,
+                       _no_state, _vector_signals(("z1", "e1", "e2", "e3"), c.n), needs_snap=True)
 
 
 def command_filtered_at_period(p: np.ndarray, dt: float) -> np.ndarray:
@@ -346,7 +454,7 @@ def command_filtered_at_period(p: np.ndarray, dt: float) -> np.ndarray:
     from scipy.linalg import expm
     n = int(p[0])
     out = p.copy()
-    c = out[4:int(p[1])]
+    c = out[int(p[1]):int(p[2])]
     k = c[4 * n:8 * n].reshape((4, n))
     wn, zeta = float(c[8 * n + 2]), float(c[8 * n + 3])
     A = np.array([[0.0, 1.0, 0.0], [-wn**2, -2 * zeta * wn, wn**2], [0.0, 0.0, 0.0]])
@@ -361,14 +469,15 @@ def command_filtered_kernel(c) -> Kernel:
     if c.compensator not in COMPENSATORS:
         raise ConfigError(f"command_filtered: compensator {c.compensator!r} has no compiled form ({COMPENSATORS})")
     nm, g, n = c.nominal, c.gains, c.n
-    p = _params(nm, [nm.K, nm.J, nm.Bm, nm.D1, *c.k, g.w, float(c.compensator == "filter_input"), g.wn, g.zeta,
-                     np.zeros(6 + 3 * n)])  # the words command_filtered_at_period fills
 
     def pack(ctl) -> np.ndarray:
         return np.concatenate([ctl.xc.ravel(), ctl.dxc.ravel(), ctl.xi.ravel()])
 
-    return _kernel("command_filtered", command_filtered_law, p, 9 * n, pack,
-                  _vector_signals(("z1", "z2", "z3", "z4", "v1", "xi1"), n), at_period=command_filtered_at_period)
+    constants = [nm.K, nm.J, nm.Bm, nm.D1, *c.k, g.w, float(c.compensator == "filter_input"), g.wn, g.zeta,
+                 np.zeros(6 + 3 * n)]  # the words command_filtered_at_period fills
+    return _kernel_for("command_filtered", c, constants, 9 * n, pack,
+                       _vector_signals(("z1", "z2", "z3", "z4", "v1", "xi1"), n),
+                       at_period=command_filtered_at_period)
 
 
 def builders() -> dict:

@@ -522,7 +522,7 @@ def _make_callback(law: Callable, layout: DataLayout):
     text = "\n".join(lines) + "\n"
     here = Path(__file__).parent
     called = [Path(__file__), here / "controllers" / "_bs_generated.py",  # the built-in laws and what they call
-              here / "fast_dynamics.py"]
+              here / "fast_dynamics.py", here / "fast_baselines.py"]
     key = (*(f.read_text() for f in called), Path(inspect.getsourcefile(law.py_func)).read_text(), mujoco.__version__)
     return cached_module(text, f"fjr_cb_{name}", "callbacks", key).callback
 

@@ -26,11 +26,12 @@ import numpy as np
 import pytest
 
 from fjr_mujoco import fast_baselines, fastpath
+from fjr_mujoco._sx_numba import model_symbols
 from fjr_mujoco.controllers import (
     FeedbackLinearizationController,
     PDGravityController,
 )
-from fjr_mujoco.fast_dynamics import HEAD, JOINT, MASS
+from fjr_mujoco.fast_dynamics import HEAD, JOINT, MASS, model_params
 from fjr_mujoco.reference import PointToPoint, Sinusoid
 from fjr_mujoco.robot import available_models
 from fjr_mujoco.run import ReferenceSpec, RunSpec, build_run, plan_run
@@ -115,14 +116,22 @@ def _mutated(real, edit):
 
 
 def _link_mass(p, c):
-    """The last link's mass in the kernel's copy of the nominal model, off by 1e-6 relative."""
+    """The last link's mass in the kernel's copy of the nominal model, off by 1e-6 relative: the value of its
+    symbol at the end of each generated function's input (fast_baselines' layout)."""
     n = c.n
-    p[int(p[1]) + HEAD + JOINT * (n - 1) + MASS] *= 1 + 1e-6
+    dp = model_params(c.nominal.dyn.model, c.nominal.dyn._perm)
+    *_, vals, signature = model_symbols(dp, c.nominal.K, c.nominal.D1)
+    at = HEAD + JOINT * (n - 1) + MASS
+    assert signature[at] is None, "the mass is a symbol"
+    k = sum(1 for x in signature[:at] if x is None) - vals.size  # from the end of each input
+    for x_at, y_at in ((int(p[2]), int(p[3])), (int(p[4]), int(p[5]))):
+        if y_at > x_at:
+            p[y_at + k] *= 1 + 1e-6
     return p
 
 
 def _stiffness(p, c):
-    p[4] *= 1 + 1e-6  # K of joint 1, the first constant of pd_gravity's kernel
+    p[int(p[1])] *= 1 + 1e-6  # K of joint 1, the first constant of pd_gravity's kernel
     return p
 
 

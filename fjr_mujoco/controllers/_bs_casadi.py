@@ -97,7 +97,9 @@ def build(n: int):
         layout.append((k, int(e.numel())))
     # one packed input (x1 .. r3, th, p): CasADi's per-argument conversion costs ~25 us each from Python
     X = ca.vertcat(x1, x2, x3, x4, r0, r1, r2, r3, th, p)
-    f = ca.Function(f"bs_n{n}", [X], [ca.vertcat(*parts)])
+    # cse: CasADi merges identical subexpressions (the same operations on the same operands: same values, ~18 %
+    # fewer instructions)
+    f = ca.Function(f"bs_n{n}", [X], [ca.vertcat(*parts)], {"cse": True})
     return f, tuple(layout), shapes
 
 

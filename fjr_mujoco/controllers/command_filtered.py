@@ -133,7 +133,7 @@ class CommandFilteredController(Controller):
         x2_0 = -k1 * z1 + ref.dqd - sub * xi[1]
         z2 = x2 - xc[0]
         v2 = z2 - xi[1]
-        x3_0 = np.linalg.solve(G2, -k2 * z2 + dxc[0] - f2 - v1) - sub * xi[2]
+        x3_0 = M @ (-k2 * z2 + dxc[0] - f2 - v1) / nm.K - sub * xi[2]  # G2^-1 = K^-1 M: no solve, no cond(G2)
         z3 = x3 - xc[1]
         v3 = z3 - xi[2]
         x4_0 = -k3 * z3 + dxc[1] - self.gains.w * (G2.T @ v2)

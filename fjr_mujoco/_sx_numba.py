@@ -1,0 +1,194 @@
+"""CasADi ``SX`` functions written out as straight-line numba code, and the link dynamics evaluated on ``SX``.
+
+Two tools the compiled laws share:
+
+* :func:`numba_source`: a CasADi ``SX`` function's instruction list (``Function.instruction_id/input/output/
+  constant``) as the text of one numba function ``name(X, Y)``, one Python statement per instruction in CasADi's
+  order. ``X`` holds the function's inputs one after the other (each dense, column-major as CasADi stores them),
+  ``Y`` its outputs likewise, structural zeros written as 0.0. Each statement is the IEEE operation CasADi
+  performs, so the outputs are CasADi's bit for bit. Used for backstepping's pieces (:mod:`fjr_mujoco._bs_numba`)
+  and for the model-based baselines' dynamics (:mod:`fjr_mujoco.fast_baselines`).
+* :func:`rnea`, :func:`rnea_dir`, :func:`crba`: the functions of :mod:`fjr_mujoco.fast_dynamics`, *the same code*
+  (their Python bodies, with ``math.sin``/``cos`` bound to CasADi's), run on numpy object arrays of ``SX``
+  elements. What they return is the expression graph of that recursion for one model: the model's structural
+  entries (:func:`model_symbols`: zeros, and the 0 and +-1 of joint axes and aligned frames) stay numbers, so
+  CasADi drops the products with zero and one that a generic loop computes; every other entry becomes a symbol,
+  so one compiled function serves every model of the same structure (a perturbed mass, length or inertia changes
+  values, not code). Written out by :func:`numba_source`, the RNEA of panda_flex takes 171 ns against the generic
+  loop's 729 ns (this machine). The values are the generic loop's up to the order CasADi's common-subexpression
+  elimination leaves (``tests/test_fast_baselines.py`` compares both with Pinocchio).
+* :func:`solve`: Gaussian elimination without pivoting on ``SX`` (the mass matrix is symmetric positive definite,
+  for which elimination without pivoting is backward stable), as :func:`fjr_mujoco.fast_dynamics.lu_factor` and
+  ``lu_solve`` compute when they swap no rows.
+"""
+
+from __future__ import annotations
+
+import types
+
+import numpy as np
+
+from fjr_mujoco import fast_dynamics as fd
+from fjr_mujoco.errors import ConfigError
+
+_NS: dict | None = None
+
+
+def _namespace() -> dict:
+    """fast_dynamics' globals with every jitted function replaced by its Python body bound to this namespace, and
+    ``math`` by CasADi's sin and cos: calling ``ns['rnea']`` on object arrays of SX builds the graph."""
+    global _NS
+    if _NS is None:
+        import casadi as ca
+        ns = dict(vars(fd))
+        ns["math"] = types.SimpleNamespace(sin=ca.sin, cos=ca.cos)
+        for k, v in list(ns.items()):
+            f = getattr(v, "py_func", None)
+            if f is not None:
+                ns[k] = types.FunctionType(f.__code__, ns, f.__name__, f.__defaults__, f.__closure__)
+        _NS = ns
+    return _NS
+
+
+def _obj(x) -> np.ndarray:
+    out = np.empty(len(x), dtype=object)
+    out[:] = list(x)
+    return out
+
+
+def model_symbols(dp: np.ndarray, *extra: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], list, np.ndarray, tuple]:
+    """(dp as an object array with a symbol for each entry that is not structural, each of ``extra`` (further
+    parameter vectors of the law, e.g. K) likewise, the symbols, their values, the structure signature).
+    Structural, kept as numbers: n, the parents and the permutation (indices); entries of the joint placements'
+    rotations and of the axes that are exactly 0, 1 or -1 (the orientation of aligned frames); every other entry
+    that is exactly 0 (an offset along no axis, a centre of mass on the axis, no damping). Physical values, a mass or
+    a length of 1 included, are symbols. The signature (those numbers, None for a symbol) is the same for every model
+    the same code serves."""
+    import casadi as ca
+    n = int(dp[0])
+    syms, vals, sig = [], [], []
+
+    def symbolise(x: np.ndarray, kinds: dict) -> np.ndarray:
+        out = _obj(np.asarray(x, dtype=float))
+        for i in range(out.size):
+            v = float(out[i])
+            if i in kinds and v not in kinds[i]:
+                out[i] = ca.SX.sym(f"m{len(syms)}")
+                syms.append(out[i])
+                vals.append(v)
+                sig.append(None)
+            else:
+                sig.append(v)
+        return out
+
+    zero, unit = (0.0,), (0.0, 1.0, -1.0)
+    kinds = {1: zero, 2: zero, 3: zero}
+    for k in range(n):
+        base = fd.HEAD + fd.JOINT * k
+        for off in range(1, fd.JOINT):
+            orientation = fd.ROT <= off < fd.ROT + 9 or fd.AXIS <= off < fd.AXIS + 3
+            kinds[base + off] = unit if orientation else zero
+    d = symbolise(dp, kinds)
+    ex = [symbolise(x, dict.fromkeys(range(np.size(x)), zero)) for x in extra]
+    return d, ex, syms, np.array(vals, dtype=float), tuple(sig)
+
+
+def _ws(n: int) -> np.ndarray:
+    w = np.empty(fd.workspace_size(n), dtype=object)
+    w[:] = 0.0
+    return w
+
+
+def rnea(dp, q, v, a, gravity: bool = True) -> list:
+    """tau(q, v, a) (n SX) by :func:`fjr_mujoco.fast_dynamics.rnea` on dp (from :func:`model_symbols`)."""
+    n = int(dp[0])
+    tau = np.empty(n, dtype=object)
+    _namespace()["rnea"](dp, _ws(n), _obj(q), _obj(v), _obj(a), tau, gravity)
+    return list(tau)
+
+
+def rnea_dir(dp, q, v, a, dq, dv, da) -> tuple[list, list]:
+    """(tau, its directional derivative) (n SX each) by :func:`fjr_mujoco.fast_dynamics.rnea_dir`."""
+    n = int(dp[0])
+    tau, dtau = np.empty(n, dtype=object), np.empty(n, dtype=object)
+    _namespace()["rnea_dir"](dp, _ws(n), _obj(q), _obj(v), _obj(a), _obj(dq), _obj(dv), _obj(da), tau, dtau)
+    return list(tau), list(dtau)
+
+
+def crba(dp, q) -> list[list]:
+    """M(q) (n x n nested list of SX) by :func:`fjr_mujoco.fast_dynamics.crba`."""
+    n = int(dp[0])
+    M = np.empty((n, n), dtype=object)
+    _namespace()["crba"](dp, _ws(n), _obj(q), M)
+    return [list(r) for r in M]
+
+
+def factor(M: list[list]) -> list[list]:
+    """LU of M (n x n) without pivoting, L's multipliers below the diagonal (fast_dynamics.lu_factor's order)."""
+    n = len(M)
+    lu = [list(r) for r in M]
+    for k in range(n):
+        d = lu[k][k]
+        for r in range(k + 1, n):
+            lu[r][k] = lu[r][k] / d
+        for r in range(k + 1, n):
+            f = lu[r][k]
+            for c in range(k + 1, n):
+                lu[r][c] = lu[r][c] - f * lu[k][c]
+    return lu
+
+
+def solve(lu: list[list], b: list) -> list:
+    """x = A^-1 b from :func:`factor`'s output (fast_dynamics.lu_solve's order, no row swaps)."""
+    n = len(lu)
+    x = list(b)
+    for r in range(n):
+        s = x[r]
+        for c in range(r):
+            s = s - lu[r][c] * x[c]
+        x[r] = s
+    for r in range(n - 1, -1, -1):
+        s = x[r]
+        for c in range(r + 1, n):
+            s = s - lu[r][c] * x[c]
+        x[r] = s / lu[r][r]
+    return x
+
+
+def numba_source(f, name: str, *, cache: bool = True) -> str:
+    """The text of ``@njit def name(X, Y)`` evaluating the CasADi SX function ``f`` (see the module docstring)."""
+    import casadi as ca
+    unary = {ca.OP_NEG: "-{0}", ca.OP_SQ: "{0} * {0}", ca.OP_TWICE: "2.0 * {0}", ca.OP_SIN: "math.sin({0})",
+             ca.OP_COS: "math.cos({0})", ca.OP_ASSIGN: "{0}", ca.OP_INV: "1.0 / {0}", ca.OP_SQRT: "math.sqrt({0})"}
+    binary = {ca.OP_ADD: "+", ca.OP_SUB: "-", ca.OP_MUL: "*", ca.OP_DIV: "/"}
+    at_in = np.cumsum([0] + [f.numel_in(i) for i in range(f.n_in())])
+    at_out = np.cumsum([0] + [f.numel_out(i) for i in range(f.n_out())])
+    for i in range(f.n_in()):
+        if f.sparsity_in(i).nnz() != f.numel_in(i):
+            raise ConfigError(f"{name}: input {i} of the CasADi function is sparse; a dense input is expected")
+    rows = [[int(r) for r in f.sparsity_out(k).find()] for k in range(f.n_out())]
+    body = [f"    Y[{at_out[k] + r}] = 0.0" for k in range(f.n_out())
+            for r in sorted(set(range(f.numel_out(k))) - set(rows[k]))]  # structural zeros
+    for k in range(f.n_instructions()):
+        op, i, o = f.instruction_id(k), f.instruction_input(k), f.instruction_output(k)
+        if op == ca.OP_INPUT:
+            body.append(f"    w{o[0]} = X[{at_in[i[0]] + i[1]}]")
+        elif op == ca.OP_OUTPUT:
+            body.append(f"    Y[{at_out[o[0]] + rows[o[0]][o[1]]}] = w{i[0]}")
+        elif op == ca.OP_CONST:
+            body.append(f"    w{o[0]} = {float(f.instruction_constant(k))!r}")
+        elif op in binary:
+            body.append(f"    w{o[0]} = w{i[0]} {binary[op]} w{i[1]}")
+        elif op in unary:
+            body.append(f"    w{o[0]} = " + unary[op].format(f"w{i[0]}"))
+        else:
+            raise ConfigError(f"{name}: CasADi instruction {op} has no compiled form")
+    if not body:
+        body = ["    pass"]
+    opts = 'cache=True, error_model="numpy"' if cache else 'error_model="numpy"'
+    return f"@njit({opts})\ndef {name}(X, Y):\n" + "\n".join(body) + "\n"
+
+
+def sizes(f) -> tuple[int, int]:
+    """(words of X, words of Y) of :func:`numba_source`'s function for ``f``."""
+    return (sum(f.numel_in(i) for i in range(f.n_in())), sum(f.numel_out(i) for i in range(f.n_out())))
