@@ -10,12 +10,12 @@ elimination; 3 s for n = 3), later processes load it. Each operation is the IEEE
 outputs are bit for bit CasADi's (``tests/test_bs_numba.py``).
 
 The module also holds the kernel law :func:`bs_law` (the signature of :class:`fjr_mujoco.fastpath.Kernel`): it packs
-the measurement, the reference, theta-hat and the generated parameters into CasADi's input vector (in the kernel's
-parameter array, after the room for the pieces), evaluates the pieces and hands them to
-``fastpath._bs_finish``, as the sympy path does for n <= 3. It has no on-disk cache of its own: it is compiled into
-the control callback, whose cache key covers fastpath (a cached ``bs_law`` would keep an old ``_bs_finish``). Used
-by :func:`fjr_mujoco.fastpath.backstepping_kernel` wherever the Python path evaluates CasADi (n > 3, or
-``backend="casadi"``).
+the measurement, the reference and theta-hat into CasADi's input vector (in the kernel's parameter array, after the
+room for the pieces; the generated parameters after them are written once by the kernel), evaluates the pieces and
+hands them to ``fastpath._bs_finish``. It has no on-disk cache of its own: it is compiled into the control callback,
+whose cache key covers fastpath (a cached ``bs_law`` would keep an old ``_bs_finish``). Used by
+:func:`fjr_mujoco.fastpath.backstepping_kernel` for every n (the Python path evaluates this graph with backend
+"casadi", n > 3 by default, and the sympy code of the same expressions for n <= 3).
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ from numba import njit
 
 from fjr_mujoco.fastpath import _bs_finish
 
-N, NG, OFF_FLAT, AT, OFF_X, NX = {n}, {nx - 8 * n - 1}, {flat}, {at}, {x0}, {nx}
+N, OFF_FLAT, AT, OFF_X, NX = {n}, {flat}, {at}, {x0}, {nx}
 
 
 {numba_source(f, "pieces")}
@@ -58,9 +58,7 @@ def bs_law(t, meas, ref, p, st, u, sig, dt):
         for i in range(N):
             X[r * N + i] = meas[r, i]
             X[(4 + r) * N + i] = ref[r, i]
-    X[8 * N] = st[0]
-    for k in range(NG):
-        X[8 * N + 1 + k] = p[k]
+    X[8 * N] = st[0]  # the law's parameters follow, written once by fastpath.backstepping_kernel
     pieces(X, p[OFF_FLAT:OFF_FLAT + AT])
     _bs_finish(p[OFF_FLAT:], meas, p, st, u, sig, dt)
 '''

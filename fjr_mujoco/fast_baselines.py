@@ -75,12 +75,13 @@ if fd.njit is not None:
 
     @njit(**LAW_JIT)
     def _matvec(M, x, out):
-        """out = M x, each row summed in index order."""
+        """out = M x for M (n, n) stored row-major in a flat array (no reshape: numba's costs a call, ~20 ns),
+        each row summed in index order."""
         n = x.size
         for r in range(n):
             s = 0.0
             for c in range(n):
-                s += M[r, c] * x[c]
+                s += M[r * n + c] * x[c]
             out[r] = s
 
     @njit(**LAW_JIT)
@@ -166,7 +167,7 @@ if fd.njit is not None:
             X0[2 * n + i] = q2[i]
             X0[3 * n + i] = dq2[i]
         dyn0(X0, Y0)  # link_derivatives: a = M^-1 (tau_s - C v - h - D1 v), j = M^-1 (K (q2' - v) - T_q v - ...)
-        a, jv, M = Y0[0:n], Y0[n:2 * n], Y0[2 * n:2 * n + n * n].reshape((n, n))
+        a, jv, M = Y0[0:n], Y0[n:2 * n], Y0[2 * n:2 * n + n * n]  # M row-major
         # snap_free_term: central difference of the first-order term along the Taylor path, the Python step
         scale = 1.0
         for x in (_max_abs(v), _max_abs(a) ** 0.5, _max_abs(jv) ** (1 / 3)):
@@ -208,70 +209,69 @@ if fd.njit is not None:
         xi (3, n) row-major. sig: z1, z2, z3, z4, v1, xi1."""
         n, c, X0, Y0, _, _, sc = _parts(p)
         K, J, Bm = c[0:n], c[n:2 * n], c[2 * n:3 * n]
-        kk = c[4 * n:8 * n].reshape((4, n))
+        k1, k2, k3, k4 = c[4 * n:5 * n], c[5 * n:6 * n], c[6 * n:7 * n], c[7 * n:8 * n]
         wgt, filt = c[8 * n], c[8 * n + 1]
         phi = c[8 * n + 4:8 * n + 10]
-        dec = c[8 * n + 10:11 * n + 10].reshape((3, n))
-        xc, dxc, xi = st[0:3 * n].reshape((3, n)), st[3 * n:6 * n].reshape((3, n)), st[6 * n:9 * n].reshape((3, n))
+        dec = c[8 * n + 10:11 * n + 10]  # (3, n) row-major, as every matrix here (no reshape: see _matvec)
+        xc, dxc, xi = st[0:3 * n], st[3 * n:6 * n], st[6 * n:9 * n]
         b, tmp, gx, v2, x3_0 = _vec(sc, 0, n), _vec(sc, 1, n), _vec(sc, 2, n), _vec(sc, 3, n), _vec(sc, 4, n)
-        x0 = sc[MATS * n * n + 5 * n:MATS * n * n + 8 * n].reshape((3, n))
+        x0 = sc[MATS * n * n + 5 * n:MATS * n * n + 8 * n]
         x1, x2, x3, x4 = meas[0], meas[1], meas[2], meas[3]
         sub = 1.0 if filt != 0.0 else 0.0
         for i in range(n):
             X0[i] = x1[i]
             X0[n + i] = x2[i]
         dyn0(X0, Y0)  # _virtual's f2 and G2, and M
-        f2, G2, M = Y0[0:n], Y0[n:n + n * n].reshape((n, n)), Y0[n + n * n:n + 2 * n * n].reshape((n, n))
+        f2, G2, M = Y0[0:n], Y0[n:n + n * n], Y0[n + n * n:n + 2 * n * n]
         for i in range(n):
             z1 = x1[i] - ref[0, i]
-            v1 = z1 - xi[0, i]
-            x0[0, i] = -kk[0, i] * z1 + ref[1, i] - sub * xi[1, i]
-            z2 = x2[i] - xc[0, i]
-            v2[i] = z2 - xi[1, i]
-            b[i] = -kk[1, i] * z2 + dxc[0, i] - f2[i] - v1
+            v1 = z1 - xi[i]
+            x0[i] = -k1[i] * z1 + ref[1, i] - sub * xi[n + i]
+            z2 = x2[i] - xc[i]
+            v2[i] = z2 - xi[n + i]
+            b[i] = -k2[i] * z2 + dxc[i] - f2[i] - v1
             sig[i] = z1
             sig[n + i] = z2
             sig[4 * n + i] = v1
-            sig[5 * n + i] = xi[0, i]
+            sig[5 * n + i] = xi[i]
         _matvec(M, b, x3_0)  # G2^-1 b = K^-1 M b (G2 = M^-1 K, K diagonal)
         for i in range(n):
             x3_0[i] = x3_0[i] / K[i]
         for i in range(n):  # G2^T v2
             s = 0.0
             for r in range(n):
-                s += G2[r, i] * v2[r]
+                s += G2[r * n + i] * v2[r]
             gx[i] = s
         for i in range(n):
-            x0[1, i] = x3_0[i] - sub * xi[2, i]
-            z3 = x3[i] - xc[1, i]
-            v3 = z3 - xi[2, i]
-            x0[2, i] = -kk[2, i] * z3 + dxc[1, i] - wgt * gx[i]
-            z4 = x4[i] - xc[2, i]
+            x0[n + i] = x3_0[i] - sub * xi[2 * n + i]
+            z3 = x3[i] - xc[n + i]
+            v3 = z3 - xi[2 * n + i]
+            x0[2 * n + i] = -k3[i] * z3 + dxc[n + i] - wgt * gx[i]
+            z4 = x4[i] - xc[2 * n + i]
             f4 = -(Bm[i] * x4[i] + K[i] * (x3[i] - x1[i])) / J[i]
-            u[i] = J[i] * (-kk[3, i] * z4 + dxc[2, i] - f4 - v3)
+            u[i] = J[i] * (-k4[i] * z4 + dxc[2 * n + i] - f4 - v3)
             sig[2 * n + i] = z3
             sig[3 * n + i] = z4
         # advance: compensators exact in their own decay, inputs held; filters by the exact map
         for i in range(n):
-            tmp[i] = xc[1, i] - x0[1, i]
+            tmp[i] = xc[n + i] - x0[n + i]
         _matvec(G2, tmp, gx)  # G2 (x3c - x3^0)
         if sub == 0.0:  # cascade: + G2 xi3 (and xi2 into xi1's input)
-            _matvec(G2, xi[2], tmp)
+            _matvec(G2, xi[2 * n:3 * n], tmp)
         for i in range(n):
-            w0 = xc[0, i] - x0[0, i]
+            w0 = xc[i] - x0[i]
             w1 = gx[i]
-            w2 = xc[2, i] - x0[2, i]
+            w2 = xc[2 * n + i] - x0[2 * n + i]
             if sub == 0.0:
-                w0 += xi[1, i]
+                w0 += xi[n + i]
                 w1 += tmp[i]
-            xi[0, i] = w0 / kk[0, i] + (xi[0, i] - w0 / kk[0, i]) * dec[0, i]
-            xi[1, i] = w1 / kk[1, i] + (xi[1, i] - w1 / kk[1, i]) * dec[1, i]
-            xi[2, i] = w2 / kk[2, i] + (xi[2, i] - w2 / kk[2, i]) * dec[2, i]
-        for r in range(3):
-            for i in range(n):
-                a, da, x = xc[r, i], dxc[r, i], x0[r, i]
-                xc[r, i] = phi[0] * a + phi[1] * da + phi[2] * x
-                dxc[r, i] = phi[3] * a + phi[4] * da + phi[5] * x
+            xi[i] = w0 / k1[i] + (xi[i] - w0 / k1[i]) * dec[i]
+            xi[n + i] = w1 / k2[i] + (xi[n + i] - w1 / k2[i]) * dec[n + i]
+            xi[2 * n + i] = w2 / k3[i] + (xi[2 * n + i] - w2 / k3[i]) * dec[2 * n + i]
+        for i in range(3 * n):
+            a, da, x = xc[i], dxc[i], x0[i]
+            xc[i] = phi[0] * a + phi[1] * da + phi[2] * x
+            dxc[i] = phi[3] * a + phi[4] * da + phi[5] * x
 
 
 # ---------------------------------------------------------------------------------------------------------------

@@ -25,8 +25,8 @@ mismatch raises :class:`LayoutError` and nothing is stepped.
 What compiles (:func:`unsupported` says why not, and ``simulate(backend="compiled")`` refuses with that reason):
 :class:`~fjr_mujoco.controllers.dsc.DSCController` (its options ``filter_init``, ``theta_bounds``; any other
 option at a non-default value is refused), :class:`~fjr_mujoco.controllers.backstepping.BacksteppingController`
-(every law and option, any n: the sympy-generated expressions for n <= 3 are jitted as they are, CasADi's graph
-for n > 3 is written out as numba code by :mod:`fjr_mujoco._bs_numba`),
+(every law and option, any n: CasADi's graph of the law's pieces written out as numba code by
+:mod:`fjr_mujoco._bs_numba`),
 with :class:`~fjr_mujoco.bounds.PolynomialBounds` bounding functions, the five model-based baselines on their
 nominal model (:mod:`fjr_mujoco.fast_baselines`), references :class:`~fjr_mujoco.reference.Sinusoid` and
 :class:`~fjr_mujoco.reference.PointToPoint` (degree 5), the Euler-family
@@ -521,8 +521,7 @@ def _make_callback(law: Callable, layout: DataLayout):
         lines.append(line)
     text = "\n".join(lines) + "\n"
     here = Path(__file__).parent
-    called = [Path(__file__), here / "controllers" / "_bs_generated.py",  # the built-in laws and what they call
-              here / "fast_dynamics.py", here / "fast_baselines.py"]
+    called = [Path(__file__), here / "fast_dynamics.py", here / "fast_baselines.py"]  # the built-in laws' code
     key = (*(f.read_text() for f in called), Path(inspect.getsourcefile(law.py_func)).read_text(), mujoco.__version__)
     return cached_module(text, f"fjr_cb_{name}", "callbacks", key).callback
 
@@ -974,7 +973,7 @@ def dsc_kernel(c) -> Kernel:
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# backstepping (Theorem 1): the sympy-generated pieces, jitted as they are, and BacksteppingLaw.evaluate
+# backstepping (Theorem 1): CasADi's graph of the pieces (fjr_mujoco._bs_numba), then BacksteppingLaw.evaluate
 # ---------------------------------------------------------------------------------------------------------------
 _BS_PIECES = ("z1", "z2", "omega1", "x3s", "dx3s_dth", "psi1", "psi2", "Psi2", "z3", "x4s", "dx4s_dth", "J4_x2",
               "A3", "Phi")
@@ -986,48 +985,6 @@ _BS_G = 16  # generated scalar parameters (tools/gen_backstepping.PARAMS); the n
 _BS_K = 13 + len(_BS_PIECES)  # kernel scalars (c4 .. hi, phi2[5]) and the piece offsets, after the generated ones
 
 if numba is not None:
-    from fjr_mujoco.controllers import _bs_generated as _gen
-    _bs_n1 = njit(cache=True)(_gen.bs_n1)
-    _bs_n2 = njit(cache=True)(_gen.bs_n2)
-    _bs_n3 = njit(cache=True)(_gen.bs_n3)
-
-    @intrinsic
-    def _into(typingctx, flat, out):
-        """The generated outputs (a tuple of floats, and ints where sympy found an exact 0) into the float array
-        ``out`` (C-contiguous, room for them: backstepping_kernel sizes it): one cast and store per element,
-        unrolled at compile time (numba.literal_unroll over the mixed tuple dispatched on every element, about
-        5 ns each, 1.5 us per step for n = 3)."""
-        if not (isinstance(flat, types.BaseTuple) and isinstance(out, types.Array) and out.ndim == 1
-                and out.dtype == types.float64 and out.layout == "C"):
-            return None
-        sig = types.void(flat, out)
-
-        def codegen(context, builder, signature, args):
-            tup, arr = args
-            tupty, arrty = signature.args
-            data = context.make_array(arrty)(context, builder, arr).data
-            for i, ty in enumerate(tupty.types):
-                v = context.cast(builder, builder.extract_value(tup, i), ty, types.float64)
-                builder.store(v, cgutils.gep_inbounds(builder, data, i))
-            return context.get_dummy_value()
-        return sig, codegen
-
-    # the generated functions unpack p as a tuple of _BS_G + n floats (the scalars, then the link weights)
-    @njit(cache=True)
-    def _gen_params_1(p):
-        return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13], p[14],
-                p[15], p[16])
-
-    @njit(cache=True)
-    def _gen_params_2(p):
-        return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13], p[14],
-                p[15], p[16], p[17])
-
-    @njit(cache=True)
-    def _gen_params_3(p):
-        return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13], p[14],
-                p[15], p[16], p[17], p[18])
-
     @njit(cache=True)
     def _bs_finish(flat, meas, p, st, u, sig, dt):
         """BacksteppingLaw.evaluate on the generated outputs ``flat`` (an array), then BacksteppingController.advance,
@@ -1107,33 +1064,16 @@ if numba is not None:
             th = min(max(th, p[b + 6]), p[b + 7])
         st[0] = th
 
-    @njit(cache=True)
-    def bs_law_1(t, meas, ref, p, st, u, sig, dt):
-        flat = p[_BS_G + 1 + _BS_K + 1:]
-        _into(_bs_n1(meas[0], meas[1], meas[2], meas[3], ref[0], ref[1], ref[2], ref[3], st[0], _gen_params_1(p)),
-              flat)
-        _bs_finish(flat, meas, p, st, u, sig, dt)
-
-    @njit(cache=True)
-    def bs_law_2(t, meas, ref, p, st, u, sig, dt):
-        flat = p[_BS_G + 2 + _BS_K + 2:]
-        _into(_bs_n2(meas[0], meas[1], meas[2], meas[3], ref[0], ref[1], ref[2], ref[3], st[0], _gen_params_2(p)),
-              flat)
-        _bs_finish(flat, meas, p, st, u, sig, dt)
-
-    @njit(cache=True)
-    def bs_law_3(t, meas, ref, p, st, u, sig, dt):
-        flat = p[_BS_G + 3 + _BS_K + 3:]
-        _into(_bs_n3(meas[0], meas[1], meas[2], meas[3], ref[0], ref[1], ref[2], ref[3], st[0], _gen_params_3(p)),
-              flat)
-        _bs_finish(flat, meas, p, st, u, sig, dt)
-
 
 def backstepping_kernel(c) -> Kernel:
     """Every law (corrected, printed, knownB) and option (cancel_a2, theta_bounds, x3_law, link_weight) of
-    BacksteppingController, from what its Python path evaluates: the sympy code for n <= 3 (backend "generated"),
-    else CasADi's graph written out as numba code (:mod:`fjr_mujoco._bs_numba`, any n)."""
-    from fjr_mujoco.controllers import _bs_generated as gen
+    BacksteppingController, for any n: the pieces from CasADi's graph written out as numba code
+    (:mod:`fjr_mujoco._bs_numba`; bit for bit what the Python path evaluates with backend "casadi", n > 3 by
+    default), finished by :func:`_bs_finish`. Where the Python path evaluates the sympy code (n <= 3 by default)
+    the two differ in rounding only (the same expressions, summed in other orders): ``tests/test_fastpath.py``
+    bounds it. CasADi's graph, not the sympy code, because it is 30-40 % cheaper compiled (three_link: 322 against
+    448 ns a call, this machine)."""
+    from fjr_mujoco import _bs_numba
     from fjr_mujoco.controllers.backstepping import BacksteppingOptions
     law = c.law
     if type(c.options) is not BacksteppingOptions:
@@ -1142,16 +1082,8 @@ def backstepping_kernel(c) -> Kernel:
     if law.law not in _BS_LAWS:
         raise ConfigError(f"backstepping: law {law.law!r} has no compiled form (compiled: {_BS_LAWS})")
     n = c.n
-    casadi_form = law.backend == "casadi"  # the Python path evaluates CasADi's graph (n > 3, or asked for)
-    if casadi_form:
-        from fjr_mujoco import _bs_numba
-        pieces_layout = _bs_numba.layout(n)
-    else:
-        if n not in gen.META:
-            raise ConfigError(f"backstepping: no generated expressions for n = {n}")
-        pieces_layout = gen.META[n]["layout"]
     at, offsets = 0, {}
-    for name, size in pieces_layout:
+    for name, size in _bs_numba.layout(n):
         offsets[name] = at
         at += size
     g = c.gains
@@ -1160,18 +1092,16 @@ def backstepping_kernel(c) -> Kernel:
               1.0 if tb is not None else 0.0, *(tb if tb is not None else (0.0, 0.0)),
               *_poly(law.bounds.phi2, "phi2", "backstepping"), *(float(offsets[k]) for k in _BS_PIECES)]
     flat0 = _BS_G + n + _BS_K + n
-    nx = 8 * n + 1 + _BS_G + n if casadi_form else 0  # CasADi's packed input (x1 .. r3, theta-hat, parameters)
-    p = np.array([*law._p, *kernel, *(law.B if law.B is not None else np.zeros(n)), *np.zeros(at), *np.zeros(nx)],
-                 dtype=float)  # + room for flat (and for CasADi's input)
+    nx = 8 * n + 1 + _BS_G + n  # CasADi's packed input (x1 .. r3, theta-hat, parameters)
+    x_in = [*np.zeros(8 * n + 1), *law._p]  # its parameters filled once
+    p = np.array([*law._p, *kernel, *(law.B if law.B is not None else np.zeros(n)), *np.zeros(at), *x_in],
+                 dtype=float)  # + room for flat and for CasADi's input
     _poly(law.bounds.phi0, "phi0", "backstepping")
     _poly(law.bounds.phi1, "phi1", "backstepping")
-    n_params = len(_bs_numba.params(n)) if casadi_form else len(gen.PARAMS_N[n])
-    if len(law._p) != _BS_G + n or n_params != _BS_G + n or len(kernel) != _BS_K or p.size != flat0 + at + nx:
+    if len(law._p) != _BS_G + n or len(_bs_numba.params(n)) != _BS_G + n or len(kernel) != _BS_K \
+            or p.size != flat0 + at + nx:
         raise ConfigError("backstepping: generated parameter vector has an unexpected length")
-    if casadi_form:
-        fn, key = _bs_numba.module(n, (flat0, at, flat0 + at)).bs_law, f"backstepping_casadi{n}"
-    else:
-        fn, key = globals()[{1: "bs_law_1", 2: "bs_law_2", 3: "bs_law_3"}[n]], f"backstepping{n}"
+    fn, key = _bs_numba.module(n, (flat0, at, flat0 + at)).bs_law, f"backstepping_casadi{n}"
     return Kernel(key, fn, p, 1, lambda ctl: np.array([ctl.theta_hat]),
                   tuple((nm, (n,) if k else ()) for nm, k in BS_SIGNALS), needs_jerk=True)
 
