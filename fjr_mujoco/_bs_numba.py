@@ -23,6 +23,9 @@ from __future__ import annotations
 from fjr_mujoco.errors import ConfigError
 
 _MODULES: dict[int, object] = {}
+#: the pieces fastpath._bs_finish reads (its _BS_PIECES), the only outputs of the compiled graph
+PIECES = ("z1", "z2", "omega1", "x3s", "dx3s_dth", "psi1", "psi2", "Psi2", "z3", "x4s", "dx4s_dth", "J4_x2", "A3",
+          "Phi")
 
 
 def _source(n: int, offsets: tuple[int, int, int]) -> tuple[str, tuple]:
@@ -32,7 +35,7 @@ def _source(n: int, offsets: tuple[int, int, int]) -> tuple[str, tuple]:
     from fjr_mujoco._sx_numba import numba_source
     from fjr_mujoco.controllers import _bs_casadi
 
-    f, layout, _ = _bs_casadi.build(n)
+    f, layout, _ = _bs_casadi.build(n, PIECES)
     flat, at, x0 = offsets
     nx = f.nnz_in(0)
     if f.numel_out(0) != at or f.sparsity_in(0).nnz() != f.numel_in(0):
@@ -90,4 +93,4 @@ def params(n: int) -> tuple[str, ...]:
 def layout(n: int) -> tuple:
     """(name, size) of the pieces for n joints, in output order (as ``_bs_generated.META[n]['layout']``)."""
     from fjr_mujoco.controllers import _bs_casadi
-    return _bs_casadi.build(n)[1]
+    return _bs_casadi.build(n, PIECES)[1]

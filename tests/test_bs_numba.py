@@ -30,11 +30,22 @@ def _inputs(n: int, seed: int = 0) -> np.ndarray:
     return x
 
 
+def _by_name(layout, y) -> dict:
+    out, at = {}, 0
+    for name, size in layout:
+        out[name] = y[at:at + size]
+        at += size
+    return out
+
+
 @pytest.mark.parametrize("n", [4, 7])
 def test_pieces_are_casadi_bit_for_bit(n):
+    """The compiled pieces are CasADi's function of those pieces exactly, and the Python path's (every output)
+    exactly too: a function of fewer outputs keeps the same operations for them."""
     from fjr_mujoco import _bs_numba
     from fjr_mujoco.controllers import _bs_casadi
-    f, layout, _ = _bs_casadi.build(n)
+    f, layout, _ = _bs_casadi.build(n, _bs_numba.PIECES)
+    full, full_layout, _ = _bs_casadi.build(n)
     at = sum(size for _, size in layout)
     mod = _bs_numba.module(n, (0, at, at))
     for seed in range(3):
@@ -42,6 +53,9 @@ def test_pieces_are_casadi_bit_for_bit(n):
         y = np.full(at, np.nan)
         mod.pieces(x, y)
         np.testing.assert_array_equal(y, np.asarray(f(x)).ravel())  # same operations, same order: exact
+        every = _by_name(full_layout, np.asarray(full(x)).ravel())
+        for name, got in _by_name(layout, y).items():
+            np.testing.assert_array_equal(got, every[name], err_msg=name)
 
 
 def test_a_mutated_instruction_is_caught(tmp_path):
@@ -50,7 +64,7 @@ def test_a_mutated_instruction_is_caught(tmp_path):
     from fjr_mujoco import _bs_numba
     from fjr_mujoco.controllers import _bs_casadi
     n = 4
-    f, layout, _ = _bs_casadi.build(n)
+    f, layout, _ = _bs_casadi.build(n, _bs_numba.PIECES)
     at = sum(size for _, size in layout)
     text, _ = _bs_numba._source(n, (0, at, at))
     assert "math.sin(" in text

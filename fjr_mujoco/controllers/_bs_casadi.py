@@ -6,7 +6,7 @@ same output order and layout, so :class:`fjr_mujoco.controllers.backstepping.Bac
 differences for n = 4..7 (the x3* variants, parameters ff and w: also tests/test_backstepping_variants.py).
 Building takes milliseconds (no symbolic expansion: CasADi's SX graph with its own
 common subexpressions), where sympy took 3, 12, 38 s for n = 1, 2, 3 and about 10 min for n = 4
-(docs/controller_complexity.md). CasADi is an optional dependency (``pip install fjr_mujoco[backstepping]``).
+(docs/controller_complexity.md).
 """
 
 from __future__ import annotations
@@ -47,10 +47,16 @@ def _casadi():
 
 
 @cache
-def build(n: int):
+def build(n: int, outputs: tuple[str, ...] = OUTPUTS):
     """(function, layout, shapes): ``function(X)``, X = concatenation of x1, x2, x3, x4, r0, r1, r2, r3 (n each),
-    th and p (len(params(n))), returns every output of OUTPUTS flattened (matrices row-major, as the sympy code)
-    into one vector; layout [(name, size)]."""
+    th and p (len(params(n))), returns the ``outputs`` (default: every output of OUTPUTS, in that order) flattened
+    (matrices row-major, as the sympy code) into one vector; layout [(name, size)].
+
+    A2 and A3, the Jacobians' products with the known rates, are directional derivatives (``ca.jtimes``: one
+    forward sweep) rather than the products of the full Jacobians (n sweeps each), which the outputs J3_* and
+    J4_* still give: the same quantity summed in another order (7e-16 relative at n = 3, this machine). A function
+    of fewer outputs computes only what they need: the compiled law (fjr_mujoco._bs_numba) asks for the pieces it
+    reads, 4,534 instructions at n = 7 against 8,618 for every output."""
     ca = _casadi()
     SX = ca.SX
     x1, x2, x3, x4, r0, r1, r2, r3 = (SX.sym(k, n) for k in ("x1", "x2", "x3", "x4", "r0", "r1", "r2", "r3"))
@@ -72,7 +78,7 @@ def build(n: int):
     x3s = ff * x1 - w * ((c2 + 0.5 + omega1 * th) * z2)        # (19) for ff = 0, w = 1; its variants
     J3 = {k: ca.jacobian(x3s, v) for k, v in (("x1", x1), ("x2", x2), ("r0", r0), ("r1", r1))}
     dx3 = ca.jacobian(x3s, th)
-    A2 = J3["x1"] @ x2 + J3["r0"] @ r1 + J3["r1"] @ r2
+    A2 = ca.jtimes(x3s, ca.vertcat(x1, r0, r1), ca.vertcat(x2, r1, r2))  # J3_x1 x2 + J3_r0 r1 + J3_r1 r2
     psi1 = frob2(J3["x2"]) * (sq(x3 - ff * x1) + Phi) / (2 * nu)  # |x2'|^2 <= kappa (|x3 - ff x1|^2 + Phi)
     psi2 = sq(A2) / (2 * nu)
     z3 = x3 - x3s
@@ -81,13 +87,13 @@ def build(n: int):
     J4 = {k: ca.jacobian(x4s, v) for k, v in (("x1", x1), ("x2", x2), ("x3", x3), ("r0", r0), ("r1", r1),
                                               ("r2", r2))}
     dx4 = ca.jacobian(x4s, th)
-    A3 = J4["x1"] @ x2 + J4["x3"] @ x4 + J4["r0"] @ r1 + J4["r1"] @ r2 + J4["r2"] @ r3
+    A3 = ca.jtimes(x4s, ca.vertcat(x1, x3, r0, r1, r2), ca.vertcat(x2, x4, r1, r2, r3))  # J4_x1 x2 + ... + J4_r2 r3
     out = {"z1": z1, "z2": z2, "omega1": omega1, "x3s": x3s, "dx3s_dth": dx3, "J3_x1": J3["x1"],
            "J3_x2": J3["x2"], "J3_r0": J3["r0"], "J3_r1": J3["r1"], "A2": A2, "psi1": psi1, "psi2": psi2,
            "Psi2": Psi2, "z3": z3, "x4s": x4s, "dx4s_dth": dx4, "J4_x1": J4["x1"], "J4_x2": J4["x2"],
            "J4_x3": J4["x3"], "J4_r0": J4["r0"], "J4_r1": J4["r1"], "J4_r2": J4["r2"], "A3": A3, "Phi": Phi}
     parts, layout, shapes = [], [], {}
-    for k in OUTPUTS:
+    for k in outputs:
         e = out[k]
         if e.shape == (1, 1) and k in ("omega1", "psi1", "psi2", "Psi2", "Phi"):
             shapes[k] = ()
