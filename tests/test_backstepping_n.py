@@ -17,7 +17,7 @@ from fjr_mujoco.errors import ConfigError
 
 casadi_pieces = pytest.importorskip("fjr_mujoco.controllers._bs_casadi")
 if not casadi_pieces.available():
-    pytest.skip("CasADi not installed (optional: fjr_mujoco[backstepping])", allow_module_level=True)
+    pytest.skip("CasADi not installed (a dependency of fjr_mujoco: pip install casadi)", allow_module_level=True)
 CasadiPieces = casadi_pieces.CasadiPieces
 
 # c1, c2, c3, delta1, k_omega1, gamma, sigma, nu, s, ca2, a0, aq2, asin2, av2, av4 (all terms of phi active), ff

@@ -42,7 +42,7 @@ def _casadi():
         import casadi
     except ImportError:
         raise ConfigError("backstepping for n > 3 needs CasADi (automatic differentiation): "
-                          "pip install 'fjr_mujoco[backstepping]' (or pip install casadi)") from None
+                          "pip install casadi (a dependency of fjr_mujoco)") from None
     return casadi
 
 
