@@ -144,12 +144,15 @@ def section_step_cost(steps: int, py_steps: int, repeats: int, models=(), contro
          "open loop: `mujoco.rollout` of the same model with the closed loop's torques precomputed, and bare "
          "`mj_step(m, d, nstep)`. Compiled: marginal cost per step, (wall(N) - wall(N/10)) / (0.9 N), which leaves "
          "out the fixed cost of a run (initial state, controller reset, Result); 'with setup': wall(N) / N. Each "
-         f"number is the minimum of {repeats} repetitions, closed and open loop interleaved (the machine is shared).")
+         f"number is the minimum of {repeats} repetitions, closed and open loop interleaved, made in {repeats} passes "
+         "over all rows so that a row's repetitions lie minutes apart (the machine is shared: a burst of load "
+         "then spoils one pass, not a row).")
     emit()
     emit("| model | n | dt [s] | controller | N | compiled [us] | with setup [us] | rollout [us] | "
          "mj_step [us] | compiled / rollout | compiled / mj_step | Python loop [us] |")
     emit("|---|---|---|---|---|---|---|---|---|---|---|---|")
     per_joint = {}
+    rows = []  # (name, cname, robot, make, ref, init, n_run, note, u)
     for name in available_models():
         if models and name not in models:
             continue
@@ -167,23 +170,28 @@ def section_step_cost(steps: int, py_steps: int, repeats: int, models=(), contro
             full = simulate(robot, make(), ref, duration=min(n_run, 20000) * dt, initial=init, record_rate=np.inf,
                             backend="compiled")
             u = np.concatenate([full["u"], np.repeat(full["u"][-1:], max(0, n_run - len(full["u"])), axis=0)])
-            best = {"c": np.inf, "w": np.inf, "roll": np.inf, "step": np.inf}
-            for _ in range(repeats):
-                _, wall = _timed(simulate, robot, make(), ref, duration=n_run * dt, initial=init, backend="compiled")
-                _, wall10 = _timed(simulate, robot, make(), ref, duration=(n_run // 10) * dt, initial=init,
-                                   backend="compiled")
-                t_roll, t_step = open_loop_costs(robot, u, n_run)
-                best["c"] = min(best["c"], (wall - wall10) / (n_run - n_run // 10))
-                best["w"] = min(best["w"], wall / n_run)
-                best["roll"] = min(best["roll"], t_roll)
-                best["step"] = min(best["step"], t_step)
-            _, t_py = _timed(simulate, robot, make(), ref, duration=min(py_steps, n_run) * dt, initial=init)
-            c = best["c"]
-            emit(f"| {name} | {robot.n} | {dt:.3g} | {cname} | {n_run}{note} | {c * 1e6:.2f} | {best['w'] * 1e6:.2f} | "
-                 f"{best['roll'] * 1e6:.2f} | {best['step'] * 1e6:.2f} | {c / best['roll']:.2f} | "
-                 f"{c / best['step']:.2f} | {t_py / min(py_steps, n_run) * 1e6:.1f} |")
-            if cname.startswith("dsc"):
-                per_joint[robot.n] = (name, c, best["step"])
+            rows.append((name, cname, robot, make, ref, init, n_run, note, u))
+    best = [{"c": np.inf, "w": np.inf, "roll": np.inf, "step": np.inf} for _ in rows]
+    for _ in range(repeats):  # passes over every row: a row's repetitions minutes apart (the machine is shared)
+        for (_name, _cname, robot, make, ref, init, n_run, _note, u), b in zip(rows, best, strict=True):
+            dt = float(robot.model.opt.timestep)
+            _, wall = _timed(simulate, robot, make(), ref, duration=n_run * dt, initial=init, backend="compiled")
+            _, wall10 = _timed(simulate, robot, make(), ref, duration=(n_run // 10) * dt, initial=init,
+                               backend="compiled")
+            t_roll, t_step = open_loop_costs(robot, u, n_run)
+            b["c"] = min(b["c"], (wall - wall10) / (n_run - n_run // 10))
+            b["w"] = min(b["w"], wall / n_run)
+            b["roll"] = min(b["roll"], t_roll)
+            b["step"] = min(b["step"], t_step)
+    for (name, cname, robot, make, ref, init, n_run, note, _u), b in zip(rows, best, strict=True):
+        dt = float(robot.model.opt.timestep)
+        _, t_py = _timed(simulate, robot, make(), ref, duration=min(py_steps, n_run) * dt, initial=init)
+        c = b["c"]
+        emit(f"| {name} | {robot.n} | {dt:.3g} | {cname} | {n_run}{note} | {c * 1e6:.2f} | {b['w'] * 1e6:.2f} | "
+             f"{b['roll'] * 1e6:.2f} | {b['step'] * 1e6:.2f} | {c / b['roll']:.2f} | "
+             f"{c / b['step']:.2f} | {t_py / min(py_steps, n_run) * 1e6:.1f} |")
+        if cname.startswith("dsc"):
+            per_joint[robot.n] = (name, c, b["step"])
     emit()
     emit("Cost per step against the number of joints (DSC, compiled): " + ", ".join(
         f"n = {n} ({nm}): {c * 1e6:.2f} us (mj_step {s * 1e6:.2f} us)" for n, (nm, c, s) in sorted(per_joint.items())))
