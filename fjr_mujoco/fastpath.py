@@ -425,8 +425,8 @@ if numba is not None:
                 out[0, i] = off[i] + a[i] * s
                 out[1, i] = a[i] * w[i] * c
                 out[2, i] = -a[i] * w[i] ** 2 * s
-                if jerk:
-                    out[3, i] = a[i] * w[i] ** 3 * math.sin(arg + 3 * np.pi / 2)
+                if jerk:  # Sinusoid.derivatives: sin(x + 3 pi/2) = -cos x
+                    out[3, i] = a[i] * w[i] ** 3 * -c
         else:
             t0, T = rp[2], rp[3]
             q0, q1 = rp[4:4 + n], rp[4 + n:4 + 2 * n]
@@ -458,11 +458,15 @@ if numba is not None:
         n = int(rp[1])
         if int(rp[0]) == REF_SINUSOID:
             w, ph, off = rp[2 + n:2 + 2 * n], rp[2 + 2 * n:2 + 3 * n], rp[2 + 3 * n:2 + 4 * n]
-            aw = rp[2 + 4 * n:2 + 9 * n].reshape((5, n))
+            aw = rp[2 + 4 * n:2 + 9 * n]  # (5, n) row-major (no reshape: numba's is a call, ~20 ns)
             for i in range(n):
                 arg = w[i] * t + ph[i]
-                for k in range(5):
-                    out[k, i] = (off[i] if k == 0 else 0.0) + aw[k, i] * math.sin(arg + k * np.pi / 2)
+                s, c = math.sin(arg), math.cos(arg)
+                out[0, i] = off[i] + aw[i] * s
+                out[1, i] = 0.0 + aw[n + i] * c
+                out[2, i] = 0.0 + aw[2 * n + i] * -s
+                out[3, i] = 0.0 + aw[3 * n + i] * -c
+                out[4, i] = 0.0 + aw[4 * n + i] * s
         else:
             t0, T = rp[2], rp[3]
             q0, q1 = rp[4:4 + n], rp[4 + n:4 + 2 * n]

@@ -89,9 +89,13 @@ class Sinusoid(Reference):
                          -self.amplitude * self.omega**2 * s)
 
     def derivatives(self, t: float, order: int) -> tuple[np.ndarray, ...]:
-        """k-th derivative: amplitude omega^k sin(omega t + phase + k pi/2) (plus the offset for k = 0)."""
+        """k-th derivative: amplitude omega^k sin(omega t + phase + k pi/2) (plus the offset for k = 0), with
+        sin(x + k pi/2) taken as sin x, cos x, -sin x, -cos x: exact, where adding k pi/2 to x first rounds (by up
+        to 1e-14 at x ~ 100), and one sine and one cosine for every order."""
         arg = self.omega * t + self.phase
-        return tuple((self.offset if k == 0 else 0.0) + self.amplitude * self.omega**k * np.sin(arg + k * np.pi / 2)
+        s, c = np.sin(arg), np.cos(arg)
+        phase = (s, c, -s, -c)
+        return tuple((self.offset if k == 0 else 0.0) + self.amplitude * self.omega**k * phase[k % 4]
                      for k in range(int(order) + 1))
 
     def describe(self) -> dict:

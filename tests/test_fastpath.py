@@ -38,15 +38,15 @@ TOL = 1e-10  # absolute [rad] and the same number for every other signal: see th
 RTOL = 1e-11
 
 
-def assert_same(a, b, tol=TOL):
+def assert_same(a, b, tol=TOL, rtol=RTOL):
     """Two Results: same rows, same time stamps, every signal within tol, same divergence and flags."""
     assert a.signals.keys() == b.signals.keys()
     assert a.meta.keys() == b.meta.keys()
     np.testing.assert_array_equal(a.time, b.time)
     for k in a.signals:
         assert a[k].shape == b[k].shape, k
-        np.testing.assert_allclose(a[k], b[k], rtol=RTOL, atol=tol, err_msg=k)
-    np.testing.assert_allclose(a.meta["peak_abs_u"], b.meta["peak_abs_u"], rtol=RTOL, atol=tol)
+        np.testing.assert_allclose(a[k], b[k], rtol=rtol, atol=tol, err_msg=k)
+    np.testing.assert_allclose(a.meta["peak_abs_u"], b.meta["peak_abs_u"], rtol=rtol, atol=tol)
     for k in ("mujoco_warnings", "record_every", "controller"):
         assert a.meta[k] == b.meta[k], k
     assert a.interrupted == b.interrupted
@@ -379,7 +379,7 @@ def test_record_size_does_not_depend_on_dt(single, tmp_path):
 
 
 # ---- backstepping ----------------------------------------------------------------------------------------------
-def _bs(case_or_robot, law="corrected", options=None, ref=None):
+def _bs(case_or_robot, law="corrected", options=None, ref=None, backend="auto"):
     from fjr_mujoco.controllers.backstepping import (
         BacksteppingBounds,
         BacksteppingController,
@@ -399,7 +399,7 @@ def _bs(case_or_robot, law="corrected", options=None, ref=None):
     bf = design_bounds(robot, n_samples=200).bounding_functions()
     consts = BacksteppingBounds(b2=float(max(robot.rotor_inertia)))
     return lambda: BacksteppingController(robot.n, bf, consts, BacksteppingGains.tracking_single_link(),
-                                          reference=ref, law=law, options=options)
+                                          reference=ref, law=law, options=options, backend=backend)
 
 
 @pytest.mark.parametrize("law", ["corrected", "printed", "knownB"])
@@ -419,14 +419,22 @@ def test_backstepping_options_match_python(single):
 
 @pytest.mark.parametrize("name", ["two_link_planar", "three_link"])
 def test_backstepping_arms_match_python(name):
-    """n = 2 and 3 (the generated expressions exist for n <= 3): 2000 steps at the model's dt or to the divergence
-    (the law diverges within milliseconds on these arms, a documented finding; compared too)."""
+    """n = 2 and 3: 2000 steps at the model's dt or to the divergence (the law diverges within milliseconds on these
+    arms, a documented finding; compared too), the Python loop on both of its backends. With CasADi's graph, which
+    the compiled law evaluates, the two agree to the suite's bounds. With the sympy code (the Python default for
+    n <= 3; the same expressions summed in other orders) the blow-up carries the rounding difference up with the
+    torque: 1.0e-11 relative on a 1.4e9 N m torque at the last row (this machine), which is held to 1e-10
+    relative, the states (below 1e3) still to TOL."""
     robot = load_robot(name)
     n = robot.n
     ref = Sinusoid(n, amplitude=0.3, phase=np.arange(n) * np.pi / 4)
-    a, b = both(robot, _bs(robot, ref=ref), ref, duration=2000 * float(robot.model.opt.timestep),
-                record_rate=np.inf)
+    duration = 2000 * float(robot.model.opt.timestep)
+    a, b = both(robot, _bs(robot, ref=ref, backend="casadi"), ref, duration=duration, record_rate=np.inf)
     assert_same(a, b)
+    a, b = both(robot, _bs(robot, ref=ref, backend="generated"), ref, duration=duration, record_rate=np.inf)
+    assert_same(a, b, rtol=1e-10)
+    for k in ("q1", "dq1", "q2", "dq2"):  # the states to the suite's bounds
+        np.testing.assert_allclose(a[k], b[k], rtol=RTOL, atol=TOL, err_msg=k)
 
 
 def test_backstepping_refusals(single):
