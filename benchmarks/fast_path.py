@@ -19,11 +19,19 @@ rate throws the rule's high gains at |u| > 1e8 within 3 steps on panda_flex); ba
 link with its tracking gains. The rows marked "(run builder)" run as `fjr run MODEL --controller NAME` makes them:
 its gains, its dt, its sinusoid about the model's centre, initial state 'reference': the five model-based
 baselines (compiled: fjr_mujoco.fast_baselines) and on the arms the adaptive laws' defaults (DSC and backstepping
-feedforward_scaled; backstepping for n > 3 from CasADi's graph written out as numba code, fjr_mujoco._bs_numba).
+feedforward_scaled; backstepping from CasADi's graph written out as numba code, fjr_mujoco._bs_numba).
 Timings are wall times on whatever machine runs this: compare the ratios, which are measured back to back.
+
+numpy's advice to the kernel to back arrays of 4 MiB and more with transparent huge pages is switched off here
+(NUMPY_MADVISE_HUGEPAGE=0 unless set): on this VM (THP defrag "madvise") it made identical runs take 2.4 to 4.0 us a
+step (two_link_paper, DSC), the page faults of a fresh array stalling on memory compaction; off, 2.5-2.7 us.
 """
 
 from __future__ import annotations
+
+import os
+
+os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")  # before numpy is imported (module docstring)
 
 import argparse
 import ctypes
