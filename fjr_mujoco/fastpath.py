@@ -1075,8 +1075,9 @@ def backstepping_kernel(c) -> Kernel:
     (:mod:`fjr_mujoco._bs_numba`; bit for bit what the Python path evaluates with backend "casadi", n > 3 by
     default), finished by :func:`_bs_finish`. Where the Python path evaluates the sympy code (n <= 3 by default)
     the two differ in rounding only (the same expressions, summed in other orders): ``tests/test_fastpath.py``
-    bounds it. CasADi's graph, not the sympy code, because it is 30-40 % cheaper compiled (three_link: 322 against
-    448 ns a call, this machine)."""
+    bounds it. CasADi's graph, not the sympy code, because it is cheaper compiled: three_link 322 against 448 ns a
+    call with the same outputs, 226 ns since the graph computes only the pieces read here, A2 and A3 as directional
+    derivatives (this machine)."""
     from fjr_mujoco import _bs_numba
     from fjr_mujoco.controllers.backstepping import BacksteppingOptions
     law = c.law
