@@ -202,8 +202,13 @@ if fd.njit is not None:
         _lu_solve(lu, b, jv)
         # snap_free_term: central difference of the first-order term along the Taylor path, the Python step
         scale = 1.0
-        for x in (_max_abs(v), _max_abs(a) ** 0.5, _max_abs(jv) ** (1 / 3)):
+        for x in (_max_abs(v), _max_abs(a) ** 0.5):
             if x > scale:  # Python's max(): a NaN never replaces the running value
+                scale = x
+        mj = _max_abs(jv)
+        if mj > scale * scale * scale:  # as the Python code: the cube root (a pow) only where it can matter
+            x = mj ** (1 / 3)
+            if x > scale:
                 scale = x
         h = step / scale
         for i in range(n):
@@ -212,7 +217,7 @@ if fd.njit is not None:
             s = h if k == 0 else -h
             X1[4 * n] = s
             X1[4 * n + 1] = s * s / 2
-            X1[4 * n + 2] = math.pow(s, 3.0) / 6
+            X1[4 * n + 2] = s * s * s / 6
             dyn1(X1, Y1)
             for i in range(n):
                 fpm[k * n + i] = Y1[i]

@@ -104,11 +104,14 @@ class FeedbackLinearizationController(Controller):
     def snap_free_term(self, q, v, a, j) -> np.ndarray:
         """N2 = d^2/dt^2 tau(q, q', q'') with q'''' = 0 (see the module docstring), (n,) [N m/s^2]."""
         dyn = self.nominal.dyn
-        scale = max(1.0, float(np.max(np.abs(v))), float(np.max(np.abs(a))) ** 0.5, float(np.max(np.abs(j))) ** (1 / 3))
+        scale = max(1.0, float(np.max(np.abs(v))), float(np.max(np.abs(a))) ** 0.5)
+        mj = float(np.max(np.abs(j)))
+        if mj > scale * scale * scale:  # only then can max|j|^(1/3) raise the scale, and only then is the root taken
+            scale = max(scale, mj ** (1 / 3))  # (the compiled law's pow costs ~30 ns a call)
         h = self.second_order_step / scale  # [s]: the path moves ~second_order_step rad per step
 
         def first(s):
-            qs = q + s * v + s**2 / 2 * a + s**3 / 6 * j
+            qs = q + s * v + s**2 / 2 * a + s * s * s / 6 * j
             vs = v + s * a + s**2 / 2 * j
             as_ = a + s * j
             Tq, Tv, M = dyn.inverse_dynamics_derivatives(qs, vs, as_)
