@@ -19,11 +19,11 @@ included). A law is two parts:
 pd_gravity (Tomei 1991)    dyn0: h(qd) by the RNEA at rest
 torque_pd (Albu-Schaeffer) dyn0: h(qd) by the RNEA at rest
 composite (Spong 1987)     dyn0: M(q1) acc + C q1' + h by one RNEA
-feedback_linearization     dyn0: M (CRBA), C q1' + h, a = M^-1 (...); dyn1: the first-order term T_q v + T_v a +
-                           M j at a point of the Taylor path by forward-mode RNEA (exact where Python uses
-                           Pinocchio's analytical derivatives), called at the start (j = 0: T_q q1' + T_v q1'',
-                           then j = M^-1 (...)) and at both ends (one copy of the code: a law's machine code
-                           competes with MuJoCo's for the instruction cache); N2 by the same
+feedback_linearization     dyn0: M (CRBA), C q1' + h, a = M^-1 (...), T_q q1' + T_v q1'' by forward-mode RNEA
+                           (exact where Python uses Pinocchio's analytical derivatives), j = M^-1 (...); dyn1:
+                           the first-order term T_q v + T_v a + M j at a point of the Taylor path, called for both
+                           ends (one copy of the code: a law's machine code competes with MuJoCo's for the
+                           instruction cache); N2 by the same
                            central difference with the same step as the Python code; the reference up to the snap
                            (``Kernel.needs_snap``)
 command_filtered           dyn0: M, f2 = -M^-1 (C x2 + h + D1 x2 + K x1), G2 = M^-1 K; G2^-1 b as K^-1 M b;
@@ -85,21 +85,6 @@ if fd.njit is not None:
             for c in range(n):
                 s += M[r * n + c] * x[c]
             out[r] = s
-
-    @njit(**LAW_JIT)
-    def _lu_solve(lu, b, x):
-        """x = A^-1 b from the row-major LU without pivoting of _sx_numba.factor, in _sx_numba.solve's order."""
-        n = b.size
-        for r in range(n):
-            s = b[r]
-            for c in range(r):
-                s = s - lu[r * n + c] * x[c]
-            x[r] = s
-        for r in range(n - 1, -1, -1):
-            s = x[r]
-            for c in range(r + 1, n):
-                s = s - lu[r * n + c] * x[c]
-            x[r] = s / lu[r * n + r]
 
     @njit(**LAW_JIT)
     def _max_abs(x):
@@ -169,12 +154,12 @@ if fd.njit is not None:
     # ---- feedback linearisation --------------------------------------------------------------------------------
     @njit(**LAW_JIT)
     def feedback_linearization_glue(dyn0, dyn1, t, meas, ref, p, st, u, sig, dt):
-        """FeedbackLinearizationController.compute (link_derivatives, snap_free_term). dyn0: q, v, q2, q2' -> a, M
-        and its LU (row-major); dyn1: q, v, a, j and (s, s^2/2, s^3/6) -> the first-order term T_q q(s)' +
-        T_v q(s)'' + M j on the Taylor path: at s = 0 with j = 0 it is link_derivatives' T_q v + T_v a, then at
-        s = h, -h. One function called three times keeps the machine code small (a law's code competes with
-        MuJoCo's for the instruction cache). Constants: K, J, Bm, D1 (n each), k0, k1, k2, k3, second_order_step.
-        ref: rows qd to the snap (5, n). sig: z1, e1, e2, e3."""
+        """FeedbackLinearizationController.compute (link_derivatives, snap_free_term). dyn0: q, v, q2, q2' -> a, j, M
+        (row-major); dyn1: q, v, a, j and (s, s^2/2, s^3/6) -> the first-order term T_q q(s)' + T_v q(s)'' + M j on
+        the Taylor path, called for s = h, then s = -h: one copy of the code (a law's machine code competes with
+        MuJoCo's for the instruction cache; measured back to back on panda_flex, 1.20 of rollout against 1.27 with
+        the start's T_q v + T_v a also from dyn1, and 1.38 before, with both ends in one function). Constants: K, J,
+        Bm, D1 (n each), k0, k1, k2, k3, second_order_step. ref: rows qd to the snap (5, n). sig: z1, e1, e2, e3."""
         n, c, X0, Y0, X1, Y1, sc = _parts(p)
         K, J, Bm, D1 = c[0:n], c[n:2 * n], c[2 * n:3 * n], c[3 * n:4 * n]
         k0, k1, k2, k3, step = c[4 * n], c[4 * n + 1], c[4 * n + 2], c[4 * n + 3], c[4 * n + 4]
@@ -186,20 +171,14 @@ if fd.njit is not None:
             X0[n + i] = v[i]
             X0[2 * n + i] = q2[i]
             X0[3 * n + i] = dq2[i]
-        dyn0(X0, Y0)  # link_derivatives: a = M^-1 (tau_s - C v - h - D1 v)
-        a, M, lu = Y0[0:n], Y0[n:n + n * n], Y0[n + n * n:n + 2 * n * n]  # row-major
+        dyn0(X0, Y0)  # link_derivatives: a = M^-1 (tau_s - C v - h - D1 v), j = M^-1 (K (q2' - v) - T_q v - ...)
+        a, M = Y0[0:n], Y0[2 * n:2 * n + n * n]  # M row-major
+        for i in range(n):
+            jv[i] = Y0[n + i]
         for i in range(n):
             X1[i] = q[i]
             X1[n + i] = v[i]
             X1[2 * n + i] = a[i]
-            X1[3 * n + i] = 0.0
-        X1[4 * n] = 0.0
-        X1[4 * n + 1] = 0.0
-        X1[4 * n + 2] = 0.0
-        dyn1(X1, Y1)  # T_q v + T_v a (+ M 0), for j = M^-1 (K (q2' - v) - T_q v - T_v a - D1 a)
-        for i in range(n):
-            b[i] = K[i] * (dq2[i] - v[i]) - Y1[i] - D1[i] * a[i]
-        _lu_solve(lu, b, jv)
         # snap_free_term: central difference of the first-order term along the Taylor path, the Python step
         scale = 1.0
         for x in (_max_abs(v), _max_abs(a) ** 0.5):
@@ -332,9 +311,8 @@ def _rows(M) -> list:
 
 
 def _sx_feedback_linearization(n, dp, ex):
-    """dyn0: link_derivatives' a, M and M's LU (no pivoting); dyn1: the first-order term T_q q' + T_v q'' + M q''' at
-    the Taylor path's point s (q(s) = q + s v + s^2/2 a + s^3/6 j, its rate and acceleration), s and its powers
-    given (at s = 0, j = 0: T_q v + T_v a)."""
+    """dyn0: link_derivatives' a, j and M; dyn1: the first-order term T_q q' + T_v q'' + M q''' at the Taylor path's
+    point s (q(s) = q + s v + s^2/2 a + s^3/6 j, its rate and acceleration), s and its powers given."""
     import casadi as ca
     K, D1 = ex
     ins = [ca.SX.sym(nm, n) for nm in ("q", "v", "q2", "dq2")]
@@ -343,7 +321,9 @@ def _sx_feedback_linearization(n, dp, ex):
     lu = sxn.factor(M)
     bias = sxn.rnea(dp, q, v, [0.0] * n, True)
     a = sxn.solve(lu, [K[i] * (q2[i] - q[i]) - bias[i] - D1[i] * v[i] for i in range(n)])
-    f0 = (ins, [ca.vertcat(*a), ca.vertcat(*_rows(M)), ca.vertcat(*_rows(lu))])
+    _, d = sxn.rnea_dir(dp, q, v, a, v, a, [0.0] * n)
+    j = sxn.solve(lu, [K[i] * (dq2[i] - v[i]) - d[i] - D1[i] * a[i] for i in range(n)])
+    f0 = (ins, [ca.vertcat(*a), ca.vertcat(*j), ca.vertcat(*_rows(M))])
     ins = [ca.SX.sym(nm, n) for nm in ("q", "v", "a", "j")] + [ca.SX.sym("s", 3)]
     q, v, a, j, (s, c2, c3) = (ca.vertsplit(x) for x in ins)
     qs = [q[i] + s * v[i] + c2 * a[i] + c3 * j[i] for i in range(n)]
@@ -413,7 +393,7 @@ def generated(law: str, nominal):
             f'"""Generated by fjr_mujoco.fast_baselines from CasADi {ca.__version__}: {law} on one model structure',
             f'(n = {nominal.n}): its dynamics, then its glue as written in fast_baselines. Do not edit."""',
             "# ruff: noqa", "import math", "", "from numba import njit", "",
-            "from fjr_mujoco.fast_baselines import LAW_JIT, _lu_solve, _matvec, _max_abs, _parts, _vec", "", "",
+            "from fjr_mujoco.fast_baselines import LAW_JIT, _matvec, _max_abs, _parts, _vec", "", "",
             "\n\n".join(parts), "", _law_source(law)])
         mod = cached_module(text, f"fjr_{law}_n{nominal.n}", "laws", (ca.__version__,))
         _MODULES[key] = (mod, sizes)
