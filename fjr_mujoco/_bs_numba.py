@@ -21,11 +21,9 @@ whose cache key covers fastpath (a cached ``bs_law`` would keep an old ``_bs_fin
 from __future__ import annotations
 
 from fjr_mujoco.errors import ConfigError
+from fjr_mujoco.fastpath import _BS_PIECES as PIECES  # what _bs_finish reads: the compiled graph's only outputs
 
 _MODULES: dict[int, object] = {}
-#: the pieces fastpath._bs_finish reads (its _BS_PIECES), the only outputs of the compiled graph
-PIECES = ("z1", "z2", "omega1", "x3s", "dx3s_dth", "psi1", "psi2", "Psi2", "z3", "x4s", "dx4s_dth", "J4_x2", "A3",
-          "Phi")
 
 
 def _source(n: int, offsets: tuple[int, int, int]) -> tuple[str, tuple]:

@@ -17,9 +17,8 @@ Two tools the compiled laws share:
   values, not code). Written out by :func:`numba_source`, the RNEA of panda_flex takes 171 ns against the generic
   loop's 729 ns (this machine). The values are the generic loop's up to the order CasADi's common-subexpression
   elimination leaves (``tests/test_fast_baselines.py`` compares both with Pinocchio).
-* :func:`solve`: Gaussian elimination without pivoting on ``SX`` (the mass matrix is symmetric positive definite,
-  for which elimination without pivoting is backward stable), as :func:`fjr_mujoco.fast_dynamics.lu_factor` and
-  ``lu_solve`` compute when they swap no rows.
+* :func:`factor`, :func:`solve`: Gaussian elimination without pivoting on ``SX`` (the mass matrix is symmetric
+  positive definite, for which elimination without pivoting is backward stable).
 """
 
 from __future__ import annotations
@@ -56,31 +55,15 @@ def _obj(x) -> np.ndarray:
     return out
 
 
-def model_symbols(dp: np.ndarray, *extra: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], list, np.ndarray, tuple]:
-    """(dp as an object array with a symbol for each entry that is not structural, each of ``extra`` (further
-    parameter vectors of the law, e.g. K) likewise, the symbols, their values, the structure signature).
+def structure(dp: np.ndarray, *extra: np.ndarray) -> tuple[np.ndarray, tuple]:
+    """(the values of the entries of dp and of each of ``extra`` (further parameter vectors of the law, e.g. K) that
+    are not structural, in order; the structure signature: the structural entries' numbers, None for the others).
     Structural, kept as numbers: n, the parents and the permutation (indices); entries of the joint placements'
     rotations and of the axes that are exactly 0, 1 or -1 (the orientation of aligned frames); every other entry
     that is exactly 0 (an offset along no axis, a centre of mass on the axis, no damping). Physical values, a mass or
-    a length of 1 included, are symbols. The signature (those numbers, None for a symbol) is the same for every model
-    the same code serves."""
-    import casadi as ca
+    a length of 1 included, are not. The signature is the same for every model the same code serves. Plain numpy:
+    what a kernel needs when the code for its structure exists already."""
     n = int(dp[0])
-    syms, vals, sig = [], [], []
-
-    def symbolise(x: np.ndarray, kinds: dict) -> np.ndarray:
-        out = _obj(np.asarray(x, dtype=float))
-        for i in range(out.size):
-            v = float(out[i])
-            if i in kinds and v not in kinds[i]:
-                out[i] = ca.SX.sym(f"m{len(syms)}")
-                syms.append(out[i])
-                vals.append(v)
-                sig.append(None)
-            else:
-                sig.append(v)
-        return out
-
     zero, unit = (0.0,), (0.0, 1.0, -1.0)
     kinds = {1: zero, 2: zero, 3: zero}
     for k in range(n):
@@ -88,9 +71,31 @@ def model_symbols(dp: np.ndarray, *extra: np.ndarray) -> tuple[np.ndarray, list[
         for off in range(1, fd.JOINT):
             orientation = fd.ROT <= off < fd.ROT + 9 or fd.AXIS <= off < fd.AXIS + 3
             kinds[base + off] = unit if orientation else zero
-    d = symbolise(dp, kinds)
-    ex = [symbolise(x, dict.fromkeys(range(np.size(x)), zero)) for x in extra]
-    return d, ex, syms, np.array(vals, dtype=float), tuple(sig)
+    vals, sig = [], []
+    for x, kind in ((dp, kinds), *((x, dict.fromkeys(range(np.size(x)), zero)) for x in extra)):
+        for i, v in enumerate(np.asarray(x, dtype=float).ravel().tolist()):
+            free = i in kind and v not in kind[i]
+            sig.append(None if free else v)
+            if free:
+                vals.append(v)
+    return np.array(vals, dtype=float), tuple(sig)
+
+
+def model_symbols(dp: np.ndarray, *extra: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], list, np.ndarray, tuple]:
+    """(dp as an object array with a symbol for each entry that is not structural (:func:`structure`), each of
+    ``extra`` likewise, the symbols, their values, the structure signature)."""
+    import casadi as ca
+    vals, sig = structure(dp, *extra)
+    syms, at, out = [], 0, []
+    for x in (dp, *extra):
+        o = _obj(np.asarray(x, dtype=float).ravel())
+        for i in range(o.size):
+            if sig[at + i] is None:
+                o[i] = ca.SX.sym(f"m{len(syms)}")
+                syms.append(o[i])
+        at += o.size
+        out.append(o)
+    return out[0], out[1:], syms, vals, sig
 
 
 def _ws(n: int) -> np.ndarray:
@@ -124,7 +129,7 @@ def crba(dp, q) -> list[list]:
 
 
 def factor(M: list[list]) -> list[list]:
-    """LU of M (n x n) without pivoting, L's multipliers below the diagonal (fast_dynamics.lu_factor's order)."""
+    """LU of M (n x n) without pivoting, L's multipliers below the diagonal."""
     n = len(M)
     lu = [list(r) for r in M]
     for k in range(n):
@@ -139,7 +144,7 @@ def factor(M: list[list]) -> list[list]:
 
 
 def solve(lu: list[list], b: list) -> list:
-    """x = A^-1 b from :func:`factor`'s output (fast_dynamics.lu_solve's order, no row swaps)."""
+    """x = A^-1 b from :func:`factor`'s output (forward, then back substitution)."""
     n = len(lu)
     x = list(b)
     for r in range(n):

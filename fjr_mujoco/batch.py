@@ -149,16 +149,15 @@ def simulate_batch(
                     progress(done * dt)
         except KeyboardInterrupt:
             interrupted = True
-    for i in range(N):
-        if i not in ended:
-            batch.get_data(i, scratch)
-            ended[i] = (fastpath.counts_by_name(fastpath.warning_numbers(layout, scratch)), False)
-            if interrupted:
-                ended[i] = (*ended[i], True)
     results = []
     for i in range(N):
-        w, qacc, *cut = ended[i]
-        out = fastpath.outcome(robots[i], buffers[i], w, limits, interrupted=bool(cut), qacc=qacc)
+        stopped = i in ended
+        if stopped:
+            w, qacc = ended[i]
+        else:  # ran to the end, or was running at Ctrl-C: its counters are the batch's
+            batch.get_data(i, scratch)
+            w, qacc = fastpath.counts_by_name(fastpath.warning_numbers(layout, scratch)), False
+        out = fastpath.outcome(robots[i], buffers[i], w, limits, interrupted=interrupted and not stopped, qacc=qacc)
         results.append(_build_result(robots[i], controllers[i], reference, out, x0=x0s[i], initial=inits[i],
                                      duration=duration, control_every=control_every, record_every=record_every,
                                      disturbance=dists[i], backend="compiled", notes=[f"batch of {N}"], wall0=wall0,

@@ -163,8 +163,8 @@ if fd.njit is not None:
         n, c, X0, Y0, X1, Y1, sc = _parts(p)
         K, J, Bm, D1 = c[0:n], c[n:2 * n], c[2 * n:3 * n], c[3 * n:4 * n]
         k0, k1, k2, k3, step = c[4 * n], c[4 * n + 1], c[4 * n + 2], c[4 * n + 3], c[4 * n + 4]
-        b, mw, jv = _vec(sc, 0, n), _vec(sc, 1, n), _vec(sc, 2, n)
-        fpm = sc[3 * n:5 * n]
+        b, mw = _vec(sc, 0, n), _vec(sc, 1, n)
+        fpm = sc[2 * n:4 * n]
         q, v, q2, dq2 = meas[0], meas[1], meas[2], meas[3]
         for i in range(n):
             X0[i] = q[i]
@@ -172,9 +172,7 @@ if fd.njit is not None:
             X0[2 * n + i] = q2[i]
             X0[3 * n + i] = dq2[i]
         dyn0(X0, Y0)  # link_derivatives: a = M^-1 (tau_s - C v - h - D1 v), j = M^-1 (K (q2' - v) - T_q v - ...)
-        a, M = Y0[0:n], Y0[2 * n:2 * n + n * n]  # M row-major
-        for i in range(n):
-            jv[i] = Y0[n + i]
+        a, jv, M = Y0[0:n], Y0[n:2 * n], Y0[2 * n:2 * n + n * n]  # M row-major
         for i in range(n):
             X1[i] = q[i]
             X1[n + i] = v[i]
@@ -378,9 +376,10 @@ def generated(law: str, nominal):
     build, with_kd = _SX[law]
     dp0 = fd.model_params(nominal.dyn.model, nominal.dyn._perm)
     extra = (nominal.K, nominal.D1) if with_kd else ()
-    dp, ex, syms, vals, signature = sxn.model_symbols(dp0, *extra)
+    vals, signature = sxn.structure(dp0, *extra)
     key = (law, signature)
     if key not in _MODULES:
+        dp, ex, syms, _, _ = sxn.model_symbols(dp0, *extra)
         P = ca.vertcat(*syms) if syms else ca.SX(0, 1)
         parts, sizes = [], []
         for k, (ins, outs) in enumerate(build(nominal.n, dp, ex)):

@@ -1,19 +1,20 @@
-"""Link-side rigid-body dynamics in compiled code: RNEA, its directional derivative and CRBA for numba kernels.
+"""Link-side rigid-body dynamics for the compiled baselines: RNEA, its directional derivative and CRBA.
 
-The compiled baselines (:mod:`fjr_mujoco.fast_baselines`) run inside ``mj_step`` and cannot call Pinocchio, and
-must not read MuJoCo's ``qM``/``qfrc_bias`` (the plant's, possibly perturbed, and with the rotors). They keep the
-nominal model instead: the ``pin.Model`` that :func:`fjr_mujoco.dynamics.build_link_model` builds, flattened by
-:func:`model_params` into one float array (parents, joint placements, joint axes, spatial inertias, gravity and
-the robot-order permutation), on which these functions compute, in the robot's joint order:
+The compiled baselines (:mod:`fjr_mujoco.fast_baselines`) run inside ``mj_step`` and cannot call Pinocchio, and must
+not read MuJoCo's ``qM``/``qfrc_bias`` (the plant's, possibly perturbed, and with the rotors). They keep the nominal
+model instead. The functions here are the one written form of its dynamics: jitted by numba they are the generic
+loops the tests hold against Pinocchio, and run on CasADi symbols (:mod:`fjr_mujoco._sx_numba`) they give the graphs
+that the baselines' generated code evaluates. They work on the ``pin.Model`` that
+:func:`fjr_mujoco.dynamics.build_link_model` builds, flattened by :func:`model_params` into one float array
+(parents, joint placements, joint axes, spatial inertias, gravity and the robot-order permutation), on which these
+functions compute, in the robot's joint order:
 
 * :func:`rnea`: tau(q, v, a) = M(q) a + C(q, v) v + h(q) (Featherstone's recursive Newton-Euler, in each
   joint's local frame as Pinocchio does); h(q) = tau(q, 0, 0), C v + h = tau(q, v, 0);
 * :func:`rnea_dir`: tau and its directional derivative d/ds tau(q + s dq, v + s dv, a + s da) at s = 0, which is
   T_q dq + T_v dv + M da (T_q = d tau/d q, T_v = d tau/d v), by first-order forward-mode (dual-number)
   differentiation of the same recursion: exact, no step;
-* :func:`crba`: M(q) (composite rigid bodies), symmetric by construction;
-* :func:`lu_factor` / :func:`lu_solve`: a small LU with partial pivoting (what LAPACK's gesv does) on
-  caller-owned storage, so that a control law allocates nothing per step.
+* :func:`crba`: M(q) (composite rigid bodies), symmetric by construction.
 
 Joints: revolute about an arbitrary axis (Pinocchio's RevoluteUnaligned, which ``build_link_model`` uses, and
 RevoluteX/Y/Z), in a tree (a parent before its children, as ``pin.Model`` orders them). Every function works on
@@ -430,48 +431,3 @@ if njit is not None:
         for r in range(n):
             for c in range(n):
                 M[r, c] = Mp[int(perm[r]), int(perm[c])]
-
-    @njit(**JIT)
-    def lu_factor(A, lu, piv):
-        """LU with partial pivoting of A (n, n) into lu (n, n) and piv (n,) (row swaps, as LAPACK's getrf)."""
-        n = A.shape[0]
-        for r in range(n):
-            for c in range(n):
-                lu[r, c] = A[r, c]
-        for k in range(n):
-            p, big = k, abs(lu[k, k])
-            for r in range(k + 1, n):
-                if abs(lu[r, k]) > big:
-                    p, big = r, abs(lu[r, k])
-            piv[k] = p
-            if p != k:
-                for c in range(n):
-                    lu[k, c], lu[p, c] = lu[p, c], lu[k, c]
-            d = lu[k, k]
-            for r in range(k + 1, n):
-                lu[r, k] = lu[r, k] / d
-            for r in range(k + 1, n):
-                f = lu[r, k]
-                for c in range(k + 1, n):
-                    lu[r, c] -= f * lu[k, c]
-
-    @njit(**JIT)
-    def lu_solve(lu, piv, b, x):
-        """x (n,) = A^-1 b from :func:`lu_factor`'s output (x may be b)."""
-        n = lu.shape[0]
-        for i in range(n):
-            x[i] = b[i]
-        for k in range(n):
-            p = int(piv[k])
-            if p != k:
-                x[k], x[p] = x[p], x[k]
-        for r in range(n):
-            s = x[r]
-            for c in range(r):
-                s -= lu[r, c] * x[c]
-            x[r] = s
-        for r in range(n - 1, -1, -1):
-            s = x[r]
-            for c in range(r + 1, n):
-                s -= lu[r, c] * x[c]
-            x[r] = s / lu[r, r]

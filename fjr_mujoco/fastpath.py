@@ -980,7 +980,7 @@ def dsc_kernel(c) -> Kernel:
 # backstepping (Theorem 1): CasADi's graph of the pieces (fjr_mujoco._bs_numba), then BacksteppingLaw.evaluate
 # ---------------------------------------------------------------------------------------------------------------
 _BS_PIECES = ("z1", "z2", "omega1", "x3s", "dx3s_dth", "psi1", "psi2", "Psi2", "z3", "x4s", "dx4s_dth", "J4_x2",
-              "A3", "Phi")  # what _bs_finish reads (fjr_mujoco._bs_numba.PIECES: the compiled graph's outputs)
+              "A3", "Phi")  # what _bs_finish reads: the only outputs of the compiled graph (fjr_mujoco._bs_numba)
 _BS_LAWS = ("corrected", "printed", "knownB")
 _BS_KNOWN_OPTIONS = ("cancel_a2", "theta_bounds", "rotor_inertia", "x3_law", "link_weight")
 BS_SIGNALS = (("z1", 1), ("z2", 1), ("z3", 1), ("z4", 1), ("x3_star", 1), ("x4_star", 1), ("theta_hat", 0),

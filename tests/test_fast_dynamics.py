@@ -154,15 +154,17 @@ def test_wrong_parameters_fail(what):
     assert _check(dyn.model, dyn._perm, bad, np.random.default_rng(7), states=3) > 1e3 * RTOL
 
 
-def test_lu_solve_matches_numpy():
+def test_elimination_without_pivoting_matches_numpy():
+    """_sx_numba.factor/solve (the generated laws' solves with M) on plain floats: symmetric positive definite
+    matrices like M, solved to numpy's accuracy (1e-12 relative: cond <= ~50 here)."""
+    from fjr_mujoco import _sx_numba as sxn
     rng = np.random.default_rng(5)
     for n in (1, 2, 3, 7):
         for _ in range(5):
-            A = rng.normal(size=(n, n)) + (np.eye(n) * 3 if n > 1 else 1.0)
+            R = rng.normal(size=(n, n))
+            A = R @ R.T + n * np.eye(n)
             b = rng.normal(size=n)
-            lu, piv, x = np.zeros((n, n)), np.zeros(n), np.zeros(n)
-            fd.lu_factor(A, lu, piv)
-            fd.lu_solve(lu, piv, b, x)
+            x = np.array(sxn.solve(sxn.factor(A.tolist()), b.tolist()))
             np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-12, atol=1e-12 * np.max(np.abs(x)))
 
 
