@@ -52,7 +52,11 @@ from fjr_mujoco.fastpath import dsc_law as law  # @LAW
 TIME, NUM, CTRL, QFRC, UD, SENS, WORDS, WARN, NW = 0, 0, 0, 0, 0, 0, 1, 0, 0  # @LAYOUT
 
 
-@njit(cache=True)
+# inline="always" here, on the reference evaluation and on every built-in law and its helpers (numba IR inlining): the
+# callback is one function, with no calls that pass arrays (each cost about 40 ns, measured: the step went from 140
+# to 74 ns for the single link's PD law); only the generated dynamics (dyn0, dyn1, pieces) stay calls. The numpy error
+# model (a division by zero gives inf/nan, as numpy does in the Python reference) applies to all the inlined code.
+@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
 def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
     if b[H_STATUS] != STATUS_RUNNING:
         return

@@ -57,7 +57,9 @@ from fjr_mujoco.errors import ConfigError
 if TYPE_CHECKING:
     from fjr_mujoco.fastpath import Kernel
 
-LAW_JIT = dict(error_model="numpy", boundscheck=False)  # see fast_dynamics.JIT; no cache (module docstring)
+#: see fast_dynamics.JIT; no on-disk cache (module docstring); inlined by numba into the control callback (a call that
+#: passes arrays costs about 40 ns: the slices and array structs of the glue are then the callback's own locals)
+LAW_JIT = dict(error_model="numpy", boundscheck=False, inline="always")
 VECS = 16  # the law scratch: n-vectors (the matrices a law reads are the generated functions' outputs)
 
 if fd.njit is not None:

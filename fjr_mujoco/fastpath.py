@@ -7,6 +7,9 @@ does: reference, control law every ``control_every`` steps (with the exact zero-
 controller's states), the divergence test (same limits, non-finite values), the per-joint peak |u|, one record row
 every ``record_every`` steps (and the row at which a run stops), then ``ctrl``. Python steps ``mj_step(m, d,
 nstep=chunk)`` and looks at the outcome between chunks (divergence, MuJoCo's bad-acceleration counter, Ctrl-C).
+The step, the reference and the built-in laws are inlined into the callback (numba's ``inline="always"``), so
+one step is one function: a call that passes numpy arrays costs about 40 ns in numba. Only the generated
+dynamics stay calls. A registered law without that flag works too, as one call.
 
 Per-simulation state. Everything the callback reads or writes lives in a float64 buffer of the simulation (the
 *sim buffer*: header, law parameters, controller states, held torque and signals, reference parameters, peak |u|)
@@ -413,7 +416,7 @@ if numba is not None:
             return builder.inttoptr(args[0], cgutils.voidptr_t)
         return sig, codegen
 
-    @njit(cache=True)
+    @njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
     def ref_eval(rp, t, out, jerk):
         """Reference at t into out (4, n): qd, qd', qd'' and (if jerk) qd'''; same arithmetic as reference.py."""
         n = int(rp[1])
@@ -450,7 +453,7 @@ if numba is not None:
                     [0.0, 60.0, -180.0, 120.0, 0.0, 0.0], [60.0, -360.0, 360.0, 0.0, 0.0, 0.0],
                     [-360.0, 720.0, 0.0, 0.0, 0.0, 0.0]])
 
-    @njit(cache=True)
+    @njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
     def ref_eval_order4(rp, t, out):
         """Reference at t into out (5, n), qd .. qd'''', with the arithmetic of Reference.sample(t, 4) (that is
         Sinusoid.derivatives and PointToPoint.derivatives, degree 5, whose rows 0-2 round differently from
@@ -864,7 +867,7 @@ if numba is not None:
             out += c[3] * vv + c[4] * vv * vv
         return out
 
-    @njit(cache=True)
+    @njit(cache=True, inline="always")
     def dsc_law(t, meas, ref, p, st, u, sig, dt):
         """DSC (dsc.py: compute then advance), element by element in the reference's order of operations, with no
         temporary arrays. p: c1, c2, c3, delta1, k_omega1, k_u, tau3, tau4, eps1, eps2, gamma, sigma, bounded, lo,
@@ -989,7 +992,7 @@ _BS_G = 16  # generated scalar parameters (tools/gen_backstepping.PARAMS); the n
 _BS_K = 13 + len(_BS_PIECES)  # kernel scalars (c4 .. hi, phi2[5]) and the piece offsets, after the generated ones
 
 if numba is not None:
-    @njit(cache=True)
+    @njit(cache=True, inline="always")
     def _bs_finish(flat, meas, p, st, u, sig, dt):
         """BacksteppingLaw.evaluate on the generated outputs ``flat`` (an array), then BacksteppingController.advance,
         element by element in the reference's order of operations, with no temporary arrays.
