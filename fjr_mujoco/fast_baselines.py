@@ -37,9 +37,10 @@ differently, BLAS's matrix products and LAPACK's pivoted solves likewise; ``test
 the effect on whole runs.
 
 Parameter vector of every kernel: ``[n, constants_at, X0_at, Y0_at, X1_at, Y1_at, scratch_at, 0, constants...,
-X0, Y0, X1, Y1, scratch]``: X and Y are the generated functions' inputs and outputs (each X ends with the model's
-symbol values, which the glue never writes), the scratch holds the vectors a law writes every call: a law
-allocates nothing. The glue is jitted without numba's on-disk cache: it is compiled into the control callback,
+X0, Y0, X1, Y1, scratch]``: X and Y are the generated functions' inputs and outputs (each X's CasADi inputs end with
+the model's symbol values, which the glue never writes; a paired function's second-point inputs follow them), the
+scratch holds the vectors a law writes every call: a law
+allocates nothing. The glue is jitted without numba's on-disk cache: it is inlined into the control callback,
 whose cache key covers this module (numba's own cache would not notice a change in it).
 """
 
@@ -158,9 +159,10 @@ if fd.njit is not None:
     def feedback_linearization_glue(dyn0, dyn1, t, meas, ref, p, st, u, sig, dt):
         """FeedbackLinearizationController.compute (link_derivatives, snap_free_term). dyn0: q, v, q2, q2' -> a, j, M
         (row-major); dyn1: q, v, a, j and (s, s^2/2, s^3/6) -> the first-order term T_q q(s)' + T_v q(s)'' + M j on
-        the Taylor path, called for s = h, then s = -h: one copy of the code (a law's machine code competes with
-        MuJoCo's for the instruction cache; measured back to back on panda_flex, 1.20 of rollout against 1.27 with
-        the start's T_q v + T_v a also from dyn1, and 1.38 before, with both ends in one function). Constants: K, J,
+        the Taylor path, for s = h and s = -h at once: one copy of the code on two-lane vectors
+        (fjr_mujoco._f64x2), each packed operation doing both ends (panda_flex: 348 ns against 630 ns for two
+        calls; a law's machine code also competes with MuJoCo's for the instruction cache: 1.38 of rollout with
+        both ends in one scalar function, 1.20 with one scalar end called twice). Constants: K, J,
         Bm, D1 (n each), k0, k1, k2, k3, second_order_step. ref: rows qd to the snap (5, n). sig: z1, e1, e2, e3."""
         n, c, X0, Y0, X1, Y1, sc = _parts(p)
         K, J, Bm, D1 = c[0:n], c[n:2 * n], c[2 * n:3 * n], c[3 * n:4 * n]
@@ -192,14 +194,16 @@ if fd.njit is not None:
         h = step / scale
         for i in range(n):
             X1[3 * n + i] = jv[i]
-        for k in range(2):
+        e = X1.size - 3  # s and its powers at s = h (lane 0), then at s = -h (lane 1, the last three words)
+        for k, o in ((0, 4 * n), (1, e)):
             s = h if k == 0 else -h
-            X1[4 * n] = s
-            X1[4 * n + 1] = s * s / 2
-            X1[4 * n + 2] = s * s * s / 6
-            dyn1(X1, Y1)
+            X1[o] = s
+            X1[o + 1] = s * s / 2
+            X1[o + 2] = s * s * s / 6
+        dyn1(X1, Y1)  # both ends at once, on two-lane vectors
+        for k in range(2):
             for i in range(n):
-                fpm[k * n + i] = Y1[i]
+                fpm[k * n + i] = Y1[2 * i + k]
         # compute: w = qd'''' - k3 e3 - k2 e2 - k1 e1 - k0 e0, q2'' = a + K^-1 (M w + N2 + D1 j)
         for i in range(n):
             e0, e1, e2, e3 = q[i] - ref[0, i], v[i] - ref[1, i], a[i] - ref[2, i], jv[i] - ref[3, i]
@@ -312,7 +316,8 @@ def _rows(M) -> list:
 
 def _sx_feedback_linearization(n, dp, ex):
     """dyn0: link_derivatives' a, j and M; dyn1: the first-order term T_q q' + T_v q'' + M q''' at the Taylor path's
-    point s (q(s) = q + s v + s^2/2 a + s^3/6 j, its rate and acceleration), s and its powers given."""
+    point s (q(s) = q + s v + s^2/2 a + s^3/6 j, its rate and acceleration), s and its powers given, evaluated at two
+    points s at once (the third entry: the inputs that differ between them, see _sx_numba.numba_source)."""
     import casadi as ca
     K, D1 = ex
     ins = [ca.SX.sym(nm, n) for nm in ("q", "v", "q2", "dq2")]
@@ -329,7 +334,8 @@ def _sx_feedback_linearization(n, dp, ex):
     qs = [q[i] + s * v[i] + c2 * a[i] + c3 * j[i] for i in range(n)]
     vs = [v[i] + s * a[i] + c2 * j[i] for i in range(n)]
     as_ = [a[i] + s * j[i] for i in range(n)]
-    return [f0, (ins, [ca.vertcat(*sxn.rnea_dir(dp, qs, vs, as_, vs, as_, j)[1])])]
+    paired = (4 * n, 4 * n + 1, 4 * n + 2)  # s, s^2/2, s^3/6 differ between the two ends
+    return [f0, (ins, [ca.vertcat(*sxn.rnea_dir(dp, qs, vs, as_, vs, as_, j)[1])], paired)]
 
 
 def _sx_command_filtered(n, dp, ex):
@@ -384,17 +390,19 @@ def generated(law: str, nominal):
         dp, ex, syms, _, _ = sxn.model_symbols(dp0, *extra)
         P = ca.vertcat(*syms) if syms else ca.SX(0, 1)
         parts, sizes = [], []
-        for k, (ins, outs) in enumerate(build(nominal.n, dp, ex)):
+        for k, (ins, outs, *pair) in enumerate(build(nominal.n, dp, ex)):
             f = ca.Function(f"dyn{k}", [*ins, P], outs, {"cse": True})
-            parts.append(sxn.numba_source(f, f"dyn{k}"))
-            sizes.append(sxn.sizes(f))
+            paired = tuple(pair[0]) if pair else ()
+            parts.append(sxn.numba_source(f, f"dyn{k}", paired=paired))
+            sizes.append((*sxn.sizes(f, paired), sxn.sizes(f)[0]))  # X, Y words; the end of the symbol values
         if len(parts) == 1:
             parts.append("dyn1 = dyn0\n")
         text = "\n".join([
             f'"""Generated by fjr_mujoco.fast_baselines from CasADi {ca.__version__}: {law} on one model structure',
             f'(n = {nominal.n}): its dynamics, then its glue as written in fast_baselines. Do not edit."""',
             "# ruff: noqa", "import math", "", "from numba import njit", "",
-            "from fjr_mujoco.fast_baselines import LAW_JIT, _matvec, _max_abs, _parts, _vec", "", "",
+            "from fjr_mujoco.fast_baselines import LAW_JIT, _matvec, _max_abs, _parts, _vec", sxn.PAIRED_IMPORTS, "",
+            "",
             "\n\n".join(parts), "", _law_source(law)])
         mod = cached_module(text, f"fjr_{law}_n{nominal.n}", "laws", (ca.__version__,))
         _MODULES[key] = (mod, sizes)
@@ -415,10 +423,10 @@ def _kernel_for(law: str, c, constants: list, nstate: int, pack, signals, **kw) 
     mod, sizes, vals = generated(law, c.nominal)
     body = np.concatenate([np.atleast_1d(np.asarray(x, dtype=float)).ravel() for x in constants])
     blocks = []
-    for nx, ny in (sizes + [(0, 0)])[:2]:
+    for nx, ny, end in (sizes + [(0, 0, 0)])[:2]:
         x = np.zeros(nx)
         if nx:
-            x[nx - vals.size:] = vals  # the model's symbol values: the last input of every dynamics function
+            x[end - vals.size:end] = vals  # the model's symbol values: the last input of every dynamics function
         blocks += [x, np.zeros(ny)]
     starts = np.cumsum([HEADER, body.size, *(b.size for b in blocks)])
     head = np.zeros(HEADER)

@@ -4,7 +4,8 @@ The graphs are fast_dynamics' own code run on SX, with the model's structural en
 the generic loops is the order CasADi's common-subexpression elimination leaves, i.e. rounding: the measured
 difference on every shipped model is <= 4e-15 relative (this machine), asserted at TOL = 1e-12 of the largest
 value, which a model parameter off by 1e-6 relative (the mutation test) misses by six orders of magnitude. The
-written-out code must give CasADi's numbers bit for bit (the same IEEE operations in the same order).
+written-out code must give CasADi's numbers bit for bit (the same IEEE operations in the same order), and so must
+each lane of the code that evaluates a function at two points at once (fjr_mujoco._f64x2).
 """
 
 from __future__ import annotations
@@ -119,6 +120,39 @@ def test_numba_source_is_casadi_bit_for_bit(model):
         mod.g(X, Y)
         want = np.concatenate([np.asarray(y).ravel() for y in f(*args, vals)])
         np.testing.assert_array_equal(Y, want)
+
+
+def test_paired_source_is_two_scalar_calls_bit_for_bit(model):
+    """numba_source(paired=...): both lanes give CasADi's outputs at their own point exactly (the lane-wise vector
+    arithmetic is the scalar IEEE arithmetic), with the paired inputs (here all of q and dv) differing between the
+    points and the others shared. A lane reading the wrong point's input fails this at the first output."""
+    n, dp = model
+    f, vals = _graphs(n, dp)
+    paired = (*range(n), *range(4 * n, 5 * n))  # q and dv
+    text = "import math\n\nfrom numba import njit\n\n" + sxn.PAIRED_IMPORTS + "\n\n\n" + sxn.numba_source(
+        f, "g2", paired=paired)
+    mod = cached_module(text, "fjr_test_sx_paired", "laws")
+    nx, ny = sxn.sizes(f)
+    assert sxn.sizes(f, paired) == (nx + 2 * n, 2 * ny)
+    rng = np.random.default_rng(6)
+    for _ in range(3):
+        args = [rng.uniform(-2, 2, n) for _ in range(6)]
+        other = [rng.uniform(-2, 2, n), args[4] + 0.5]  # q and dv of the second point
+        X = np.concatenate([*args, vals, *other])
+        Y = np.full(2 * ny, np.nan)
+        mod.g2(X, Y)
+        second = [other[0], *args[1:4], other[1], args[5]]
+        for lane, point in ((0, args), (1, second)):
+            want = np.concatenate([np.asarray(y).ravel() for y in f(*point, vals)])
+            np.testing.assert_array_equal(Y[lane::2], want)
+
+
+def test_paired_positions_are_checked():
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("f", [x], [x * 2])
+    for bad in ((0, 0), (2,), (-1,)):
+        with pytest.raises(Exception, match="paired input positions"):
+            sxn.numba_source(f, "f", paired=bad)
 
 
 def test_unknown_instruction_is_refused():
