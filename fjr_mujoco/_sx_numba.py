@@ -168,56 +168,60 @@ def numba_source(f, name: str, *, cache: bool = True, paired: tuple[int, ...] = 
     k-th position, nx = f's input words); every other input is the same for both. Output word r of point 0 goes to
     Y[2 r], of point 1 to Y[2 r + 1]. Each lane is the scalar function's arithmetic, bit for bit."""
     import casadi as ca
-    unary = {ca.OP_NEG: "-{0}", ca.OP_SQ: "{0} * {0}", ca.OP_TWICE: "2.0 * {0}", ca.OP_SIN: "math.sin({0})",
-             ca.OP_COS: "math.cos({0})", ca.OP_ASSIGN: "{0}", ca.OP_INV: "1.0 / {0}", ca.OP_SQRT: "math.sqrt({0})"}
-    binary = {ca.OP_ADD: "+", ca.OP_SUB: "-", ca.OP_MUL: "*", ca.OP_DIV: "/"}
-    if paired:  # the same operations on vectors: packed where SSE2 has the operation, lane by lane otherwise
-        lanes = "_pair({0}(_lo({1})), {0}(_hi({1})))"
-        unary = {ca.OP_NEG: "_neg({0})", ca.OP_SQ: "_mul({0}, {0})", ca.OP_TWICE: "_mul(_splat(2.0), {0})",
-                 ca.OP_SIN: lanes.replace("{0}", "math.sin").replace("{1}", "{0}"),
-                 ca.OP_COS: lanes.replace("{0}", "math.cos").replace("{1}", "{0}"), ca.OP_ASSIGN: "{0}",
-                 ca.OP_INV: "_div(_splat(1.0), {0})",
-                 ca.OP_SQRT: lanes.replace("{0}", "math.sqrt").replace("{1}", "{0}")}
-        binary = {ca.OP_ADD: "_add", ca.OP_SUB: "_sub", ca.OP_MUL: "_mul", ca.OP_DIV: "_div"}
     at_in = np.cumsum([0] + [f.numel_in(i) for i in range(f.n_in())])
     at_out = np.cumsum([0] + [f.numel_out(i) for i in range(f.n_out())])
     lane1 = {int(x): int(at_in[-1]) + k for k, x in enumerate(paired)}
     if len(lane1) != len(paired) or any(not 0 <= x < at_in[-1] for x in lane1):
         raise ConfigError(f"{name}: paired input positions {paired} are not distinct positions of X (0 .. "
                           f"{at_in[-1] - 1})")
+    if not paired:  # scalars: each instruction one Python statement
+        unary = {ca.OP_NEG: "-{0}", ca.OP_SQ: "{0} * {0}", ca.OP_TWICE: "2.0 * {0}", ca.OP_SIN: "math.sin({0})",
+                 ca.OP_COS: "math.cos({0})", ca.OP_ASSIGN: "{0}", ca.OP_INV: "1.0 / {0}",
+                 ca.OP_SQRT: "math.sqrt({0})"}
+        binary = {op: "{0} " + sym + " {1}" for op, sym in ((ca.OP_ADD, "+"), (ca.OP_SUB, "-"), (ca.OP_MUL, "*"),
+                                                            (ca.OP_DIV, "/"))}
+
+        def load(x: int) -> str:
+            return f"X[{x}]"
+
+        def const(c: float) -> str:
+            return repr(c)
+
+        def store(y: int, w: str) -> list[str]:
+            return [f"    Y[{y}] = {w}"]
+    else:  # the same operations on vectors: packed where SSE2 has the operation, lane by lane otherwise
+        def lanewise(fn: str) -> str:
+            return f"_pair({fn}(_lo({{0}})), {fn}(_hi({{0}})))"
+        unary = {ca.OP_NEG: "_neg({0})", ca.OP_SQ: "_mul({0}, {0})", ca.OP_TWICE: "_mul(_splat(2.0), {0})",
+                 ca.OP_SIN: lanewise("math.sin"), ca.OP_COS: lanewise("math.cos"), ca.OP_ASSIGN: "{0}",
+                 ca.OP_INV: "_div(_splat(1.0), {0})", ca.OP_SQRT: lanewise("math.sqrt")}
+        binary = {ca.OP_ADD: "_add({0}, {1})", ca.OP_SUB: "_sub({0}, {1})", ca.OP_MUL: "_mul({0}, {1})",
+                  ca.OP_DIV: "_div({0}, {1})"}
+
+        def load(x: int) -> str:
+            return f"_pair(X[{x}], X[{lane1[x]}])" if x in lane1 else f"_splat(X[{x}])"
+
+        def const(c: float) -> str:
+            return f"_splat({c!r})"
+
+        def store(y: int, w: str) -> list[str]:
+            return [f"    Y[{2 * y}] = _lo({w})", f"    Y[{2 * y + 1}] = _hi({w})"]
     for i in range(f.n_in()):
         if f.sparsity_in(i).nnz() != f.numel_in(i):
             raise ConfigError(f"{name}: input {i} of the CasADi function is sparse; a dense input is expected")
     rows = [[int(r) for r in f.sparsity_out(k).find()] for k in range(f.n_out())]
     zeros = [at_out[k] + r for k in range(f.n_out()) for r in sorted(set(range(f.numel_out(k))) - set(rows[k]))]
-    if paired:
-        body = [f"    Y[{2 * z + lane}] = 0.0" for z in zeros for lane in (0, 1)]  # structural zeros
-    else:
-        body = [f"    Y[{z}] = 0.0" for z in zeros]
+    body = [f"    Y[{y}] = 0.0" for z in zeros for y in ((2 * z, 2 * z + 1) if paired else (z,))]  # structural
     for k in range(f.n_instructions()):
         op, i, o = f.instruction_id(k), f.instruction_input(k), f.instruction_output(k)
         if op == ca.OP_INPUT:
-            x = at_in[i[0]] + i[1]
-            if not paired:
-                body.append(f"    w{o[0]} = X[{x}]")
-            elif x in lane1:
-                body.append(f"    w{o[0]} = _pair(X[{x}], X[{lane1[x]}])")
-            else:
-                body.append(f"    w{o[0]} = _splat(X[{x}])")
+            body.append(f"    w{o[0]} = {load(int(at_in[i[0]] + i[1]))}")
         elif op == ca.OP_OUTPUT:
-            y = at_out[o[0]] + rows[o[0]][o[1]]
-            if paired:
-                body += [f"    Y[{2 * y}] = _lo(w{i[0]})", f"    Y[{2 * y + 1}] = _hi(w{i[0]})"]
-            else:
-                body.append(f"    Y[{y}] = w{i[0]}")
+            body += store(at_out[o[0]] + rows[o[0]][o[1]], f"w{i[0]}")
         elif op == ca.OP_CONST:
-            c = repr(float(f.instruction_constant(k)))
-            body.append(f"    w{o[0]} = _splat({c})" if paired else f"    w{o[0]} = {c}")
+            body.append(f"    w{o[0]} = {const(float(f.instruction_constant(k)))}")
         elif op in binary:
-            if paired:
-                body.append(f"    w{o[0]} = {binary[op]}(w{i[0]}, w{i[1]})")
-            else:
-                body.append(f"    w{o[0]} = w{i[0]} {binary[op]} w{i[1]}")
+            body.append(f"    w{o[0]} = " + binary[op].format(f"w{i[0]}", f"w{i[1]}"))
         elif op in unary:
             body.append(f"    w{o[0]} = " + unary[op].format(f"w{i[0]}"))
         else:

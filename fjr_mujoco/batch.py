@@ -76,22 +76,23 @@ def simulate_batch(
     if len(inits) != N or len(metas) != N or len(dists) != N:
         raise ConfigError(f"simulate_batch: initial, metas and disturbances need one entry per member ({N})")
     dt = float(robots[0].model.opt.timestep)
+    kernels = []
     for i, (rb, c) in enumerate(zip(robots, controllers, strict=True)):
         if float(rb.model.opt.timestep) != dt:
             raise ConfigError(f"simulate_batch: member {i} has dt = {rb.model.opt.timestep} s, member 0 {dt} s")
         if c.n != rb.n or reference.n != rb.n:
             raise ConfigError(f"simulate_batch: member {i}: model has {rb.n} joints, controller {c.n}, reference "
                               f"{reference.n}")
-        reason = fastpath.unsupported(rb, c, reference, dists[i])
-        if reason is not None:
-            raise ConfigError(f"simulate_batch: member {i}: {reason}")
+        try:
+            kernels.append(fastpath.compiled_kernel(rb, c, reference, dists[i]))
+        except ConfigError as exc:
+            raise ConfigError(f"simulate_batch: member {i}: {exc}") from None
     control_every, record_every = loop_settings(dt, duration, control_every, record_every, record_rate)
     limits = limits or DivergenceLimits()
     steps = int(round(duration / dt))
     wall0 = _time.perf_counter()
 
     layout = fastpath.data_layout()
-    kernels = [fastpath.kernel_for(c) for c in controllers]
     models = [fastpath.with_userdata(rb.model) for rb in robots]
     scratch = mujoco.MjData(models[0])  # reused: each MjData holds MuJoCo's arena (sizes are the members')
     x0s = [initial_state(rb, reference, mode, c, data=scratch) if isinstance(mode, str) else mode

@@ -294,20 +294,21 @@ if fd.njit is not None:
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# the model's dynamics as CasADi graphs (fjr_mujoco._sx_numba): (inputs, outputs) of one or two functions per law
+# the model's dynamics as CasADi graphs (fjr_mujoco._sx_numba): (inputs, outputs, paired inputs) of one or two
+# functions per law
 # ---------------------------------------------------------------------------------------------------------------
 def _sx_gravity(n, dp, ex):
     import casadi as ca
     q = ca.SX.sym("q", n)
     g = sxn.rnea(dp, ca.vertsplit(q), [0.0] * n, [0.0] * n, True)
-    return [([q], [ca.vertcat(*g)])]
+    return [([q], [ca.vertcat(*g)], ())]
 
 
 def _sx_composite(n, dp, ex):
     import casadi as ca
     q, v, acc = ca.SX.sym("q", n), ca.SX.sym("v", n), ca.SX.sym("acc", n)
     tau = sxn.rnea(dp, ca.vertsplit(q), ca.vertsplit(v), ca.vertsplit(acc), True)
-    return [([q, v, acc], [ca.vertcat(*tau)])]
+    return [([q, v, acc], [ca.vertcat(*tau)], ())]
 
 
 def _rows(M) -> list:
@@ -317,7 +318,8 @@ def _rows(M) -> list:
 def _sx_feedback_linearization(n, dp, ex):
     """dyn0: link_derivatives' a, j and M; dyn1: the first-order term T_q q' + T_v q'' + M q''' at the Taylor path's
     point s (q(s) = q + s v + s^2/2 a + s^3/6 j, its rate and acceleration), s and its powers given, evaluated at two
-    points s at once (the third entry: the inputs that differ between them, see _sx_numba.numba_source)."""
+    points s at once (the inputs that differ between them: the third entry of each function, as
+    _sx_numba.numba_source's ``paired``)."""
     import casadi as ca
     K, D1 = ex
     ins = [ca.SX.sym(nm, n) for nm in ("q", "v", "q2", "dq2")]
@@ -328,7 +330,7 @@ def _sx_feedback_linearization(n, dp, ex):
     a = sxn.solve(lu, [K[i] * (q2[i] - q[i]) - bias[i] - D1[i] * v[i] for i in range(n)])
     _, d = sxn.rnea_dir(dp, q, v, a, v, a, [0.0] * n)
     j = sxn.solve(lu, [K[i] * (dq2[i] - v[i]) - d[i] - D1[i] * a[i] for i in range(n)])
-    f0 = (ins, [ca.vertcat(*a), ca.vertcat(*j), ca.vertcat(*_rows(M))])
+    f0 = (ins, [ca.vertcat(*a), ca.vertcat(*j), ca.vertcat(*_rows(M))], ())
     ins = [ca.SX.sym(nm, n) for nm in ("q", "v", "a", "j")] + [ca.SX.sym("s", 3)]
     q, v, a, j, (s, c2, c3) = (ca.vertsplit(x) for x in ins)
     qs = [q[i] + s * v[i] + c2 * a[i] + c3 * j[i] for i in range(n)]
@@ -350,7 +352,7 @@ def _sx_command_filtered(n, dp, ex):
     f2 = sxn.solve(lu, [bias[i] + D1[i] * x2[i] + K[i] * x1[i] for i in range(n)])
     cols = [sxn.solve(lu, [K[i] if i == col else 0.0 for i in range(n)]) for col in range(n)]
     G2 = [[cols[c][r] for c in range(n)] for r in range(n)]
-    return [(ins, [ca.vertcat(*[-x for x in f2]), ca.vertcat(*_rows(G2)), ca.vertcat(*_rows(M))])]
+    return [(ins, [ca.vertcat(*[-x for x in f2]), ca.vertcat(*_rows(G2)), ca.vertcat(*_rows(M))], ())]
 
 
 #: law -> (graph builder, whether K and D1 enter the graphs)
@@ -390,9 +392,8 @@ def generated(law: str, nominal):
         dp, ex, syms, _, _ = sxn.model_symbols(dp0, *extra)
         P = ca.vertcat(*syms) if syms else ca.SX(0, 1)
         parts, sizes = [], []
-        for k, (ins, outs, *pair) in enumerate(build(nominal.n, dp, ex)):
+        for k, (ins, outs, paired) in enumerate(build(nominal.n, dp, ex)):
             f = ca.Function(f"dyn{k}", [*ins, P], outs, {"cse": True})
-            paired = tuple(pair[0]) if pair else ()
             parts.append(sxn.numba_source(f, f"dyn{k}", paired=paired))
             sizes.append((*sxn.sizes(f, paired), sxn.sizes(f)[0]))  # X, Y words; the end of the symbol values
         if len(parts) == 1:

@@ -362,25 +362,33 @@ def kernel_for(controller: Controller) -> Kernel:
     raise ConfigError(f"controller {type(controller).__name__} ('{controller.name}') has no compiled kernel")
 
 
-def unsupported(robot: RobotModel, controller: Controller, reference: Reference, disturbance) -> str | None:
-    """Why this run cannot use the compiled backend, or None when it can."""
+def compiled_kernel(robot: RobotModel, controller: Controller, reference: Reference, disturbance) -> Kernel:
+    """The controller's Kernel for this run; ConfigError saying why when the run has no compiled form."""
     if NUMBA_ERROR:
-        return NUMBA_ERROR
+        raise ConfigError(NUMBA_ERROR)
     if robot.model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
-        return "the RK4 integrator calls the control callback at each of its stages (use Euler or implicit)"
+        raise ConfigError("the RK4 integrator calls the control callback at each of its stages (use Euler or "
+                          "implicit)")
     if disturbance is not None:
         from fjr_mujoco.simulate import TorqueTerms
         for name in ("f1", "f2"):
             f = getattr(disturbance, name)
             if f is not None and type(f) is not TorqueTerms:
-                return (f"disturbance {name} ('{disturbance.description}') is a Python function; only TorqueTerms "
-                        "(a cos q + c + s sin(w t + ph)) have a compiled form")
+                raise ConfigError(f"disturbance {name} ('{disturbance.description}') is a Python function; only "
+                                  "TorqueTerms (a cos q + c + s sin(w t + ph)) have a compiled form")
     own = getattr(controller, "reference", None)
     if isinstance(own, Reference) and own.describe() != reference.describe():
-        return "the controller's own reference differs from the simulated one (the compiled law uses the latter)"
+        raise ConfigError("the controller's own reference differs from the simulated one (the compiled law uses "
+                          "the latter)")
+    kernel = kernel_for(controller)
+    _ref_params(reference)
+    return kernel
+
+
+def unsupported(robot: RobotModel, controller: Controller, reference: Reference, disturbance) -> str | None:
+    """Why this run cannot use the compiled backend, or None when it can (:func:`compiled_kernel`'s reason)."""
     try:
-        kernel_for(controller)
-        _ref_params(reference)
+        compiled_kernel(robot, controller, reference, disturbance)
     except ConfigError as exc:
         return str(exc)
     return None
@@ -746,10 +754,11 @@ def outcome(robot: RobotModel, sb: SimBuffer, warnings: dict[str, int], limits, 
 
 def run_loop(robot: RobotModel, controller: Controller, reference: Reference, x0, *, steps: int,
              control_every: int, record_every: int, limits, progress: Callable[[float], None] | None = None,
-             chunk: int = CHUNK, disturbance=None):
-    """The compiled step loop of ``simulate(backend="compiled")``; returns a LoopOutcome."""
+             chunk: int = CHUNK, disturbance=None, kernel: Kernel | None = None):
+    """The compiled step loop of ``simulate(backend="compiled")``; returns a LoopOutcome. ``kernel``: the
+    controller's (:func:`compiled_kernel`), built here if not given."""
     from fjr_mujoco.simulate import _initial_data
-    kernel = kernel_for(controller)
+    kernel = kernel if kernel is not None else kernel_for(controller)
     m = with_userdata(robot.model)
     layout = data_layout()
     d = _initial_data(robot, x0, m)

@@ -269,9 +269,13 @@ def simulate(
         raise ConfigError(f"backend must be one of {BACKENDS}, got {backend!r}")
     limits = limits or DivergenceLimits()
     notes = []
+    kernel = None
     if backend != "python":
         from fjr_mujoco import fastpath
-        reason = fastpath.unsupported(robot, controller, reference, disturbance)
+        try:
+            kernel, reason = fastpath.compiled_kernel(robot, controller, reference, disturbance), None
+        except ConfigError as exc:
+            reason = str(exc)
         if reason is not None and backend == "compiled":
             raise ConfigError(f"backend 'compiled': {reason}; use backend='python'")
         if reason is not None:
@@ -283,7 +287,8 @@ def simulate(
     if backend == "compiled":
         from fjr_mujoco import fastpath
         out = fastpath.run_loop(robot, controller, reference, x0, steps=steps, control_every=control_every,
-                                record_every=record_every, limits=limits, progress=progress, disturbance=disturbance)
+                                record_every=record_every, limits=limits, progress=progress, disturbance=disturbance,
+                                kernel=kernel)
     else:
         out = _python_loop(robot, controller, reference, x0, steps=steps, control_every=control_every,
                            record_every=record_every, disturbance=disturbance, limits=limits, progress=progress)
