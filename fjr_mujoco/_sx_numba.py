@@ -17,8 +17,8 @@ Two tools the compiled laws share:
   values, not code). Written out by :func:`numba_source`, the RNEA of panda_flex takes 171 ns against the generic
   loop's 729 ns (this machine). The values are the generic loop's up to the order CasADi's common-subexpression
   elimination leaves (``tests/test_fast_baselines.py`` compares both with Pinocchio).
-* :func:`factor`, :func:`solve`: Gaussian elimination without pivoting on ``SX`` (the mass matrix is symmetric
-  positive definite, for which elimination without pivoting is backward stable).
+* :func:`factor`, :func:`solve`: L D L^T without pivoting on ``SX``, with reciprocal pivots (the mass matrix is
+  symmetric positive definite, for which elimination without pivoting is backward stable).
 """
 
 from __future__ import annotations
@@ -128,45 +128,57 @@ def crba(dp, q) -> list[list]:
     return [list(r) for r in M]
 
 
-def factor(M: list[list]) -> list[list]:
-    """LU of M (n x n) without pivoting, L's multipliers below the diagonal."""
+def factor(M: list[list]) -> tuple[list[list], list]:
+    """M = L D L^T (M n x n symmetric, read from its lower triangle; no pivoting): (L's multipliers below the
+    diagonal as rows of a nested list, 1 / D's entries). Half the multiply-adds of an LU, and one division per
+    pivot instead of one per multiplier: the divisions lie on the chain from M to the solution, each ~13 cycles."""
     n = len(M)
-    lu = [list(r) for r in M]
+    L = [[M[r][c] for c in range(r + 1)] for r in range(n)]  # working copy of the lower triangle
+    inv = [None] * n
     for k in range(n):
-        d = lu[k][k]
+        inv[k] = 1.0 / L[k][k]
+        col = {r: L[r][k] for r in range(k + 1, n)}  # D_k L_rk
         for r in range(k + 1, n):
-            lu[r][k] = lu[r][k] / d
+            L[r][k] = col[r] * inv[k]  # L_rk
         for r in range(k + 1, n):
-            f = lu[r][k]
-            for c in range(k + 1, n):
-                lu[r][c] = lu[r][c] - f * lu[k][c]
-    return lu
+            for c in range(k + 1, r + 1):
+                L[r][c] = L[r][c] - L[r][k] * col[c]  # M_rc - L_rk D_k L_ck
+    return L, inv
 
 
-def solve(lu: list[list], b: list) -> list:
-    """x = A^-1 b from :func:`factor`'s output (forward, then back substitution)."""
-    n = len(lu)
+def solve(ld: tuple[list[list], list], b: list) -> list:
+    """x = M^-1 b from :func:`factor`'s output (L y = b, z = D^-1 y, L^T x = z)."""
+    L, inv = ld
+    n = len(L)
     x = list(b)
     for r in range(n):
         s = x[r]
         for c in range(r):
-            s = s - lu[r][c] * x[c]
+            s = s - L[r][c] * x[c]
         x[r] = s
+    for r in range(n):
+        x[r] = x[r] * inv[r]
     for r in range(n - 1, -1, -1):
         s = x[r]
         for c in range(r + 1, n):
-            s = s - lu[r][c] * x[c]
-        x[r] = s / lu[r][r]
+            s = s - L[c][r] * x[c]
+        x[r] = s
     return x
 
 
-def numba_source(f, name: str, *, cache: bool = True, paired: tuple[int, ...] = ()) -> str:
+def numba_source(f, name: str, *, cache: bool = True, paired: tuple[int, ...] = (), contract: bool = False) -> str:
     """The text of ``@njit def name(X, Y)`` evaluating the CasADi SX function ``f`` (see the module docstring).
 
     ``paired``: evaluate ``f`` at two points at once, on two-lane vectors (:mod:`fjr_mujoco._f64x2`): the inputs at
     these flat positions of X differ between the points, lane 1's values following f's inputs (X[nx + k] for the
     k-th position, nx = f's input words); every other input is the same for both. Output word r of point 0 goes to
-    Y[2 r], of point 1 to Y[2 r + 1]. Each lane is the scalar function's arithmetic, bit for bit."""
+    Y[2 r], of point 1 to Y[2 r + 1]. Each lane is the scalar function's arithmetic, bit for bit.
+
+    ``contract``: let LLVM fuse a product and the sum it feeds into one fused multiply-add where the CPU has it
+    (numba's ``fastmath={"contract"}``, no other fast-math licence): the same operations, each fused pair rounded
+    once instead of twice, so the outputs are CasADi's to rounding, not bit for bit. Paired and scalar code are
+    different graphs to LLVM and may fuse different pairs; each packed operation still treats both lanes alike, so
+    the paired form stays one function of each lane's point."""
     import casadi as ca
     at_in = np.cumsum([0] + [f.numel_in(i) for i in range(f.n_in())])
     at_out = np.cumsum([0] + [f.numel_out(i) for i in range(f.n_out())])
@@ -229,6 +241,8 @@ def numba_source(f, name: str, *, cache: bool = True, paired: tuple[int, ...] = 
     if not body:
         body = ["    pass"]
     opts = 'cache=True, error_model="numpy"' if cache else 'error_model="numpy"'
+    if contract:
+        opts += ', fastmath={"contract"}'
     return f"@njit({opts})\ndef {name}(X, Y):\n" + "\n".join(body) + "\n"
 
 

@@ -31,10 +31,13 @@ command_filtered           dyn0: M, f2 = -M^-1 (C x2 + h + D1 x2 + K x1), G2 = M
                            exp(-k dt) precomputed per control period (``at_period``)
 =========================  ====================================================================================
 
-Linear systems with M are solved by Gaussian elimination without pivoting (``_sx_numba.factor``; M is symmetric
-positive definite). What differs from Python is rounding only: Pinocchio's and this RNEA order their sums
-differently, BLAS's matrix products and LAPACK's pivoted solves likewise; ``tests/test_fast_baselines.py`` bounds
-the effect on whole runs.
+Linear systems with M are solved by L D L^T without pivoting, one reciprocal per pivot (``_sx_numba.factor``; M is
+symmetric positive definite). The dynamics are compiled with numba's ``fastmath={"contract"}`` and nothing else of
+fast-math: LLVM may fuse a product and the sum it feeds into one multiply-add where the CPU has it (panda_flex,
+feedback linearisation: dyn0 1130 -> 1010 ns, dyn1 708 -> 624 ns; with L D L^T dyn0 942 ns; this machine, an AMD
+EPYC with FMA). What differs from Python is rounding only: Pinocchio's and this RNEA order their sums differently,
+fused multiply-adds round once where two roundings were, BLAS's matrix products and LAPACK's pivoted solves differ
+likewise; ``tests/test_fast_baselines.py`` bounds the effect on whole runs.
 
 Parameter vector of every kernel: ``[n, constants_at, X0_at, Y0_at, X1_at, Y1_at, scratch_at, 0, constants...,
 X0, Y0, X1, Y1, scratch]``: X and Y are the generated functions' inputs and outputs (each X's CasADi inputs end with
@@ -394,7 +397,7 @@ def generated(law: str, nominal):
         parts, sizes = [], []
         for k, (ins, outs, paired) in enumerate(build(nominal.n, dp, ex)):
             f = ca.Function(f"dyn{k}", [*ins, P], outs, {"cse": True})
-            parts.append(sxn.numba_source(f, f"dyn{k}", paired=paired))
+            parts.append(sxn.numba_source(f, f"dyn{k}", paired=paired, contract=True))
             sizes.append((*sxn.sizes(f, paired), sxn.sizes(f)[0]))  # X, Y words; the end of the symbol values
         if len(parts) == 1:
             parts.append("dyn1 = dyn0\n")

@@ -1,11 +1,13 @@
 """The compiled model-based baselines (fjr_mujoco.fast_baselines) against the Python reference loop.
 
 Both backends step the same MuJoCo model and evaluate the same laws on the same nominal model; what differs is
-rounding: the compiled RNEA/CRBA order their sums differently from Pinocchio's, the compiled matrix products and
-LU solves from numpy's BLAS/LAPACK (which may fuse multiply-adds), and feedback linearisation's central
-difference divides those last-bit differences by its step (1e-4 rad per step of the Taylor path). Measured over
-the runs below (this machine): states within 1.1e-11 (rad, rad/s; panda_flex feedback linearisation), every
-other signal within 4.9e-11 of max(1, its largest value) (panda_flex command_filtered's torque). The
+rounding: the compiled RNEA/CRBA order their sums differently from Pinocchio's, the compiled dynamics may fuse
+multiply-adds (numba's fastmath 'contract'), its L D L^T solves differ from numpy's BLAS/LAPACK (which may fuse
+multiply-adds too), and feedback linearisation's central difference divides those last-bit differences by its
+step (1e-4 rad per step of the Taylor path). Measured over the runs below (this machine, an AMD EPYC with FMA):
+states within 7.1e-12 (rad, rad/s; panda_flex feedback linearisation), every other signal within 3.8e-11 of
+max(1, its largest value) (panda_flex command_filtered); 1.1e-11 and 4.9e-11 on an earlier machine before the
+fusion and L D L^T. The
 assertions: the states within STATE_TOL = 1e-10 absolute (the issue's bound) plus RTOL = 1e-11 relative (a run
 that diverges carries its last-bit differences up with the signals: 3e-8 rad/s on a 1.7e5 rad/s rate,
 relative 2e-13); every other signal within SIG_TOL = 1e-9 of max(1, its largest value), 20 times the worst

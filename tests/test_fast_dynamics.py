@@ -154,9 +154,11 @@ def test_wrong_parameters_fail(what):
     assert _check(dyn.model, dyn._perm, bad, np.random.default_rng(7), states=3) > 1e3 * RTOL
 
 
-def test_elimination_without_pivoting_matches_numpy():
-    """_sx_numba.factor/solve (the generated laws' solves with M) on plain floats: symmetric positive definite
-    matrices like M, solved to numpy's accuracy (1e-12 relative: cond <= ~50 here)."""
+def test_ldlt_without_pivoting_matches_numpy():
+    """_sx_numba.factor/solve (L D L^T, reciprocal pivots: the generated laws' solves with M) on plain floats:
+    symmetric positive definite matrices like M, solved to numpy's accuracy (1e-12 relative: cond <= ~50 here).
+    They read M's lower triangle only (garbage above the diagonal changes nothing), and an entry below it off by
+    1e-6 moves the solution by far more than that accuracy (~1e-7 against <= 1e-12)."""
     from fjr_mujoco import _sx_numba as sxn
     rng = np.random.default_rng(5)
     for n in (1, 2, 3, 7):
@@ -166,6 +168,12 @@ def test_elimination_without_pivoting_matches_numpy():
             b = rng.normal(size=n)
             x = np.array(sxn.solve(sxn.factor(A.tolist()), b.tolist()))
             np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-12, atol=1e-12 * np.max(np.abs(x)))
+            upper = A + np.triu(rng.normal(size=(n, n)), 1)
+            assert np.array_equal(np.array(sxn.solve(sxn.factor(upper.tolist()), b.tolist())), x)
+            if n > 1:
+                wrong = A.copy()
+                wrong[n - 1, 0] += 1e-6
+                assert np.max(np.abs(np.array(sxn.solve(sxn.factor(wrong.tolist()), b.tolist())) - x)) > 1e-9
 
 
 def test_only_revolute_joints_are_accepted():

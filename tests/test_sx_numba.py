@@ -147,6 +147,59 @@ def test_paired_source_is_two_scalar_calls_bit_for_bit(model):
             np.testing.assert_array_equal(Y[lane::2], want)
 
 
+def test_contracted_source_is_casadi_to_rounding_and_its_lanes_are_one_function(model):
+    """numba_source(contract=True): LLVM may fuse a product and the sum it feeds, so the outputs are CasADi's to
+    rounding (each fused pair saves one rounding of <= 2^-53 relative; the graphs stay within TOL of the largest
+    value), for the scalar and the paired form. Scalar and paired code are different graphs to LLVM and may fuse
+    different pairs (seen: 1 ulp apart on single_link), but each packed operation treats both lanes alike, so the
+    paired form is one function of each lane's point: the points swapped, the lanes swap, bit for bit (what the
+    central difference over its two ends needs)."""
+    n, dp = model
+    f, vals = _graphs(n, dp)
+    paired = (*range(n), *range(4 * n, 5 * n))
+    text = ("import math\n\nfrom numba import njit\n\n" + sxn.PAIRED_IMPORTS + "\n\n\n"
+            + sxn.numba_source(f, "g", contract=True) + "\n\n" + sxn.numba_source(f, "g2", paired=paired,
+                                                                                    contract=True))
+    mod = cached_module(text, "fjr_test_sx_contract", "laws")
+    nx, ny = sxn.sizes(f)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        args = [rng.uniform(-2, 2, n) for _ in range(6)]
+        other = [rng.uniform(-2, 2, n), args[4] + 0.5]
+        second = [other[0], *args[1:4], other[1], args[5]]
+        Y2, Ys = np.full(2 * ny, np.nan), np.full(2 * ny, np.nan)
+        mod.g2(np.concatenate([*args, vals, *other]), Y2)
+        mod.g2(np.concatenate([*second, vals, args[0], args[4]]), Ys)  # the points swapped
+        np.testing.assert_array_equal(Ys[0::2], Y2[1::2])
+        np.testing.assert_array_equal(Ys[1::2], Y2[0::2])
+        for lane, point in ((0, args), (1, second)):
+            Y = np.full(ny, np.nan)
+            mod.g(np.concatenate([*point, vals]), Y)
+            want = np.concatenate([np.asarray(y).ravel() for y in f(*point, vals)])
+            scale = max(1.0, float(np.max(np.abs(want))))
+            assert float(np.max(np.abs(Y - want))) <= TOL * scale
+            assert float(np.max(np.abs(Y2[lane::2] - want))) <= TOL * scale
+    assert 'fastmath={"contract"}' in text and 'fastmath={"contract"}' not in sxn.numba_source(f, "g")
+
+
+def test_contract_licenses_contraction_only():
+    """The LLVM IR of a contracted function carries the 'contract' flag on its floating-point operations and no
+    other fast-math flag (reassociation, no-NaN, ... would change results beyond one rounding per fused pair)."""
+    x = ca.SX.sym("x", 3)
+    f = ca.Function("f", [x], [x[0] * x[1] + x[2]])
+    ns: dict = {}
+    exec("import math\nfrom numba import njit\n" + sxn.numba_source(f, "g", cache=False, contract=True), ns)
+    g = ns["g"]
+    Y = np.zeros(1)
+    g(np.array([3.0, 5.0, 7.0]), Y)
+    assert Y[0] == 22.0
+    ir = g.inspect_llvm(g.signatures[0])
+    ops = [ln for ln in ir.splitlines() if " fmul " in ln or " fadd " in ln]
+    assert ops and all(" contract double" in ln for ln in ops), ops
+    assert not any(flag in ln for ln in ops for flag in (" fast ", " reassoc", " nnan", " ninf", " nsz", " arcp",
+                                                        " afn"))
+
+
 def test_paired_positions_are_checked():
     x = ca.SX.sym("x", 2)
     f = ca.Function("f", [x], [x * 2])
