@@ -16,7 +16,8 @@ measured. A nominal parameter off by 1e-6 relative (the mutation tests) misses b
 Horizons: 2 s at the run builder's dt on every model but panda_flex, where the builder's dt = 2.5e-5 s makes
 2 s 80000 steps, about 20 s of Python loop for each of feedback linearisation and command-filtered
 backstepping (~200 us/step here): PANDA_STEPS = 4000 (0.1 s) keeps this file within its time budget. The full
-2 s on panda_flex was run once (this machine): states within 8e-14 rad and 3e-11 rad/s for all five laws.
+2 s on panda_flex was run once (this machine, after the fusion and L D L^T): states within 4.5e-13 rad and
+1.9e-11 rad/s for all five laws (feedback linearisation the largest).
 """
 
 from __future__ import annotations
