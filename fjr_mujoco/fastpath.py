@@ -35,8 +35,8 @@ nominal model (:mod:`fjr_mujoco.fast_baselines`), references :class:`~fjr_mujoco
 :class:`~fjr_mujoco.reference.PointToPoint` (degree 5), the Euler-family
 integrators (RK4 calls the callback at every stage), and disturbances given as
 :class:`~fjr_mujoco.simulate.TorqueTerms` (those of :func:`~fjr_mujoco.perturb.make_disturbance` and the paper's
-case b). The non-ideal sensing wrapper is refused
-(its noise comes from numpy's Generator, which compiled code would not reproduce bit for bit). A controller class
+case b). The non-ideal sensing wrapper compiles around any of these (:mod:`fjr_mujoco.fast_nonideal`: its numpy
+noise is drawn in Python between chunks, ``Kernel.before_chunk``; one simulation at a time). A controller class
 can be added with :func:`register_kernel` (a builder returning a :class:`Kernel`) or by giving the controller a
 ``fast_kernel()`` method.
 
@@ -335,6 +335,10 @@ class Kernel:
     (:func:`ref_eval_order4`). ``ref`` is (5, n) for every law; the others read rows 0-3."""
     at_period: Callable[[np.ndarray, float], np.ndarray] | None = None
     """Optional: params for a given control period [s] (constants the law would otherwise recompute every step)."""
+    before_chunk: Callable[[np.ndarray, int, int], None] | None = None
+    """Optional: called by the loop with the run's sim buffer, the first step and the number of steps before each
+    chunk of steps runs (the non-ideal wrapper draws its numpy noise there, :mod:`fjr_mujoco.fast_nonideal`). A
+    kernel with it runs one simulation at a time (``simulate_batch`` refuses it)."""
 
     @property
     def nsig(self) -> int:
@@ -776,6 +780,8 @@ def run_loop(robot: RobotModel, controller: Controller, reference: Reference, x0
             done = 0
             while done < steps:
                 nstep = min(chunk, steps - done)
+                if kernel.before_chunk is not None:  # before the copy: a replay of this chunk sees the same values
+                    kernel.before_chunk(sb.buf, sb.steps_done, nstep)
                 mujoco.mj_copyData(saved, m, d)
                 buf0, k0 = sb.buf.copy(), sb.steps_done
                 mujoco.mj_step(m, d, nstep=nstep)
@@ -1123,11 +1129,6 @@ def backstepping_kernel(c) -> Kernel:
                   tuple((nm, (n,) if k else ()) for nm, k in BS_SIGNALS), needs_jerk=True)
 
 
-def nonideal_kernel(c) -> Kernel:
-    raise ConfigError("NonIdealController has no compiled form: its sensor noise is drawn from numpy's Generator, "
-                      "which compiled code would not reproduce, and its delay line is a Python deque")
-
-
 def _register_builtin() -> None:
     from fjr_mujoco.controllers.backstepping import BacksteppingController
     from fjr_mujoco.controllers.dsc import DSCController
@@ -1136,6 +1137,7 @@ def _register_builtin() -> None:
     from fjr_mujoco.controllers.nonideal import NonIdealController
     register_kernel(DSCController, dsc_kernel)
     register_kernel(BacksteppingController, backstepping_kernel)
+    from fjr_mujoco.fast_nonideal import nonideal_kernel
     register_kernel(NonIdealController, nonideal_kernel)
     from fjr_mujoco.fast_baselines import builders
     for cls, builder in builders().items():  # the model-based baselines

@@ -67,8 +67,8 @@ def test_batch_equals_one_at_a_time(runs):
 
 def test_batch_refuses_what_cannot_be_compiled():
     robots = _members()[:2]
-    c = NonIdealController(_make(), NonIdeal(quant_q1=1e-3))
-    with pytest.raises(ConfigError, match="member 1: NonIdealController"):
+    c = NonIdealController(_make(), NonIdeal(quant_q1=1e-3))  # compiled, but one simulation at a time
+    with pytest.raises(ConfigError, match="member 1: 'nonideal\\(dsc\\)' runs compiled one simulation at a time"):
         simulate_batch(robots, [_make(), c], Sinusoid(1), duration=0.1)
     with pytest.raises(ConfigError, match="dt"):
         simulate_batch([robots[0], robots[1].with_timestep(5e-4)], [_make(), _make()], Sinusoid(1), duration=0.1)

@@ -326,11 +326,11 @@ def test_refusals_name_the_reason(single):
     odd = BoundingFunctions(lambda q, v: 1.0, PolynomialBounds(), PolynomialBounds())
     with pytest.raises(ConfigError, match="phi0 is a function"):
         simulate(pb, DSCController(1, odd), Sinusoid(1), duration=0.01, backend="compiled")
-    with pytest.raises(ConfigError, match="NonIdealController"):
-        simulate(pb, NonIdealController(c, NonIdeal(quant_q1=1e-3)), Sinusoid(1), duration=0.01,
-                 backend="compiled")
-    r = simulate(pb, NonIdealController(c, NonIdeal(quant_q1=1e-3)), Sinusoid(1), duration=0.01, backend="auto")
-    assert r.meta["backend"] == "python" and "NonIdealController" in r.meta["backend_notes"][0]
+    wrapped = NonIdealController(DSCController(1, odd), NonIdeal(quant_q1=1e-3))  # compiles where its inner law does
+    with pytest.raises(ConfigError, match="non-ideal wrapper around 'dsc': .*phi0 is a function"):
+        simulate(pb, wrapped, Sinusoid(1), duration=0.01, backend="compiled")
+    r = simulate(pb, wrapped, Sinusoid(1), duration=0.01, backend="auto")
+    assert r.meta["backend"] == "python" and "non-ideal wrapper around 'dsc'" in r.meta["backend_notes"][0]
     with pytest.raises(ConfigError, match="backend must be one of"):
         simulate(pb, c, Sinusoid(1), duration=0.01, backend="gpu")
 

@@ -325,7 +325,8 @@ class BacksteppingLaw:
     def evaluate(self, meas: Measurement, r: tuple, th: float) -> dict:
         g, b2 = self.gains, self.constants.b2
         x1, x2, x3, x4 = (np.asarray(v, float) for v in meas)
-        P = self.pieces(x1, x2, x3, x4, *r, th)
+        P = self.pieces(x1, x2, x3, x4, *r, np.float64(th))  # numpy's scalar: th**2 overflows to inf, where a
+        # Python float raises OverflowError (a run whose theta-hat blows up is a divergence, not a crash)
         z3, dx3 = P["z3"], P["dx3s_dth"]
         z4 = x4 - P["x4s"]
         e = x1 - x3
