@@ -100,10 +100,30 @@ def _baselines(name: str) -> list:
     return out
 
 
+#: the non-ideal wrapper's row: every sensor corruption on (tiny, so that the printed law still runs), one period
+#: of delay; its numpy noise is drawn between chunks of the compiled loop (fjr_mujoco.fast_nonideal)
+NONIDEAL = dict(noise_q1=1e-6, noise_dq1=1e-5, noise_q2=1e-6, noise_dq2=1e-5, quant_q1=1e-6, quant_q2=1e-6, delay=1)
+
+
+def _nonideal(name: str) -> tuple:
+    """The non-ideal wrapper around DSC (the single link: the printed law; the arms: the run builder's default)."""
+    from fjr_mujoco.controllers.nonideal import NonIdeal, NonIdealController
+    from fjr_mujoco.run import RunSpec, build_run, plan_run
+    spec = NonIdeal(**NONIDEAL)
+    label = "nonideal(dsc) (noise, quantisation, delay 1)"
+    if name == "single_link":
+        robot, ctrls, ref, init = _setup(name)
+        return (label, robot, lambda: NonIdealController(ctrls["dsc"](), spec, np.random.default_rng(0)), ref, init)
+    plan = plan_run(RunSpec(model=name, controller="dsc", duration=1.0))
+    return (label + " (run builder)", plan.robot,
+            lambda: build_run(plan, nonideal=spec, rng=np.random.default_rng(0)).controller, plan.reference,
+            plan.initial)
+
+
 def _runs(name: str) -> list:
     """Every controller timed on model ``name``: (label, robot, factory, reference, initial mode) each."""
     robot, ctrls, ref, init = _setup(name)
-    return [(c, robot, make, ref, init) for c, make in ctrls.items()] + _baselines(name)
+    return [(c, robot, make, ref, init) for c, make in ctrls.items()] + _baselines(name) + [_nonideal(name)]
 
 
 def _setup(name: str):

@@ -143,8 +143,9 @@ def run_sample(cfg: SweepConfig, index: int) -> dict:
 
 
 def run_samples(cfg: SweepConfig, indices: list[int]) -> list[dict]:
-    """Simulate several samples together: those whose run compiles (:func:`fjr_mujoco.fastpath.unsupported`) and
-    share a control period are stepped as one ``mujoco.batch`` (:func:`fjr_mujoco.batch.simulate_batch`, one
+    """Simulate several samples together: those whose run compiles (:func:`fjr_mujoco.fastpath.compiled_kernel`,
+    not the non-ideal wrapper, which runs compiled one at a time) and share a control period are stepped as one
+    ``mujoco.batch`` (:func:`fjr_mujoco.batch.simulate_batch`, one
     thread: parallelism comes from the executor's workers), the others one at a time. Each record equals
     :func:`run_sample`'s (the batch is bit-identical to lone compiled runs), except its wall time, which is the
     batch's divided by its members."""
@@ -164,8 +165,13 @@ def run_samples(cfg: SweepConfig, indices: list[int]) -> list[dict]:
             recs[i] = _record(cfg, i, values, None, str(exc), time.perf_counter() - t0)
             continue
         runs[i] = (values, run)
-        fits = run.plan.spec.backend != "python" and \
-            fastpath.unsupported(run.robot, run.controller, run.reference, run.disturbance) is None
+        fits = run.plan.spec.backend != "python"
+        if fits:  # compiles, and may share a batch (a kernel that draws between chunks runs alone: batch.py)
+            try:
+                fits = fastpath.compiled_kernel(run.robot, run.controller, run.reference,
+                                                run.disturbance).before_chunk is None
+            except ConfigError:
+                fits = False
         groups.setdefault(run.control_every if fits else None, []).append(i)
     for key, idx in groups.items():
         if key is None or len(idx) == 1:
