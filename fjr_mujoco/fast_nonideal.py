@@ -13,7 +13,12 @@ sized for one chunk (memory does not grow with the run): one ``(periods, 4, n)``
 Python wrapper's ``(4, n)`` draws per period in the same order (numpy fills an array one normal after another); the
 first period's noise is the one the Python ``reset`` drew. Each value is the Python wrapper's product
 ``standard_normal * std``, added where that signal's std is > 0, so a compiled run is the Python run's bit for bit
-where the inner law is (``tests/test_fast_nonideal.py``). One run at a time: ``fjr_mujoco.batch`` refuses it (its
+where the inner law is (``tests/test_fast_nonideal.py``). Where the inner law differs from Python's in rounding
+(the arms' laws), quantisation can turn a last-bit difference into a different run: a level that flips one step
+earlier, amplified by the loop (panda_flex, feedback linearisation, a perturbed sample of the moderate-uncertainty
+spec with 1e-4 rad quantisation: the loops separate at t = 0.02 s, up to 0.018 rad within 0.1 s; without the
+quantisation they agree to 2e-13 rad). Both runs are right to their rounding; a statistic over such runs is as
+sensitive as the runs are. One run at a time: ``fjr_mujoco.batch`` refuses it (its
 replay after a bad acceleration spans chunks whose noise is gone), so a sweep runs such samples one by one, each on
 the compiled loop.
 

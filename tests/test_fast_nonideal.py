@@ -81,7 +81,10 @@ def test_arm_controllers_match_python(controller):
     quantisation, a delay, saturation and a control period of 2 steps: the compiled wrapper around each compiled
     inner law within test_fast_baselines' bounds of the Python wrapper (the inner laws' rounding differences).
     DSC and backstepping diverge under this spec at the builder's dt = 1 ms (at 0.47 s and 0.27 s: a 2 ms control
-    period plus a period of delay), so for them the same divergence is what is asserted; the baselines track."""
+    period plus a period of delay), so for them the same divergence is what is asserted; the baselines track.
+    Quantisation is where rounding differences could split the runs: a last-bit difference (<= 1e-13 rad here)
+    flips a 1e-5 rad level only if the angle lies within it of a level's edge, a chance of ~2e-8 a sample, ~1e-5 over
+    the 250 periods and 2 joints (a flip does split them: fjr_mujoco.fast_nonideal's docstring)."""
     spec = NonIdeal(noise_q1=1e-5, noise_dq1=1e-4, quant_q2=1e-5, delay=1, torque_limit=200.0, control_every=2)
     runs = []
     for backend in ("python", "compiled"):
