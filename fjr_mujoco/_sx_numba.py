@@ -130,8 +130,9 @@ def crba(dp, q) -> list[list]:
 
 def factor(M: list[list]) -> tuple[list[list], list]:
     """M = L D L^T (M n x n symmetric, read from its lower triangle; no pivoting): (L's multipliers below the
-    diagonal as rows of a nested list, 1 / D's entries). Half the multiply-adds of an LU, and one division per
-    pivot instead of one per multiplier: the divisions lie on the chain from M to the solution, each ~13 cycles."""
+    diagonal as rows of a nested list, 1 / D's entries). About half the multiply-adds of an LU (n^3/6 against
+    n^3/3: 56 against 91 at n = 7), and one division per pivot instead of one per multiplier: the divisions lie on
+    the chain from M to the solution, each ~13 cycles."""
     n = len(M)
     L = [[M[r][c] for c in range(r + 1)] for r in range(n)]  # working copy of the lower triangle
     inv = [None] * n
