@@ -74,14 +74,16 @@ def test_noise_across_chunks_and_the_mutations_are_seen():
     assert not _identical(a, _single(shorter, "compiled", dt=1e-4, duration=2.5))
 
 
-@pytest.mark.parametrize("controller", ["dsc", "backstepping", "pd_gravity", "feedback_linearization",
-                                        "command_filtered"])
+@pytest.mark.parametrize("controller", ["backstepping", "feedback_linearization"])
 def test_arm_controllers_match_python(controller):
     """Through the run builder on two_link_paper (its gains, dt, reference, initial state), 0.5 s with noise,
-    quantisation, a delay, saturation and a control period of 2 steps: the compiled wrapper around each compiled
-    inner law within test_fast_baselines' bounds of the Python wrapper (the inner laws' rounding differences).
-    DSC and backstepping diverge under this spec at the builder's dt = 1 ms (at 0.47 s and 0.27 s: a 2 ms control
-    period plus a period of delay), so for them the same divergence is what is asserted; the baselines track.
+    quantisation, a delay, saturation and a control period of 2 steps: the compiled wrapper around a compiled arm law
+    within test_fast_baselines' bounds of the Python wrapper (the inner law's rounding differences). Two inner laws,
+    the two that take the most of the wrapper: backstepping (a state, the reference's jerk, generated pieces) and
+    feedback linearisation (the reference's snap, generated dynamics); the wrapper's code is one for all laws, and
+    each compiled wrapper costs a cold compile of 10-20 s (DSC's parameter map per control period is covered on the
+    single link). Backstepping diverges under this spec at the builder's dt = 1 ms (at 0.27 s: a 2 ms control period
+    plus a period of delay), so for it the same divergence is what is asserted; feedback linearisation tracks.
     Quantisation is where rounding differences could split the runs: a last-bit difference (<= 1e-13 rad here)
     flips a 1e-5 rad level only if the angle lies within it of a level's edge, a chance of ~2e-8 a sample, ~1e-5 over
     the 250 periods and 2 joints (a flip does split them: fjr_mujoco.fast_nonideal's docstring)."""

@@ -147,14 +147,22 @@ def test_paired_source_is_two_scalar_calls_bit_for_bit(model):
             np.testing.assert_array_equal(Y[lane::2], want)
 
 
-def test_contracted_source_is_casadi_to_rounding_and_its_lanes_are_one_function(model):
+@pytest.fixture(scope="module", params=[m for m in available_models() if m != "panda_flex"])
+def small_model(request):
+    """The shipped models but panda_flex, whose contracted graphs cost 12 s of cold compile here (its contracted
+    feedback linearisation is held to the Python law in tests/test_fast_baselines.py)."""
+    nm = NominalModel(load_robot(request.param))
+    return nm.n, fd.model_params(nm.dyn.model, nm.dyn._perm)
+
+
+def test_contracted_source_is_casadi_to_rounding_and_its_lanes_are_one_function(small_model):
     """numba_source(contract=True): LLVM may fuse a product and the sum it feeds, so the outputs are CasADi's to
     rounding (each fused pair saves one rounding of <= 2^-53 relative; the graphs stay within TOL of the largest
     value), for the scalar and the paired form. Scalar and paired code are different graphs to LLVM and may fuse
     different pairs (seen: 1 ulp apart on single_link), but each packed operation treats both lanes alike, so the
     paired form is one function of each lane's point: the points swapped, the lanes swap, bit for bit (what the
     central difference over its two ends needs)."""
-    n, dp = model
+    n, dp = small_model
     f, vals = _graphs(n, dp)
     paired = (*range(n), *range(4 * n, 5 * n))
     text = ("import math\n\nfrom numba import njit\n\n" + sxn.PAIRED_IMPORTS + "\n\n\n"
