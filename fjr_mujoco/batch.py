@@ -87,7 +87,7 @@ def simulate_batch(
             kernels.append(fastpath.compiled_kernel(rb, c, reference, dists[i]))
         except ConfigError as exc:
             raise ConfigError(f"simulate_batch: member {i}: {exc}") from None
-        if kernels[-1].before_chunk is not None:
+        if not kernels[-1].batchable:
             raise ConfigError(f"simulate_batch: member {i}: '{c.name}' runs compiled one simulation at a time (its "
                               "numpy noise is drawn between chunks; a bad-acceleration replay here spans chunks)")
     control_every, record_every = loop_settings(dt, duration, control_every, record_every, record_rate)

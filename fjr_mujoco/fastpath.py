@@ -344,6 +344,11 @@ class Kernel:
     def nsig(self) -> int:
         return sum(math.prod(s) for _, s in self.signals)
 
+    @property
+    def batchable(self) -> bool:
+        """Whether members of a ``simulate_batch`` may run this kernel (not one that draws between chunks)."""
+        return self.before_chunk is None
+
 
 _REGISTRY: dict[type, Callable[[Controller], Kernel]] = {}
 

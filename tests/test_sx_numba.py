@@ -25,10 +25,14 @@ from fjr_mujoco.robot import available_models, load_robot  # noqa: E402
 TOL = 1e-12  # module docstring
 
 
+def _nominal(name: str):
+    nm = NominalModel(load_robot(name))
+    return nm.n, fd.model_params(nm.dyn.model, nm.dyn._perm)
+
+
 @pytest.fixture(scope="module", params=available_models())
 def model(request):
-    nm = NominalModel(load_robot(request.param))
-    return nm.n, fd.model_params(nm.dyn.model, nm.dyn._perm)
+    return _nominal(request.param)
 
 
 def _graphs(n, dp0):
@@ -151,8 +155,7 @@ def test_paired_source_is_two_scalar_calls_bit_for_bit(model):
 def small_model(request):
     """The shipped models but panda_flex, whose contracted graphs cost 12 s of cold compile here (its contracted
     feedback linearisation is held to the Python law in tests/test_fast_baselines.py)."""
-    nm = NominalModel(load_robot(request.param))
-    return nm.n, fd.model_params(nm.dyn.model, nm.dyn._perm)
+    return _nominal(request.param)
 
 
 def test_contracted_source_is_casadi_to_rounding_and_its_lanes_are_one_function(small_model):

@@ -166,10 +166,9 @@ def run_samples(cfg: SweepConfig, indices: list[int]) -> list[dict]:
             continue
         runs[i] = (values, run)
         fits = run.plan.spec.backend != "python"
-        if fits:  # compiles, and may share a batch (a kernel that draws between chunks runs alone: batch.py)
+        if fits:  # compiles, and may share a batch
             try:
-                fits = fastpath.compiled_kernel(run.robot, run.controller, run.reference,
-                                                run.disturbance).before_chunk is None
+                fits = fastpath.compiled_kernel(run.robot, run.controller, run.reference, run.disturbance).batchable
             except ConfigError:
                 fits = False
         groups.setdefault(run.control_every if fits else None, []).append(i)
