@@ -1,4 +1,4 @@
-"""Benchmark of the compiled closed loop (fjr_mujoco.fastpath, fjr_mujoco.batch): one run prints everything and
+"""Benchmark of the compiled closed loop (fjr_mujoco.compiled, fjr_mujoco.compiled.batch): one run prints everything and
 writes benchmarks/results/fast_path.md.
 
 Sections (issue 11's targets):
@@ -18,8 +18,9 @@ reference (home + 0.2 rad over 2 s; the printed gains diverge within millisecond
 rate throws the rule's high gains at |u| > 1e8 within 3 steps on panda_flex); backstepping runs on the single
 link with its tracking gains. The rows marked "(run builder)" run as `fjr run MODEL --controller NAME` makes them:
 its gains, its dt, its sinusoid about the model's centre, initial state 'reference': the five model-based
-baselines (compiled: fjr_mujoco.fast_baselines) and on the arms the adaptive laws' defaults (DSC and backstepping
-feedforward_scaled; backstepping from CasADi's graph written out as numba code, fjr_mujoco._bs_numba).
+baselines (compiled: fjr_mujoco.compiled.laws.baselines) and on the arms the adaptive laws' defaults (DSC and
+backstepping
+feedforward_scaled; backstepping from CasADi's graph written out as numba code, fjr_mujoco.compiled.laws.backstepping).
 Timings are wall times on whatever machine runs this: compare the ratios, which are measured back to back.
 
 numpy's advice to the kernel to back arrays of 4 MiB and more with transparent huge pages is switched off here
@@ -46,10 +47,11 @@ from pathlib import Path
 import mujoco
 import mujoco.batch
 import mujoco.rollout
+import numba
 import numpy as np
 
-from fjr_mujoco import fastpath
-from fjr_mujoco.batch import simulate_batch
+from fjr_mujoco import compiled
+from fjr_mujoco.compiled.batch import simulate_batch
 from fjr_mujoco.controllers import DSCController
 from fjr_mujoco.controllers.backstepping import (
     BacksteppingController,
@@ -101,7 +103,7 @@ def _baselines(name: str) -> list:
 
 
 #: the non-ideal wrapper's row: every sensor corruption on (tiny, so that the printed law still runs), one period
-#: of delay; its numpy noise is drawn between chunks of the compiled loop (fjr_mujoco.fast_nonideal)
+#: of delay; its numpy noise is drawn between chunks of the compiled loop (fjr_mujoco.compiled.laws.nonideal)
 NONIDEAL = dict(noise_q1=1e-6, noise_dq1=1e-5, noise_q2=1e-6, noise_dq2=1e-5, quant_q1=1e-6, quant_q2=1e-6, delay=1)
 
 
@@ -244,7 +246,7 @@ def section_batch(count: int, nthread: int, duration: float, repeats: int) -> No
     ref = Sinusoid(1)
     make = lambda: DSCController(1, paper_bounds("a"))  # noqa: E731
     simulate_batch(robots[:2], [make(), make()], ref, duration=0.01, nthread=nthread)  # compile / load
-    models = [fastpath.with_userdata(r.model) for r in robots]
+    models = [compiled.with_userdata(r.model) for r in robots]
     nstep = int(round(duration / 1e-3))
     wall = wall_open = np.inf
     for _ in range(repeats):  # interleaved, minimum of each (the machine is shared)
@@ -468,7 +470,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     emit("# Compiled closed loop: benchmark (benchmarks/fast_path.py)")
     emit()
-    emit(f"MuJoCo {mujoco.__version__}, numba {fastpath.numba.__version__}, Python {platform.python_version()}, "
+    emit(f"MuJoCo {mujoco.__version__}, numba {numba.__version__}, Python {platform.python_version()}, "
          f"{platform.machine()}, command `python benchmarks/fast_path.py {' '.join(argv or sys.argv[1:])}`. "
          "Timings are wall times on a shared machine (other jobs running): compare ratios measured back to back.")
     emit()

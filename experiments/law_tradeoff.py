@@ -10,7 +10,7 @@ For each arm and each law it runs the closed loop and plots max |z1| after the t
   feedforward_scaled (scalar W): the same with one weight 1 / max lambda(M^-1 K) for every joint
   backstepping <x3 law>: Theorem 1 with each x3* variant (BacksteppingOptions.x3_law) and the gains of
                     tuning.suggest_backstepping at each dt (the compiled loop; n > 3 from CasADi's graph,
-                    fjr_mujoco._bs_numba)
+                    fjr_mujoco.compiled.laws.backstepping)
 A grid point where the rule cannot reach the bandwidth for that dt (the unscaled laws' floor G1 > c2 + 1/2)
 is recorded as "unreachable" with the rule's reason; a diverged run as "diverged" (drawn at the top).
 Sinusoid references (phase i pi/4 per joint) as the per-model experiments use, initial state "consistent"

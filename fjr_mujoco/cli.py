@@ -1,4 +1,4 @@
-"""Command line: ``fjr run``, ``fjr models``, ``fjr sweep``, ``fjr flexify``.
+"""Command line: ``fjr run``, ``fjr models``, ``fjr sweep``, ``fjr compare``, ``fjr flexify``, ``fjr cache``.
 
 Exit codes: 0 success, 2 bad input (one-line message, no traceback), 3 the simulation diverged (the partial
 result is kept), 130 interrupted.
@@ -129,7 +129,30 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sweep_parser(sub)
     _add_compare_parser(sub)
     _add_flexify_parser(sub)
+    _add_cache_parser(sub)
     return p
+
+
+def _add_cache_parser(sub) -> None:
+    c = sub.add_parser("cache", help="show or empty the compile cache", description=(
+        "The compiled loop's generated modules and numba's compiled code live in FJR_CACHE_DIR (default "
+        "~/.cache/fjr_mujoco). 'info' shows what is there; 'clear' removes it (the next compiled run compiles "
+        "again)."))
+    c.add_argument("action", choices=("info", "clear"), help="info or clear")
+
+
+def _cmd_cache(a: argparse.Namespace) -> int:
+    from fjr_mujoco.compiled.codegen import cache_info, clear_cache
+    if a.action == "clear":
+        freed = clear_cache()
+        print(f"cleared the compile cache {cache_info()['folder']} ({freed / 1e6:.1f} MB)")
+        return EXIT_OK
+    info = cache_info()
+    print(f"compile cache: {info['folder']}" + ("" if info["exists"] else " (not created yet)"))
+    for sub, row in info["subfolders"].items():
+        print(f"  {sub:10s} {row['modules']:4d} generated modules ({row['damaged']} damaged), "
+              f"{row['numba_files']:4d} numba files, {row['bytes'] / 1e6:7.1f} MB")
+    return EXIT_OK
 
 
 def _add_sweep_parser(sub) -> None:
@@ -530,7 +553,7 @@ def main(argv: list[str] | None = None) -> int:
     a = parser.parse_args(argv)
     try:
         commands = {"run": _cmd_run, "models": _cmd_models, "sweep": _cmd_sweep, "compare": _cmd_compare,
-                    "flexify": _cmd_flexify}
+                    "flexify": _cmd_flexify, "cache": _cmd_cache}
         return commands[a.command](a)
     except FjrError as exc:
         print(f"fjr: error: {exc}", file=sys.stderr)

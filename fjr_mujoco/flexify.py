@@ -41,6 +41,7 @@ import mujoco
 import numpy as np
 
 from fjr_mujoco.errors import ModelError
+from fjr_mujoco.resources import shipped
 
 __all__ = ["DEFAULT_RIGID_PATTERNS", "DT_OMEGA", "FlexifyReport", "build_flexible", "flexify", "scene_xml"]
 
@@ -760,7 +761,7 @@ def scene_xml(model: mujoco.MjModel, robot_file: str, qpos: np.ndarray) -> str:
 # ------------------------------------------------------------------------------------------------- drive files
 
 #: Sourced drive values per robot (``fjr flexify --robot NAME``), in the repository's examples folder.
-ROBOTS_TOML = Path(__file__).resolve().parents[1] / "examples" / "robots.toml"
+ROBOTS_TOML = shipped("examples") / "robots.toml"
 DRIVE_KEYS = ("stiffness", "rotor_inertia", "motor_damping", "joints", "exclude", "home", "timestep", "urdf",
               "sources")
 

@@ -17,12 +17,13 @@ import mujoco
 import numpy as np
 
 from fjr_mujoco.errors import ConfigError, ConventionError, ModelError, ModelNotFoundError
+from fjr_mujoco.resources import shipped
 
 ROTOR_SUFFIX = "_rotor"
 _AXIS_TOL = 1e-6
 
 #: Folder holding the shipped models (``models/<robot>/scene.xml``); ``FJR_MODELS_DIR`` overrides it.
-MODELS_DIR = Path(os.environ.get("FJR_MODELS_DIR", Path(__file__).resolve().parents[1] / "models"))
+MODELS_DIR = Path(os.environ.get("FJR_MODELS_DIR") or shipped("models"))
 
 
 def available_models() -> list[str]:
@@ -251,7 +252,7 @@ def check_angle_units(spec: mujoco.MjSpec, source: str) -> list[str]:
             if np.max(np.abs(j.range)) > _TWO_PI]
 
 
-#: Words of ``mjData.userdata`` the compiled fast path uses (``fjr_mujoco.fastpath``); models loaded here get at
+#: Words of ``mjData.userdata`` the compiled fast path uses (``fjr_mujoco.compiled``); models loaded here get at
 #: least that many (``<size nuserdata>``, set on the spec, not in the file; the physics does not read userdata).
 USERDATA_WORDS = 2
 

@@ -106,7 +106,7 @@ class RunSpec:
     record_every: one record row every that many physics steps; record_rate [Hz]: instead, about that many rows per
     simulated second (inf: every step); neither: min(the control rate, 1 kHz), so a record's size does not grow
     with 1/dt. The divergence test and the peak torque see every step either way. backend: "auto" (the compiled
-    loop of :mod:`fjr_mujoco.fastpath` when it supports the run, else the Python loop, said in the result's
+    loop of :mod:`fjr_mujoco.compiled` when it supports the run, else the Python loop, said in the result's
     ``backend_notes``), "python" or "compiled" (refused, with the reason, when it cannot).
     """
 
@@ -601,8 +601,8 @@ def plan_run(spec: RunSpec) -> RunPlan:
 
 def measured_step_cost(plan: RunPlan, steps: int = 5000) -> float:
     """Wall time per physics step [s] of this run's closed loop, measured now on this machine (its backend;
-    :func:`fjr_mujoco.fastpath.estimate_step_cost`), NaN when it diverges within ``steps``."""
-    from fjr_mujoco.fastpath import estimate_step_cost
+    :func:`fjr_mujoco.simulate.estimate_step_cost`), NaN when it diverges within ``steps``."""
+    from fjr_mujoco.simulate import estimate_step_cost
     run = build_run(plan)
     return estimate_step_cost(run.robot, run.controller, run.reference, steps=steps, backend=plan.spec.backend,
                               initial=plan.initial)

@@ -9,7 +9,7 @@ x3* = ff x1 - W (c2 + 1/2 + omega1 theta-hat) z2 (ff = 0, W = I: eq. 19). Checke
     (19) -> (22) of each variant, (1/a) z2^T K W M^-1 K (x3* - ff x1) <= -G1 |z2|^2 with the variant's Lyapunov
     weight a, at every recorded sample; a mutated law (feed-forward with the wrong sign; a weight 1000 x smaller
     than the one a assumes) fails it;
-  * the compiled loop (fastpath) equals the Python loop for every variant (n = 1, 2, 3);
+  * the compiled loop (fjr_mujoco.compiled) equals the Python loop for every variant (n = 1, 2, 3);
   * option and rule validation name the option; the run builder's defaults on arms, and tracking there.
 """
 
@@ -318,9 +318,6 @@ def test_compiled_variants_match_python_two_link(arm, x3_law):
     """Every variant compiled (n = 2), 400 steps at dt = 5e-4 s with the rule's gains for feedforward_scaled (the
     weights reused as given for the other variants: only the arithmetic is compared), corrected law, every step
     recorded: <= 1e-10 absolute plus 1e-11 relative on every signal (tests/test_fastpath.py's bound)."""
-    from fjr_mujoco import fastpath
-    if fastpath.numba is None:
-        pytest.skip("numba not installed")
     robot, d = arm
     s = tuning.suggest_backstepping(robot, d, dt=DT)
     opts = replace(s.options, x3_law=x3_law, link_weight=s.options.link_weight if "scaled" in x3_law else None)
@@ -334,9 +331,6 @@ def test_compiled_variants_match_python_two_link(arm, x3_law):
 def test_compiled_variant_matches_python_n1_n3(name, law):
     """feedforward_scaled compiled for n = 1 (printed u-law) and n = 3 (knownB, B from the model), 300 steps at the
     rule's dt, tolerances as above."""
-    from fjr_mujoco import fastpath
-    if fastpath.numba is None:
-        pytest.skip("numba not installed")
     robot = load_robot(name)
     dt = 5e-4 if robot.n == 1 else 1e-4
     s = tuning.suggest_backstepping(robot, design_bounds(robot, q_range=(-1.0, 1.0), n_samples=500), dt=dt)
@@ -354,9 +348,6 @@ def test_compiled_variant_matches_python_n1_n3(name, law):
 def test_compiled_catches_a_mutated_variant(arm):
     """The comparison can fail: the compiled kernel with the feed-forward parameter switched off (the printed x3*)
     against the Python feedforward_scaled law differs far beyond the tolerance within 100 steps."""
-    from fjr_mujoco import fastpath
-    if fastpath.numba is None:
-        pytest.skip("numba not installed")
     robot, d = arm
     s = tuning.suggest_backstepping(robot, d, dt=DT)
     a = _run(robot, _controller(robot, s), 100 * DT, backend="python")

@@ -27,7 +27,7 @@ from fjr_mujoco.errors import ConfigError, GainError
 from fjr_mujoco.perturb import apply_changes
 from fjr_mujoco.reference import Sinusoid
 from fjr_mujoco.robot import available_models, load_robot
-from fjr_mujoco.simulate import InitialState, _gravity, check_timestep, simulate
+from fjr_mujoco.simulate import InitialState, check_timestep, gravity, simulate
 
 
 def _set_point_run(robot, controller, step: float, duration: float, **kw):
@@ -35,7 +35,7 @@ def _set_point_run(robot, controller, step: float, duration: float, **kw):
     home = robot.keyframe_link_angles("home")
     q0 = np.zeros(robot.n) if home is None else home
     z = np.zeros(robot.n)
-    x0 = InitialState(q0, z, q0 + _gravity(robot, q0) / robot.stiffness, z)
+    x0 = InitialState(q0, z, q0 + gravity(robot, q0) / robot.stiffness, z)
     qs = q0 + step
     res = simulate(robot, controller, Sinusoid(robot.n, amplitude=0.0, offset=qs), duration=duration, initial=x0,
                    **kw)

@@ -1,4 +1,4 @@
-"""Batched closed loops (fjr_mujoco.batch) against one-at-a-time compiled runs: bit for bit.
+"""Batched closed loops (fjr_mujoco.compiled.batch) against one-at-a-time compiled runs: bit for bit.
 
 MuJoCo's batch documents that its results are bit-identical to one MjData per simulation; the members' laws run
 the same compiled code on their own buffers, so every record, peak |u|, divergence and warning count must be
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fjr_mujoco.batch import simulate_batch
+from fjr_mujoco.compiled.batch import simulate_batch
 from fjr_mujoco.controllers import DSCController
 from fjr_mujoco.controllers.nonideal import NonIdeal, NonIdealController
 from fjr_mujoco.errors import ConfigError

@@ -1,4 +1,5 @@
-"""Backstepping for any n in the compiled loop (fjr_mujoco._bs_numba): CasADi's graph written out as numba code.
+"""Backstepping for any n in the compiled loop (fjr_mujoco.compiled.laws.backstepping): CasADi's graph written out as
+numba code.
 
 The pieces must be CasADi's bit for bit (same IEEE operations in the same order); the compiled loop must reproduce
 the Python loop (which evaluates CasADi) on panda_flex (n = 7) with the run builder's default backstepping, within
@@ -13,9 +14,6 @@ import sys
 import numpy as np
 import pytest
 
-from fjr_mujoco import fastpath
-
-pytestmark = pytest.mark.skipif(fastpath.numba is None, reason="numba not installed")
 casadi = pytest.importorskip("casadi")
 
 TOL, RTOL = 1e-10, 1e-11  # tests/test_fastpath.py's bounds
@@ -42,7 +40,7 @@ def _by_name(layout, y) -> dict:
 def test_pieces_are_casadi_bit_for_bit(n):
     """The compiled pieces are CasADi's function of those pieces exactly, and the Python path's (every output)
     exactly too: a function of fewer outputs keeps the same operations for them."""
-    from fjr_mujoco import _bs_numba
+    from fjr_mujoco.compiled.laws import backstepping as _bs_numba
     from fjr_mujoco.controllers import _bs_casadi
     f, layout, _ = _bs_casadi.build(n, _bs_numba.PIECES)
     full, full_layout, _ = _bs_casadi.build(n)
@@ -61,12 +59,12 @@ def test_pieces_are_casadi_bit_for_bit(n):
 def test_a_mutated_instruction_is_caught(tmp_path):
     """The comparison above can fail: the same module text with its first sin turned into a cos differs from
     CasADi."""
-    from fjr_mujoco import _bs_numba
+    from fjr_mujoco.compiled.laws import backstepping as _bs_numba
     from fjr_mujoco.controllers import _bs_casadi
     n = 4
     f, layout, _ = _bs_casadi.build(n, _bs_numba.PIECES)
     at = sum(size for _, size in layout)
-    text, _ = _bs_numba._source(n, (0, at, at))
+    text, _ = _bs_numba.source(n, (0, at, at))
     assert "math.sin(" in text
     path = tmp_path / "fjr_bs_mutated.py"
     path.write_text(text.replace("math.sin(", "math.cos(", 1).replace("cache=True", "cache=False"))

@@ -1,4 +1,4 @@
-"""The compiled model-based baselines (fjr_mujoco.fast_baselines) against the Python reference loop.
+"""The compiled model-based baselines (fjr_mujoco.compiled.laws.baselines) against the Python reference loop.
 
 Both backends step the same MuJoCo model and evaluate the same laws on the same nominal model; what differs is
 rounding: the compiled RNEA/CRBA order their sums differently from Pinocchio's, the compiled dynamics may fuse
@@ -28,13 +28,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from fjr_mujoco import fast_baselines, fastpath
-from fjr_mujoco._sx_numba import model_symbols
+from fjr_mujoco import compiled
+from fjr_mujoco.compiled.dynamics import HEAD, JOINT, MASS, model_params
+from fjr_mujoco.compiled.laws import baselines as fast_baselines
+from fjr_mujoco.compiled.sx_numba import model_symbols
 from fjr_mujoco.controllers import (
     FeedbackLinearizationController,
     PDGravityController,
 )
-from fjr_mujoco.fast_dynamics import HEAD, JOINT, MASS, model_params
 from fjr_mujoco.reference import PointToPoint, Sinusoid
 from fjr_mujoco.robot import available_models
 from fjr_mujoco.run import ReferenceSpec, RunSpec, build_run, plan_run
@@ -145,7 +146,7 @@ def _stiffness(p, c):
 ])
 def test_wrong_nominal_parameter_is_caught(monkeypatch, cls, real, edit, controller):
     """The comparison can fail: a kernel whose nominal model has one parameter off by 1e-6 relative."""
-    monkeypatch.setitem(fastpath._REGISTRY, cls, _mutated(real, edit))
+    monkeypatch.setitem(compiled.kernel._REGISTRY, cls, _mutated(real, edit))
     a, b = _pair(RunSpec(model="two_link_planar", controller=controller, duration=2.0))
     with pytest.raises(AssertionError):
         assert_same(a, b)
@@ -159,10 +160,10 @@ def test_reference_to_the_snap_is_python_arithmetic():
             PointToPoint([0.1, -0.2], [0.6, 0.4], t0=0.3, duration=1.7)]
     times = [0.0, 0.3, 0.3 + 1e-12, 0.77, 1.234567, 2.0, 2.0 + 1e-12, 2.5, 11.3]
     for ref in refs:
-        rp = fastpath._ref_params(ref)
+        rp = compiled.reference.ref_params(ref)
         out = np.zeros((5, ref.n))
         for t in times:
-            fastpath.ref_eval_order4(rp, t, out)
+            compiled.reference.ref_eval_order4(rp, t, out)
             np.testing.assert_array_equal(out, np.stack(ref.sample(t, 4)), err_msg=f"{type(ref).__name__} t={t}")
 
 
@@ -172,13 +173,13 @@ def test_point_to_point_of_higher_degree_is_refused():
     plan = plan_run(RunSpec(model="two_link_planar", controller="feedback_linearization", duration=1.0))
     run = build_run(plan)
     ref = PointToPoint([0.0, 0.0], [0.3, 0.3], degree=9)
-    assert "degree 9" in fastpath.unsupported(run.robot, run.controller, ref, None)
+    assert "degree 9" in compiled.unsupported(run.robot, run.controller, ref, None)
 
 
 def test_batch_of_perturbed_plants_matches_lone_runs():
     """simulate_batch runs the baselines' kernels per member (own buffers, own nominal-model scratch): the same
     records as lone compiled runs, on two plants with different stiffness."""
-    from fjr_mujoco.batch import simulate_batch
+    from fjr_mujoco.compiled.batch import simulate_batch
     from fjr_mujoco.perturb import apply_changes
     from fjr_mujoco.simulate import simulate
     plan = plan_run(RunSpec(model="two_link_paper", controller="command_filtered", duration=0.5))

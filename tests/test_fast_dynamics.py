@@ -15,7 +15,7 @@ import pinocchio as pin
 import pytest
 from _models import INLINE
 
-from fjr_mujoco import fast_dynamics as fd
+from fjr_mujoco.compiled import dynamics as fd
 from fjr_mujoco.dynamics import LinkDynamics
 from fjr_mujoco.errors import ConfigError
 from fjr_mujoco.robot import MODELS_DIR, load_robot, robot_from_xml_string
@@ -159,7 +159,7 @@ def test_ldlt_without_pivoting_matches_numpy():
     symmetric positive definite matrices like M, solved to numpy's accuracy (1e-12 relative: cond <= ~50 here).
     They read M's lower triangle only (garbage above the diagonal changes nothing), and an entry below it off by
     1e-6 moves the solution by far more than that accuracy (~1e-7 against <= 1e-12)."""
-    from fjr_mujoco import _sx_numba as sxn
+    from fjr_mujoco.compiled import sx_numba as sxn
     rng = np.random.default_rng(5)
     for n in (1, 2, 3, 7):
         for _ in range(5):

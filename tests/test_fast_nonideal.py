@@ -1,4 +1,4 @@
-"""The non-ideal wrapper on the compiled loop (fjr_mujoco.fast_nonideal) against the Python wrapper.
+"""The non-ideal wrapper on the compiled loop (fjr_mujoco.compiled.laws.nonideal) against the Python wrapper.
 
 The wrapper's own arithmetic (noise added, rint quantisation, delay ring, clip) is numpy's operation for
 operation, and its noise is drawn by numpy from the same Generator in the same order, so around an inner law
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from test_fast_baselines import assert_same  # noqa: E402  (the compiled-vs-Python tolerances, justified there)
 
-from fjr_mujoco import fastpath
+from fjr_mujoco import compiled
 from fjr_mujoco.controllers import DSCController
 from fjr_mujoco.controllers.nonideal import NonIdeal, NonIdealController
 from fjr_mujoco.paper import paper_bounds, paper_case
@@ -63,7 +63,7 @@ def test_noise_across_chunks_and_the_mutations_are_seen():
     """25,000 steps at dt = 1e-4 s: two chunks of the compiled loop (CHUNK = 20,000), the second one's noise drawn
     between them, bit for bit the Python run. Another seed, or the wrapper delayed by one period less, gives another
     run: the equality above is not vacuous."""
-    assert fastpath.CHUNK < 25_000
+    assert compiled.CHUNK < 25_000
     spec = NonIdeal(noise_q1=2e-5, noise_dq2=2e-4, delay=2)
     a = _single(spec, "python", dt=1e-4, duration=2.5)
     b = _single(spec, "compiled", dt=1e-4, duration=2.5)
@@ -86,7 +86,7 @@ def test_arm_controllers_match_python(controller):
     plus a period of delay), so for it the same divergence is what is asserted; feedback linearisation tracks.
     Quantisation is where rounding differences could split the runs: a last-bit difference (<= 1e-13 rad here)
     flips a 1e-5 rad level only if the angle lies within it of a level's edge, a chance of ~2e-8 a sample, ~1e-5 over
-    the 250 periods and 2 joints (a flip does split them: fjr_mujoco.fast_nonideal's docstring)."""
+    the 250 periods and 2 joints (a flip does split them: fjr_mujoco.compiled.laws.nonideal's docstring)."""
     spec = NonIdeal(noise_q1=1e-5, noise_dq1=1e-4, quant_q2=1e-5, delay=1, torque_limit=200.0, control_every=2)
     runs = []
     for backend in ("python", "compiled"):
@@ -100,4 +100,4 @@ def test_arm_controllers_match_python(controller):
 def test_wrapper_around_a_wrapper_is_refused():
     inner = NonIdealController(DSCController(1, paper_bounds("a")), NonIdeal(delay=1))
     with pytest.raises(Exception, match="around another non-ideal wrapper"):
-        fastpath.kernel_for(NonIdealController(inner, NonIdeal(delay=1)))
+        compiled.kernel_for(NonIdealController(inner, NonIdeal(delay=1)))

@@ -1,4 +1,4 @@
-"""The compiled closed loop (fjr_mujoco.fastpath) against the Python reference loop.
+"""The compiled closed loop (fjr_mujoco.compiled) against the Python reference loop.
 
 What "the same" means here: both backends run the same MuJoCo steps (mj_step1/mj_step2 vs mj_step with the
 control callback, which MuJoCo documents as the same computation) and the same law; the compiled law writes
@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from fjr_mujoco import fastpath
+from fjr_mujoco import compiled
 from fjr_mujoco.bounds import BoundingFunctions, PolynomialBounds
 from fjr_mujoco.controllers import DSCController, DSCGains
 from fjr_mujoco.controllers.dsc import DSCOptions
@@ -31,8 +31,8 @@ from fjr_mujoco.errors import ConfigError
 from fjr_mujoco.paper import paper_bounds, paper_case
 from fjr_mujoco.perturb import make_disturbance
 from fjr_mujoco.reference import PointToPoint, Sinusoid
-from fjr_mujoco.robot import available_models, load_robot
-from fjr_mujoco.simulate import Disturbance, DivergenceLimits, resolve_record_every, simulate
+from fjr_mujoco.robot import USERDATA_WORDS, available_models, load_robot
+from fjr_mujoco.simulate import Disturbance, DivergenceLimits, estimate_step_cost, resolve_record_every, simulate
 
 TOL = 1e-10  # absolute [rad] and the same number for every other signal: see the module docstring
 RTOL = 1e-11
@@ -68,27 +68,27 @@ def single():
 
 # ---- layout ------------------------------------------------------------------------------------------------
 def test_layout_found_and_verified_on_a_real_mjdata(single):
-    layout = fastpath.data_layout()
-    d = mujoco.MjData(fastpath.with_userdata(single.robot.model))
-    fastpath.verify_layout(layout, d)  # raises on a mismatch
+    layout = compiled.data_layout()
+    d = mujoco.MjData(compiled.with_userdata(single.robot.model))
+    compiled.verify_layout(layout, d)  # raises on a mismatch
 
 
 @pytest.mark.parametrize("field", ["time", "badqacc_number", "warning", "ctrl", "qfrc_applied", "userdata",
                                    "sensordata"])
 def test_wrong_offset_is_refused(single, field):
     """Each field shifted by one word (what a changed mjData struct would look like) is refused."""
-    layout = fastpath.data_layout()
-    d = mujoco.MjData(fastpath.with_userdata(single.robot.model))
+    layout = compiled.data_layout()
+    d = mujoco.MjData(compiled.with_userdata(single.robot.model))
     bad = dataclasses.replace(layout, **{field: getattr(layout, field) + 8})
-    with pytest.raises(fastpath.LayoutError, match=field):
-        fastpath.verify_layout(bad, d)
+    with pytest.raises(compiled.LayoutError, match=field):
+        compiled.verify_layout(bad, d)
 
 
 def test_wrong_layout_refused_before_the_first_step(single, monkeypatch):
-    layout = fastpath.data_layout()
-    monkeypatch.setattr(fastpath, "_LAYOUT", dataclasses.replace(layout, sensordata=layout.sensordata + 8))
+    layout = compiled.data_layout()
+    monkeypatch.setattr(compiled.layout, "_LAYOUT", dataclasses.replace(layout, sensordata=layout.sensordata + 8))
     before = mujoco.get_mjcb_control()
-    with pytest.raises(fastpath.LayoutError, match="sensordata"):
+    with pytest.raises(compiled.LayoutError, match="sensordata"):
         simulate(single.robot, DSCController(1, paper_bounds("a")), Sinusoid(1), duration=0.1, backend="compiled")
     assert mujoco.get_mjcb_control() is before
 
@@ -99,22 +99,22 @@ def _plain_model():
 
 
 def test_loaded_models_have_room_in_userdata(single):
-    assert single.robot.model.nuserdata >= fastpath.USERDATA_WORDS
-    assert fastpath.with_userdata(single.robot.model) is single.robot.model
+    assert single.robot.model.nuserdata >= USERDATA_WORDS
+    assert compiled.with_userdata(single.robot.model) is single.robot.model
 
 
 def test_model_without_userdata_room_is_refused():
     d = mujoco.MjData(_plain_model())
-    with pytest.raises(fastpath.LayoutError, match="nuserdata"):
-        fastpath.verify_layout(fastpath.data_layout(), d)
+    with pytest.raises(compiled.LayoutError, match="nuserdata"):
+        compiled.verify_layout(compiled.data_layout(), d)
 
 
 def test_userdata_copy_is_the_same_model(single):
     """The copy with room in userdata steps bit for bit like the original (open loop, a torque ramp), and like the
     model load_robot compiles from the spec."""
     m = _plain_model()
-    c = fastpath.with_userdata(m)
-    assert c.nuserdata == fastpath.USERDATA_WORDS and m.nuserdata == 0
+    c = compiled.with_userdata(m)
+    assert c.nuserdata == USERDATA_WORDS and m.nuserdata == 0
     out = []
     for model in (m, c, single.robot.model):
         d = mujoco.MjData(model)
@@ -217,7 +217,7 @@ def test_arm_default_law_matches_python(name, controller):
 def test_mutated_law_is_caught(single, monkeypatch):
     """The comparison can fail: the compiled law with c2 off by 1e-6 differs from the reference by far more
     than TOL."""
-    real = fastpath.dsc_kernel
+    real = compiled.laws.dsc.dsc_kernel
 
     def mutated(c):
         k = real(c)
@@ -225,7 +225,7 @@ def test_mutated_law_is_caught(single, monkeypatch):
         p[1] += 1e-6  # c2
         return dataclasses.replace(k, params=p)
 
-    monkeypatch.setitem(fastpath._REGISTRY, DSCController, mutated)
+    monkeypatch.setitem(compiled.kernel._REGISTRY, DSCController, mutated)
     a, b = both(single.robot, lambda: DSCController(1, paper_bounds("a")), Sinusoid(1), duration=2.0)
     with pytest.raises(AssertionError):
         assert_same(a, b)
@@ -246,15 +246,17 @@ def test_warning_counts_at_a_divergence_are_the_python_loops(single, monkeypatch
     replayed): a counter raised before the stop (set by hand in the initial data: mjWARN_CONTACTFULL = 3) is
     reported by both loops, under its own name. A layout whose warning offset is off is refused
     (test_wrong_offset_is_refused['warning'])."""
+    import fjr_mujoco.compiled.loop as compiled_loop
     import fjr_mujoco.simulate as sim
-    real = sim._initial_data
+    real = sim.initial_data
 
     def marked(*args, **kw):
         d = real(*args, **kw)
         d.warning[int(mujoco.mjtWarning.mjWARN_CONTACTFULL)].number = 3
         return d
 
-    monkeypatch.setattr(sim, "_initial_data", marked)
+    monkeypatch.setattr(sim, "initial_data", marked)  # the Python loop's
+    monkeypatch.setattr(compiled_loop, "initial_data", marked)  # the compiled loop's
     lim = DivergenceLimits(angle=0.45)
     a, b = both(single.robot, lambda: DSCController(1, paper_bounds("a")), Sinusoid(1), duration=4.0, limits=lim)
     assert a.diverged and a.meta["mujoco_warnings"] == {"mjWARN_CONTACTFULL": 3}
@@ -294,10 +296,10 @@ def test_interrupt_keeps_the_partial_result(single):
     r = simulate(single.robot, DSCController(1, paper_bounds("a")), Sinusoid(1), duration=60.0,
                  backend="compiled", progress=stop)
     assert r.interrupted and not r.diverged
-    assert r.time.size == fastpath.CHUNK  # one chunk of steps, every step recorded (dt 1 ms, 1 kHz)
-    assert calls == [pytest.approx(fastpath.CHUNK * 1e-3)]
+    assert r.time.size == compiled.CHUNK  # one chunk of steps, every step recorded (dt 1 ms, 1 kHz)
+    assert calls == [pytest.approx(compiled.CHUNK * 1e-3)]
     assert mujoco.get_mjcb_control() is before
-    full = simulate(single.robot, DSCController(1, paper_bounds("a")), Sinusoid(1), duration=fastpath.CHUNK * 1e-3,
+    full = simulate(single.robot, DSCController(1, paper_bounds("a")), Sinusoid(1), duration=compiled.CHUNK * 1e-3,
                     backend="python")
     np.testing.assert_allclose(r["q1"], full["q1"], rtol=0, atol=TOL)
 
@@ -305,8 +307,8 @@ def test_interrupt_keeps_the_partial_result(single):
 def test_python_path_unaffected_by_an_installed_callback(single):
     make = lambda: DSCController(1, paper_bounds("a"))  # noqa: E731
     plain = simulate(single.robot, make(), Sinusoid(1), duration=0.5)
-    cb = fastpath.compiled_callback(fastpath.kernel_for(make()))
-    with fastpath.installed(cb):
+    cb = compiled.compiled_callback(compiled.kernel_for(make()))
+    with compiled.installed(cb):
         inside = simulate(single.robot, make(), Sinusoid(1), duration=0.5)
     for k in plain.signals:
         np.testing.assert_array_equal(plain[k], inside[k])
@@ -344,10 +346,11 @@ class FutureOptions(DSCOptions):
 
 def test_unknown_dsc_options_are_refused():
     with pytest.raises(ConfigError, match="FutureOptions"):
-        fastpath.dsc_kernel(DSCController(1, paper_bounds("a"), options=FutureOptions()))
+        compiled.laws.dsc.dsc_kernel(DSCController(1, paper_bounds("a"), options=FutureOptions()))
     with pytest.raises(ConfigError, match="law_variant='other'"):
-        fastpath._check_options(FutureOptions(law_variant="other"), fastpath._DSC_KNOWN_OPTIONS, "dsc")
-    fastpath._check_options(FutureOptions(), fastpath._DSC_KNOWN_OPTIONS, "dsc")  # at its default: the printed law
+        compiled.kernel.check_options(FutureOptions(law_variant="other"), compiled.laws.dsc.KNOWN_OPTIONS, "dsc")
+    # at its default: the printed law
+    compiled.kernel.check_options(FutureOptions(), compiled.laws.dsc.KNOWN_OPTIONS, "dsc")
 
 
 # ---- records at an output rate ---------------------------------------------------------------------------------
@@ -441,13 +444,13 @@ def test_backstepping_refusals(single):
     ref = Sinusoid(1)
     with pytest.raises(ConfigError, match="own reference differs"):
         simulate(single.robot, _bs("a", ref=Sinusoid(1, amplitude=0.2))(), ref, duration=0.01, backend="compiled")
-    # n > 3 compiles from CasADi's graph (fjr_mujoco._bs_numba): tests/test_bs_numba.py
+    # n > 3 compiles from CasADi's graph (fjr_mujoco.compiled.laws.backstepping): tests/test_bs_numba.py
 
 
 def test_estimate_step_cost_is_a_measured_speed(single):
     """Measured, so only its sense is asserted: positive and far below the Python loop's 1 ms per step budget on
     single_link; NaN when the loop diverges within the measurement (the printed law at dt = 20 ms)."""
     c = DSCController(1, paper_bounds("a"))
-    cost = fastpath.estimate_step_cost(single.robot, c, Sinusoid(1), steps=2000, backend="compiled")
+    cost = estimate_step_cost(single.robot, c, Sinusoid(1), steps=2000, backend="compiled")
     assert 0 < cost < 1e-3
-    assert np.isnan(fastpath.estimate_step_cost(single.robot.with_timestep(0.02), c, Sinusoid(1), steps=2000))
+    assert np.isnan(estimate_step_cost(single.robot.with_timestep(0.02), c, Sinusoid(1), steps=2000))

@@ -1,11 +1,11 @@
-"""fjr_mujoco._sx_numba: the link dynamics evaluated on CasADi SX, and SX functions written out as numba code.
+"""fjr_mujoco.compiled.sx_numba: the link dynamics evaluated on CasADi SX, and SX functions written out as numba code.
 
 The graphs are fast_dynamics' own code run on SX, with the model's structural entries folded; what can differ from
 the generic loops is the order CasADi's common-subexpression elimination leaves, i.e. rounding: the measured
 difference on every shipped model is <= 4e-15 relative (this machine), asserted at TOL = 1e-12 of the largest
 value, which a model parameter off by 1e-6 relative (the mutation test) misses by six orders of magnitude. The
 written-out code must give CasADi's numbers bit for bit (the same IEEE operations in the same order), and so must
-each lane of the code that evaluates a function at two points at once (fjr_mujoco._f64x2).
+each lane of the code that evaluates a function at two points at once (fjr_mujoco.compiled.f64x2).
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ import pytest
 casadi = pytest.importorskip("casadi")
 ca = casadi
 
-from fjr_mujoco import _sx_numba as sxn  # noqa: E402
-from fjr_mujoco import fast_dynamics as fd  # noqa: E402
+from fjr_mujoco.compiled import dynamics as fd  # noqa: E402
+from fjr_mujoco.compiled import sx_numba as sxn  # noqa: E402
+from fjr_mujoco.compiled.codegen import cached_module  # noqa: E402
 from fjr_mujoco.controllers.nominal import NominalModel  # noqa: E402
-from fjr_mujoco.fastpath import cached_module  # noqa: E402
 from fjr_mujoco.robot import available_models, load_robot  # noqa: E402
 
 TOL = 1e-12  # module docstring

@@ -55,7 +55,8 @@ def build(n: int, outputs: tuple[str, ...] = OUTPUTS):
     A2 and A3, the Jacobians' products with the known rates, are directional derivatives (``ca.jtimes``: one
     forward sweep) rather than the products of the full Jacobians (n sweeps each), which the outputs J3_* and
     J4_* still give: the same quantity summed in another order (7e-16 relative at n = 3, this machine). A function
-    of fewer outputs computes only what they need: the compiled law (fjr_mujoco._bs_numba) asks for the pieces it
+    of fewer outputs computes only what they need: the compiled law (fjr_mujoco.compiled.laws.backstepping) asks for
+    the pieces it
     reads, 4,534 instructions at n = 7 against 8,618 for every output."""
     ca = _casadi()
     SX = ca.SX

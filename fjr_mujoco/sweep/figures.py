@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from fjr_mujoco.sweep.runner import SweepConfig, simulate_sample
 from fjr_mujoco.sweep.tables import worst
 
 
-def plot_sweep(cfg: SweepConfig, records: list[dict], fdir: Path, *, n_worst: int = 3) -> None:
-    """error_distribution.png, worst_cases.png (re-simulated), error_vs_parameters.png."""
+def plot_sweep(cfg, records: list[dict], fdir: Path, *, resimulate: Callable, n_worst: int = 3) -> None:
+    """error_distribution.png, worst_cases.png (re-simulated by ``resimulate(cfg, index)``), error_vs_parameters.png."""
     from fjr_mujoco.plots import _save, plot_errors, plt
 
     fdir.mkdir(parents=True, exist_ok=True)
@@ -33,7 +33,7 @@ def plot_sweep(cfg: SweepConfig, records: list[dict], fdir: Path, *, n_worst: in
                  + (f", {ni} invalid" if ni else ""))
     fig.tight_layout()
     _save(fig, fdir / "error_distribution.png")
-    runs = [(f"#{r['index']}", simulate_sample(cfg, r["index"])) for r in worst(records, n_worst)]
+    runs = [(f"#{r['index']}", resimulate(cfg, r["index"])) for r in worst(records, n_worst)]
     if runs:  # plot_errors marks and labels a diverged run itself
         plot_errors(runs, fdir / "worst_cases.png")
     varying = [n for n in sorted(cfg.spec.parameters) if cfg.spec.parameters[n].varies]

@@ -143,14 +143,13 @@ def run_sample(cfg: SweepConfig, index: int) -> dict:
 
 
 def run_samples(cfg: SweepConfig, indices: list[int]) -> list[dict]:
-    """Simulate several samples together: those whose run compiles (:func:`fjr_mujoco.fastpath.compiled_kernel`,
+    """Simulate several samples together: those whose run compiles (:func:`fjr_mujoco.compiled.compiled_kernel`,
     not the non-ideal wrapper, which runs compiled one at a time) and share a control period are stepped as one
-    ``mujoco.batch`` (:func:`fjr_mujoco.batch.simulate_batch`, one
+    ``mujoco.batch`` (:func:`fjr_mujoco.compiled.simulate_batch`, one
     thread: parallelism comes from the executor's workers), the others one at a time. Each record equals
     :func:`run_sample`'s (the batch is bit-identical to lone compiled runs), except its wall time, which is the
     batch's divided by its members."""
-    from fjr_mujoco import fastpath
-    from fjr_mujoco.batch import simulate_batch
+    from fjr_mujoco import compiled
     from fjr_mujoco.errors import GainError
 
     recs: dict[int, dict] = {}
@@ -168,7 +167,7 @@ def run_samples(cfg: SweepConfig, indices: list[int]) -> list[dict]:
         fits = run.plan.spec.backend != "python"
         if fits:  # compiles, and may share a batch
             try:
-                fits = fastpath.compiled_kernel(run.robot, run.controller, run.reference, run.disturbance).batchable
+                fits = compiled.compiled_kernel(run.robot, run.controller, run.reference, run.disturbance).batchable
             except ConfigError:
                 fits = False
         groups.setdefault(run.control_every if fits else None, []).append(i)
@@ -180,7 +179,8 @@ def run_samples(cfg: SweepConfig, indices: list[int]) -> list[dict]:
         members = [runs[i][1] for i in idx]
         plan = members[0].plan
         try:
-            results = simulate_batch([m.robot for m in members], [m.controller for m in members], plan.reference,
+            results = compiled.simulate_batch([m.robot for m in members], [m.controller for m in members],
+                                              plan.reference,
                                      duration=plan.spec.duration, initial=plan.initial, control_every=key,
                                      record_every=plan.record_every, disturbances=[m.disturbance for m in members],
                                      nthread=1)
@@ -276,7 +276,7 @@ def finish(cfg: SweepConfig, samples: int, out: Path, *, figures: bool = True) -
     write_json(out / "summary.json", summary)
     if figures:
         from fjr_mujoco.sweep.figures import plot_sweep
-        plot_sweep(cfg, records, out / "figures")
+        plot_sweep(cfg, records, out / "figures", resimulate=simulate_sample)
     return summary
 
 

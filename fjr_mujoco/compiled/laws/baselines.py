@@ -1,16 +1,17 @@
-"""Compiled kernels of the five model-based baselines, for the compiled closed loop (:mod:`fjr_mujoco.fastpath`).
+"""Compiled kernels of the five model-based baselines, for the compiled closed loop (:mod:`fjr_mujoco.compiled`).
 
 Each law is the controller's ``compute`` followed by ``advance``, on the controller's own nominal model: the
-``pin.Model`` it holds (``controller.nominal.dyn.model``) flattened by :func:`fjr_mujoco.fast_dynamics.model_params`,
+``pin.Model`` it holds (``controller.nominal.dyn.model``) flattened by
+:func:`fjr_mujoco.compiled.dynamics.model_params`,
 and its K, J, Bm, D1. Never MuJoCo's ``qM``/``qfrc_bias``: those are the plant's (possibly perturbed, rotors
 included). A law is two parts:
 
 * **the model's dynamics** it needs, as one or two CasADi graphs built by running
-  :mod:`fjr_mujoco.fast_dynamics`' RNEA, its forward-mode derivative and CRBA on ``SX``
-  (:mod:`fjr_mujoco._sx_numba`): entries of the model that are exactly 0 or +-1 stay numbers and drop out, every
+  :mod:`fjr_mujoco.compiled.dynamics`' RNEA, its forward-mode derivative and CRBA on ``SX``
+  (:mod:`fjr_mujoco.compiled.sx_numba`): entries of the model that are exactly 0 or +-1 stay numbers and drop out, every
   other entry is a symbol whose value the kernel's parameters carry. Written out as straight-line numba code
   (``dyn0``, ``dyn1``) in a module of the cache folder, compiled once per *model structure*: a perturbed mass,
-  length, inertia, K or D1 reuses the compiled code. Against the generic loops of :mod:`fjr_mujoco.fast_dynamics`
+  length, inertia, K or D1 reuses the compiled code. Against the generic loops of :mod:`fjr_mujoco.compiled.dynamics`
   this cuts the dynamics' cost 3-10 times (panda_flex: RNEA 171 against 729 ns, this machine).
 * **the glue** (``<law>_glue`` here, copied into that module as its ``law``, which calls the generated functions
   by name), written element by element in the Python reference's order of operations.
@@ -31,7 +32,7 @@ command_filtered           dyn0: M, f2 = -M^-1 (C x2 + h + D1 x2 + K x1), G2 = M
                            exp(-k dt) precomputed per control period (``at_period``)
 =========================  ====================================================================================
 
-Linear systems with M are solved by L D L^T without pivoting, one reciprocal per pivot (``_sx_numba.factor``; M is
+Linear systems with M are solved by L D L^T without pivoting, one reciprocal per pivot (``sx_numba.factor``; M is
 symmetric positive definite). The dynamics are compiled with numba's ``fastmath={"contract"}`` and nothing else of
 fast-math: LLVM may fuse a product and the sum it feeds into one multiply-add where the CPU has it (panda_flex,
 feedback linearisation: dyn0 1130 -> 1010 ns, dyn1 708 -> 624 ns; with L D L^T dyn0 942 ns; this machine, an AMD
@@ -50,18 +51,17 @@ whose cache key covers this module (numba's own cache would not notice a change 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fjr_mujoco import _sx_numba as sxn
-from fjr_mujoco import fast_dynamics as fd
+from fjr_mujoco.compiled import dynamics as fd
+from fjr_mujoco.compiled import sx_numba as sxn
+from fjr_mujoco.compiled.codegen import cached_module
+from fjr_mujoco.compiled.kernel import Kernel
 from fjr_mujoco.errors import ConfigError
 
-if TYPE_CHECKING:
-    from fjr_mujoco.fastpath import Kernel
-
-#: see fast_dynamics.JIT; no on-disk cache (module docstring); inlined by numba into the control callback (a call that
+#: see compiled.dynamics.JIT; no on-disk cache (module docstring); inlined by numba into the control callback (a call
+#: that
 #: passes arrays costs about 40 ns: the slices and array structs of the glue are then the callback's own locals)
 LAW_JIT = dict(error_model="numpy", boundscheck=False, inline="always")
 VECS = 16  # the law scratch: n-vectors (the matrices a law reads are the generated functions' outputs)
@@ -163,7 +163,7 @@ if fd.njit is not None:
         """FeedbackLinearizationController.compute (link_derivatives, snap_free_term). dyn0: q, v, q2, q2' -> a, j, M
         (row-major); dyn1: q, v, a, j and (s, s^2/2, s^3/6) -> the first-order term T_q q(s)' + T_v q(s)'' + M j on
         the Taylor path, for s = h and s = -h at once: one copy of the code on two-lane vectors
-        (fjr_mujoco._f64x2), each packed operation doing both ends (panda_flex: 348 ns against 630 ns for two
+        (fjr_mujoco.compiled.f64x2), each packed operation doing both ends (panda_flex: 348 ns against 630 ns for two
         calls; a law's machine code also competes with MuJoCo's for the instruction cache: 1.38 of rollout with
         both ends in one scalar function, 1.20 with one scalar end called twice). Constants: K, J,
         Bm, D1 (n each), k0, k1, k2, k3, second_order_step. ref: rows qd to the snap (5, n). sig: z1, e1, e2, e3."""
@@ -297,7 +297,7 @@ if fd.njit is not None:
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# the model's dynamics as CasADi graphs (fjr_mujoco._sx_numba): (inputs, outputs, paired inputs) of one or two
+# the model's dynamics as CasADi graphs (fjr_mujoco.compiled.sx_numba): (inputs, outputs, paired inputs) of one or two
 # functions per law
 # ---------------------------------------------------------------------------------------------------------------
 def _sx_gravity(n, dp, ex):
@@ -322,7 +322,7 @@ def _sx_feedback_linearization(n, dp, ex):
     """dyn0: link_derivatives' a, j and M; dyn1: the first-order term T_q q' + T_v q'' + M q''' at the Taylor path's
     point s (q(s) = q + s v + s^2/2 a + s^3/6 j, its rate and acceleration), s and its powers given, evaluated at two
     points s at once (the inputs that differ between them: the third entry of each function, as
-    _sx_numba.numba_source's ``paired``)."""
+    sx_numba.numba_source's ``paired``)."""
     import casadi as ca
     K, D1 = ex
     ins = [ca.SX.sym(nm, n) for nm in ("q", "v", "q2", "dq2")]
@@ -375,17 +375,16 @@ def _law_source(law: str) -> str:
     head = f"def {law}_glue(dyn0, dyn1, t, meas, ref, p, st, u, sig, dt):"
     if head not in src:
         raise ConfigError(f"fast_baselines: {law}_glue's signature is not {head!r}")
-    return src.replace(head, "def law(t, meas, ref, p, st, u, sig, dt):  # no on-disk cache: fastpath's callback")
+    return src.replace(head, "def law(t, meas, ref, p, st, u, sig, dt):  # no on-disk cache: inlined into the callback")
 
 
 def generated(law: str, nominal):
     """(module holding ``dyn0``, ``dyn1`` and ``law``, [(X words, Y words) of each dynamics function], the model's
     symbol values) of ``law`` on ``nominal``: the graphs are built, written out and compiled once per model
-    structure (:func:`fjr_mujoco._sx_numba.model_symbols`) and process; numba's cache keeps the compiled
+    structure (:func:`fjr_mujoco.compiled.sx_numba.model_symbols`) and process; numba's cache keeps the compiled
     dynamics across processes."""
     import casadi as ca
 
-    from fjr_mujoco.fastpath import cached_module
     build, with_kd = _SX[law]
     dp0 = fd.model_params(nominal.dyn.model, nominal.dyn._perm)
     extra = (nominal.K, nominal.D1) if with_kd else ()
@@ -402,10 +401,10 @@ def generated(law: str, nominal):
         if len(parts) == 1:
             parts.append("dyn1 = dyn0\n")
         text = "\n".join([
-            f'"""Generated by fjr_mujoco.fast_baselines from CasADi {ca.__version__}: {law} on one model structure',
-            f'(n = {nominal.n}): its dynamics, then its glue as written in fast_baselines. Do not edit."""',
+            f'"""Generated by compiled.laws.baselines from CasADi {ca.__version__}: {law} on one model structure',
+            f'(n = {nominal.n}): its dynamics, then its glue as written in compiled.laws.baselines. Do not edit."""',
             "# ruff: noqa", "import math", "", "from numba import njit", "",
-            "from fjr_mujoco.fast_baselines import LAW_JIT, _matvec, _max_abs, _parts, _vec", sxn.PAIRED_IMPORTS, "",
+            "from fjr_mujoco.compiled.laws.baselines import LAW_JIT, _matvec, _max_abs, _parts, _vec", sxn.PAIRED_IMPORTS, "",  # noqa: E501
             "",
             "\n\n".join(parts), "", _law_source(law)])
         mod = cached_module(text, f"fjr_{law}_n{nominal.n}", "laws", (ca.__version__,))
@@ -422,7 +421,6 @@ HEADER = 8  # n, the starts of the constants, X0, Y0, X1, Y1 and the scratch, a 
 
 def _kernel_for(law: str, c, constants: list, nstate: int, pack, signals, **kw) -> Kernel:
     """The Kernel of ``law`` on the controller's nominal model (parameter layout: module docstring)."""
-    from fjr_mujoco.fastpath import Kernel
     n = c.nominal.n
     mod, sizes, vals = generated(law, c.nominal)
     body = np.concatenate([np.atleast_1d(np.asarray(x, dtype=float)).ravel() for x in constants])
@@ -505,7 +503,7 @@ def command_filtered_kernel(c) -> Kernel:
 
 
 def builders() -> dict:
-    """Controller class -> kernel builder, for :func:`fjr_mujoco.fastpath.register_kernel`."""
+    """Controller class -> kernel builder, for :func:`fjr_mujoco.compiled.kernel.register_kernel`."""
     from fjr_mujoco.controllers import (
         CommandFilteredController,
         CompositeController,

@@ -1,6 +1,6 @@
-"""Template of the compiled control callback (see :func:`fjr_mujoco.fastpath._make_callback`).
+"""Template of the compiled control callback (see :func:`fjr_mujoco.compiled.codegen._make_callback`).
 
-fastpath writes a copy of this file with the two marked lines replaced (the law and the mjData offsets) and
+codegen writes a copy of this file with the two marked lines replaced (the law and the mjData offsets) and
 imports it; numba caches the compiled copy on disk. As it stands (the DSC law, offsets 0) the file is importable
 for linting and reading, and must never be installed: its offsets are not a verified layout.
 """
@@ -10,7 +10,7 @@ import math
 import numpy as np
 from numba import carray, cfunc, njit, types
 
-from fjr_mujoco.fastpath import (
+from fjr_mujoco.compiled.buffer import (
     H_BADQACC0,
     H_CTRL_EVERY,
     H_DIST,
@@ -38,16 +38,15 @@ from fjr_mujoco.fastpath import (
     H_WARN,
     H_WIDTH,
     HEADER,
-    MAGIC,
     STATUS_DIVERGED,
     STATUS_RUNNING,
     UNSIZED,
-    USERDATA_WORDS,
-    _ptr,
-    ref_eval,
-    ref_eval_order4,
 )
-from fjr_mujoco.fastpath import dsc_law as law  # @LAW
+from fjr_mujoco.compiled.jit import ptr as _ptr
+from fjr_mujoco.compiled.laws.dsc import dsc_law as law  # @LAW
+from fjr_mujoco.compiled.layout import MAGIC
+from fjr_mujoco.compiled.reference import ref_eval, ref_eval_order4
+from fjr_mujoco.robot import USERDATA_WORDS
 
 TIME, NUM, CTRL, QFRC, UD, SENS, WORDS, WARN, NW = 0, 0, 0, 0, 0, 0, 1, 0, 0  # @LAYOUT
 

@@ -1,6 +1,6 @@
 """Batched closed loops: many (perturbed) plants stepped together by ``mujoco.batch.Batch`` on its thread pool.
 
-Every member runs the compiled law of :mod:`fjr_mujoco.fastpath` (the same callback, its own sim buffer through its
+Every member runs the compiled law of :mod:`fjr_mujoco.compiled` (the same callback, its own sim buffer through its
 own userdata row), on its own model (``Batch.set_models``; the models must share their sizes, as perturbed copies
 of one robot do) and from its own initial state. MuJoCo's batch is bit-identical to one MjData per simulation, so
 each member's Result is bit-identical to ``simulate(..., backend="compiled")`` of that member alone (tested).
@@ -20,18 +20,22 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from fjr_mujoco import fastpath
+from fjr_mujoco.compiled.buffer import STATUS_DIVERGED, STATUS_RUNNING, make_buffer, outcome, reset_state
+from fjr_mujoco.compiled.codegen import compiled_callback
+from fjr_mujoco.compiled.kernel import compiled_kernel
+from fjr_mujoco.compiled.layout import counts_by_name, data_layout, verify_layout, warning_numbers, with_userdata
+from fjr_mujoco.compiled.loop import installed, replay_to_stop
 from fjr_mujoco.controllers.base import Controller
 from fjr_mujoco.errors import ConfigError
 from fjr_mujoco.reference import Reference
 from fjr_mujoco.result import Result
 from fjr_mujoco.robot import RobotModel
-from fjr_mujoco.simulate import (
+from fjr_mujoco.stepping import (
     Disturbance,
     DivergenceLimits,
     InitialState,
-    _build_result,
-    _initial_data,
+    build_result,
+    initial_data,
     initial_state,
     loop_settings,
     warning_counts,
@@ -84,7 +88,7 @@ def simulate_batch(
             raise ConfigError(f"simulate_batch: member {i}: model has {rb.n} joints, controller {c.n}, reference "
                               f"{reference.n}")
         try:
-            kernels.append(fastpath.compiled_kernel(rb, c, reference, dists[i]))
+            kernels.append(compiled_kernel(rb, c, reference, dists[i]))
         except ConfigError as exc:
             raise ConfigError(f"simulate_batch: member {i}: {exc}") from None
         if not kernels[-1].batchable:
@@ -95,12 +99,12 @@ def simulate_batch(
     steps = int(round(duration / dt))
     wall0 = _time.perf_counter()
 
-    layout = fastpath.data_layout()
-    models = [fastpath.with_userdata(rb.model) for rb in robots]
+    layout = data_layout()
+    models = [with_userdata(rb.model) for rb in robots]
     scratch = mujoco.MjData(models[0])  # reused: each MjData holds MuJoCo's arena (sizes are the members')
     x0s = [initial_state(rb, reference, mode, c, data=scratch) if isinstance(mode, str) else mode
            for rb, c, mode in zip(robots, controllers, inits, strict=True)]
-    callbacks = {k.key: fastpath.compiled_callback(k, layout) for k in kernels}
+    callbacks = {k.key: compiled_callback(k, layout) for k in kernels}
     if len(callbacks) != 1:
         raise ConfigError(f"simulate_batch: one control law per batch (one process-wide callback); got "
                           f"{sorted(callbacks)}")
@@ -110,12 +114,12 @@ def simulate_batch(
     batch.set_models(models)
     fields = _state_fields(batch, models[0])
     d = mujoco.MjData(models[0])
-    fastpath.verify_layout(layout, d)  # one struct type: the members' MjData (in the batch) share the offsets
+    verify_layout(layout, d)  # one struct type: the members' MjData (in the batch) share the offsets
     buffers = []
     for i, (rb, c, k, m, x0) in enumerate(zip(robots, controllers, kernels, models, x0s, strict=True)):
-        _initial_data(rb, x0, m, data=d)
-        state = fastpath.reset_state(rb.with_model(m), c, reference, k, d, scratch)
-        sb = fastpath.make_buffer(rb, k, reference, state, steps=steps, control_every=control_every,
+        initial_data(rb, x0, m, data=d)
+        state = reset_state(rb.with_model(m), c, reference, k, d, scratch)
+        sb = make_buffer(rb, k, reference, state, steps=steps, control_every=control_every,
                                   record_every=record_every, limits=limits, badqacc0=0, disturbance=dists[i])
         sb.attach(d)
         for name, arr in fields.items():
@@ -127,7 +131,7 @@ def simulate_batch(
     ended: dict[int, tuple[dict, bool]] = {}  # member -> (warning counts, bad acceleration)
     interrupted = False
     done = 0
-    with fastpath.installed(callback):
+    with installed(callback):
         try:
             while done < steps and running:
                 nstep = min(chunk, steps - done)
@@ -136,17 +140,17 @@ def simulate_batch(
                 still = []
                 for i in running:
                     sb = buffers[i]
-                    if sb.status == fastpath.STATUS_RUNNING and sb.steps_done == done:
+                    if sb.status == STATUS_RUNNING and sb.steps_done == done:
                         still.append(i)
-                    elif sb.status == fastpath.STATUS_DIVERGED:  # the callback kept the stopping step's counters
+                    elif sb.status == STATUS_DIVERGED:  # the callback kept the stopping step's counters
                         ended[i] = (sb.stop_warnings, False)
                     else:
                         # MuJoCo's bad acceleration (it reset the data; the callback saw no more steps): replay the
                         # member alone from its start to the stopping step, for a lone run's warning counters
                         saved, replay = mujoco.MjData(models[i]), mujoco.MjData(models[i])
-                        _initial_data(robots[i], x0s[i], models[i], data=saved)
+                        initial_data(robots[i], x0s[i], models[i], data=saved)
                         sb.attach(saved)
-                        fastpath._replay_to_stop(models[i], replay, saved, sb, start[i], 0, 0)
+                        replay_to_stop(models[i], replay, saved, sb, start[i], 0, 0)
                         ended[i] = (warning_counts(replay), True)
                 running = still
                 if progress is not None:
@@ -160,9 +164,9 @@ def simulate_batch(
             w, qacc = ended[i]
         else:  # ran to the end, or was running at Ctrl-C: its counters are the batch's
             batch.get_data(i, scratch)
-            w, qacc = fastpath.counts_by_name(fastpath.warning_numbers(layout, scratch)), False
-        out = fastpath.outcome(robots[i], buffers[i], w, limits, interrupted=interrupted and not stopped, qacc=qacc)
-        results.append(_build_result(robots[i], controllers[i], reference, out, x0=x0s[i], initial=inits[i],
+            w, qacc = counts_by_name(warning_numbers(layout, scratch)), False
+        out = outcome(robots[i], buffers[i], w, limits, interrupted=interrupted and not stopped, qacc=qacc)
+        results.append(build_result(robots[i], controllers[i], reference, out, x0=x0s[i], initial=inits[i],
                                      duration=duration, control_every=control_every, record_every=record_every,
                                      disturbance=dists[i], backend="compiled", notes=[f"batch of {N}"], wall0=wall0,
                                      meta=metas[i]))

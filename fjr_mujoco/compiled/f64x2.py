@@ -8,7 +8,7 @@ operation of the scalar code (packed add, subtract, multiply, divide and negate 
 lane's results are the scalar function's bit for bit (``tests/test_sx_numba.py``); sine, cosine and square root
 are taken lane by lane with ``math``'s functions.
 
-Used only by the code :func:`fjr_mujoco._sx_numba.numba_source` writes with ``paired=...``.
+Used only by the code :func:`fjr_mujoco.compiled.sx_numba.numba_source` writes with ``paired=...``.
 """
 
 from __future__ import annotations

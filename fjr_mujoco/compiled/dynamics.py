@@ -1,9 +1,11 @@
 """Link-side rigid-body dynamics for the compiled baselines: RNEA, its directional derivative and CRBA.
 
-The compiled baselines (:mod:`fjr_mujoco.fast_baselines`) run inside ``mj_step`` and cannot call Pinocchio, and must
+The compiled baselines (:mod:`fjr_mujoco.compiled.laws.baselines`) run inside ``mj_step`` and cannot call Pinocchio,
+and must
 not read MuJoCo's ``qM``/``qfrc_bias`` (the plant's, possibly perturbed, and with the rotors). They keep the nominal
 model instead. The functions here are the one written form of its dynamics: jitted by numba they are the generic
-loops the tests hold against Pinocchio, and run on CasADi symbols (:mod:`fjr_mujoco._sx_numba`) they give the graphs
+loops the tests hold against Pinocchio, and run on CasADi symbols (:mod:`fjr_mujoco.compiled.sx_numba`) they give the
+graphs
 that the baselines' generated code evaluates. They work on the ``pin.Model`` that
 :func:`fjr_mujoco.dynamics.build_link_model` builds, flattened by :func:`model_params` into one float array
 (parents, joint placements, joint axes, spatial inertias, gravity and the robot-order permutation), on which these
@@ -34,7 +36,7 @@ import numpy as np
 
 try:
     from numba import njit
-except ImportError:  # pragma: no cover - fastpath reports the missing numba
+except ImportError:  # pragma: no cover - the compiled loop reports the missing numba
     njit = None
 
 #: numba options of every function here: no bounds checks, numpy's error model (a division by zero gives inf/nan

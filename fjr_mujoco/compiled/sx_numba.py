@@ -6,9 +6,10 @@ Two tools the compiled laws share:
   constant``) as the text of one numba function ``name(X, Y)``, one Python statement per instruction in CasADi's
   order. ``X`` holds the function's inputs one after the other (each dense, column-major as CasADi stores them),
   ``Y`` its outputs likewise, structural zeros written as 0.0. Each statement is the IEEE operation CasADi
-  performs, so the outputs are CasADi's bit for bit. Used for backstepping's pieces (:mod:`fjr_mujoco._bs_numba`)
-  and for the model-based baselines' dynamics (:mod:`fjr_mujoco.fast_baselines`).
-* :func:`rnea`, :func:`rnea_dir`, :func:`crba`: the functions of :mod:`fjr_mujoco.fast_dynamics`, *the same code*
+  performs, so the outputs are CasADi's bit for bit. Used for backstepping's pieces
+  (:mod:`fjr_mujoco.compiled.laws.backstepping`)
+  and for the model-based baselines' dynamics (:mod:`fjr_mujoco.compiled.laws.baselines`).
+* :func:`rnea`, :func:`rnea_dir`, :func:`crba`: the functions of :mod:`fjr_mujoco.compiled.dynamics`, *the same code*
   (their Python bodies, with ``math.sin``/``cos`` bound to CasADi's), run on numpy object arrays of ``SX``
   elements. What they return is the expression graph of that recursion for one model: the model's structural
   entries (:func:`model_symbols`: zeros, and the 0 and +-1 of joint axes and aligned frames) stay numbers, so
@@ -27,14 +28,14 @@ import types
 
 import numpy as np
 
-from fjr_mujoco import fast_dynamics as fd
+from fjr_mujoco.compiled import dynamics as fd
 from fjr_mujoco.errors import ConfigError
 
 _NS: dict | None = None
 
 
 def _namespace() -> dict:
-    """fast_dynamics' globals with every jitted function replaced by its Python body bound to this namespace, and
+    """dynamics' globals with every jitted function replaced by its Python body bound to this namespace, and
     ``math`` by CasADi's sin and cos: calling ``ns['rnea']`` on object arrays of SX builds the graph."""
     global _NS
     if _NS is None:
@@ -105,7 +106,7 @@ def _ws(n: int) -> np.ndarray:
 
 
 def rnea(dp, q, v, a, gravity: bool = True) -> list:
-    """tau(q, v, a) (n SX) by :func:`fjr_mujoco.fast_dynamics.rnea` on dp (from :func:`model_symbols`)."""
+    """tau(q, v, a) (n SX) by :func:`fjr_mujoco.compiled.dynamics.rnea` on dp (from :func:`model_symbols`)."""
     n = int(dp[0])
     tau = np.empty(n, dtype=object)
     _namespace()["rnea"](dp, _ws(n), _obj(q), _obj(v), _obj(a), tau, gravity)
@@ -113,7 +114,7 @@ def rnea(dp, q, v, a, gravity: bool = True) -> list:
 
 
 def rnea_dir(dp, q, v, a, dq, dv, da) -> tuple[list, list]:
-    """(tau, its directional derivative) (n SX each) by :func:`fjr_mujoco.fast_dynamics.rnea_dir`."""
+    """(tau, its directional derivative) (n SX each) by :func:`fjr_mujoco.compiled.dynamics.rnea_dir`."""
     n = int(dp[0])
     tau, dtau = np.empty(n, dtype=object), np.empty(n, dtype=object)
     _namespace()["rnea_dir"](dp, _ws(n), _obj(q), _obj(v), _obj(a), _obj(dq), _obj(dv), _obj(da), tau, dtau)
@@ -121,7 +122,7 @@ def rnea_dir(dp, q, v, a, dq, dv, da) -> tuple[list, list]:
 
 
 def crba(dp, q) -> list[list]:
-    """M(q) (n x n nested list of SX) by :func:`fjr_mujoco.fast_dynamics.crba`."""
+    """M(q) (n x n nested list of SX) by :func:`fjr_mujoco.compiled.dynamics.crba`."""
     n = int(dp[0])
     M = np.empty((n, n), dtype=object)
     _namespace()["crba"](dp, _ws(n), _obj(q), M)
@@ -170,7 +171,8 @@ def solve(ld: tuple[list[list], list], b: list) -> list:
 def numba_source(f, name: str, *, cache: bool = True, paired: tuple[int, ...] = (), contract: bool = False) -> str:
     """The text of ``@njit def name(X, Y)`` evaluating the CasADi SX function ``f`` (see the module docstring).
 
-    ``paired``: evaluate ``f`` at two points at once, on two-lane vectors (:mod:`fjr_mujoco._f64x2`): the inputs at
+    ``paired``: evaluate ``f`` at two points at once, on two-lane vectors (:mod:`fjr_mujoco.compiled.f64x2`): the
+    inputs at
     these flat positions of X differ between the points, lane 1's values following f's inputs (X[nx + k] for the
     k-th position, nx = f's input words); every other input is the same for both. Output word r of point 0 goes to
     Y[2 r], of point 1 to Y[2 r + 1]. Each lane is the scalar function's arithmetic, bit for bit.
@@ -248,7 +250,7 @@ def numba_source(f, name: str, *, cache: bool = True, paired: tuple[int, ...] = 
 
 
 #: the import line a module holding :func:`numba_source`'s paired functions needs
-PAIRED_IMPORTS = ("from fjr_mujoco._f64x2 import add as _add, div as _div, hi as _hi, lo as _lo, mul as _mul, "
+PAIRED_IMPORTS = ("from fjr_mujoco.compiled.f64x2 import add as _add, div as _div, hi as _hi, lo as _lo, mul as _mul, "
                   "neg as _neg, pair as _pair, splat as _splat, sub as _sub")
 
 

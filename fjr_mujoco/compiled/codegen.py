@@ -1,0 +1,196 @@
+"""Generated modules and their cache: the control callback written from its template, and every generated law
+module, imported from the cache folder.
+
+The cache folder is ``FJR_CACHE_DIR`` (default ``~/.cache/fjr_mujoco``). A generated module is stored under a name
+hashed from its text and from :func:`source_digest` (every source file of this subpackage, which is all the code
+a generated module imports or inlines, and the versions of numba, MuJoCo and CasADi), so an edit to any of them
+is never served stale. Each file starts with a header line holding the SHA-256 of its body; a file whose body
+does not match (a truncated write after a full disk, an edit by hand) or that does not import is rewritten, with
+a one-line note on stderr. An unwritable cache folder is not an error: the modules go to a temporary folder for
+this process (compiled again by the next process), said once in one line. ``fjr cache info|clear``
+(:func:`cache_info`, :func:`clear_cache`) shows and empties the folder.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import inspect
+import os
+import shutil
+import sys
+import tempfile
+from collections.abc import Callable
+from functools import cache
+from pathlib import Path
+
+import mujoco
+import numba
+
+from fjr_mujoco.atomic import write_text
+from fjr_mujoco.compiled.buffer import NWARNING
+from fjr_mujoco.compiled.kernel import Kernel
+from fjr_mujoco.compiled.layout import DataLayout, LayoutError, data_layout
+
+#: The subfolders of the cache folder that hold generated modules (numba's own cache sits in their __pycache__).
+SUBFOLDERS = ("callbacks", "laws")
+_HEADER = "# fjr-cache body-sha256="
+_PACKAGE = Path(__file__).parent
+
+
+def cache_dir() -> Path:
+    """The cache folder: ``FJR_CACHE_DIR`` or ``~/.cache/fjr_mujoco``."""
+    return Path(os.environ.get("FJR_CACHE_DIR") or Path.home() / ".cache" / "fjr_mujoco")
+
+
+@cache
+def source_digest() -> str:
+    """SHA-256 over every source file of :mod:`fjr_mujoco.compiled` (path and bytes, in path order) and the versions
+    of numba, MuJoCo and CasADi: what a generated module's compiled form may depend on."""
+    import casadi
+    h = hashlib.sha256()
+    for f in sorted(_PACKAGE.rglob("*.py")):
+        h.update(f.relative_to(_PACKAGE).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    for v in (numba.__version__, mujoco.__version__, casadi.__version__):
+        h.update(v.encode() + b"\0")
+    return h.hexdigest()
+
+
+def _note(text: str) -> None:
+    sys.stderr.write(f"fjr: note: {text}\n")
+
+
+_FALLBACK: Path | None = None
+
+
+def _writable_folder(folder: Path) -> Path:
+    """``folder`` if generated modules can be written there, else this process's temporary folder (said once)."""
+    global _FALLBACK
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=folder, prefix=".probe.", delete=True)
+        probe.close()
+        return folder
+    except OSError as exc:
+        if _FALLBACK is None:
+            _FALLBACK = Path(tempfile.mkdtemp(prefix="fjr_cache_"))
+            _note(f"compile cache {folder} is not writable ({exc.strerror or exc}); compiling into a temporary "
+                  f"folder for this process ({_FALLBACK}; set FJR_CACHE_DIR to a writable folder to keep the "
+                  "compiled code, or use --backend python)")
+        return _FALLBACK / folder.name
+
+
+def _body_ok(path: Path) -> bool:
+    try:
+        raw = path.read_bytes()
+    except OSError:
+        return False
+    head, sep, body = raw.partition(b"\n")
+    return bool(sep) and head.decode("ascii", "replace") == _HEADER + hashlib.sha256(body).hexdigest()
+
+
+def _import(name: str, path: Path):
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        sys.modules.pop(name, None)
+        raise
+    return module
+
+
+def cached_module(text: str, prefix: str, subfolder: str, key: tuple[str, ...] = ()):
+    """Import the generated module source ``text`` from the cache folder's ``subfolder``, written there once
+    (atomically, with its header) under ``prefix`` and a hash of the text, ``key`` (anything else its compiled
+    form depends on) and :func:`source_digest`, and registered in ``sys.modules`` under that name: numba's on-disk
+    cache, and generated modules importing each other, find it by name. A damaged file is rewritten (one note)."""
+    h = hashlib.sha256()
+    for part in (text, *key, source_digest()):
+        h.update(part.encode() + b"\0")
+    name = f"{prefix}_{h.hexdigest()[:16]}"
+    if name in sys.modules:
+        return sys.modules[name]
+    folder = _writable_folder(cache_dir() / subfolder)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.py"
+    body = text.encode()
+    content = f"{_HEADER}{hashlib.sha256(body).hexdigest()}\n{text}"
+    if not path.exists():
+        write_text(path, content)
+    elif not _body_ok(path):
+        _note(f"compile cache: {path} is damaged (its text does not match its checksum); rebuilt")
+        for stale in (folder / "__pycache__").glob(f"{name}.*"):
+            stale.unlink(missing_ok=True)
+        write_text(path, content)
+    try:
+        return _import(name, path)
+    except SyntaxError as exc:  # a damaged file that still matched its header cannot happen; say so if it does
+        raise LayoutError(f"compile cache: {path} does not import ({exc}); run 'fjr cache clear'") from exc
+
+
+def _make_callback(law: Callable, layout: DataLayout):
+    """A cfunc void(mjModel*, mjData*) running ``law`` on the sim buffer found through userdata.
+
+    The cfunc is :mod:`fjr_mujoco.compiled.callback_template` with the law and the layout's offsets filled in,
+    compiled with numba's on-disk cache under a name hashed from that text, :func:`source_digest` and the law's own
+    source file (a law registered from outside this subpackage): a later process loads it instead of compiling it
+    again (numba's cache does not follow changes in called functions, hence the hash).
+    """
+    if (layout.time % 8 or any(getattr(layout, f) % 8 for f in DataLayout.POINTERS) or layout.badqacc_number % 4
+            or layout.warning % 4):
+        raise LayoutError(f"mjData offsets are not aligned: {layout}")
+    TIME, NUM, WARN = layout.time // 8, layout.badqacc_number // 4, layout.warning // 4
+    CTRL, QFRC, UD, SENS = (getattr(layout, f) // 8 for f in DataLayout.POINTERS)
+    words = max(TIME, CTRL, QFRC, UD, SENS, NUM // 2, (WARN + 2 * NWARNING) // 2) + 1
+    mod, name = law.py_func.__module__, law.py_func.__name__
+    src = (_PACKAGE / "callback_template.py").read_text()  # read, never imported: cfuncs compile eagerly
+    lines = []
+    for line in src.splitlines():
+        if line.endswith("# @LAW"):
+            line = f"from {mod} import {name} as law  # @LAW"
+        elif line.endswith("# @LAYOUT"):
+            line = (f"TIME, NUM, CTRL, QFRC, UD, SENS, WORDS, WARN, NW = {TIME}, {NUM}, {CTRL}, {QFRC}, {UD}, "
+                    f"{SENS}, {words}, {WARN}, {NWARNING}  # @LAYOUT")
+        lines.append(line)
+    text = "\n".join(lines) + "\n"
+    key = (Path(inspect.getsourcefile(law.py_func)).read_text(),)
+    return cached_module(text, f"fjr_cb_{name}", "callbacks", key).callback
+
+
+_CALLBACKS: dict[tuple[str, DataLayout], object] = {}
+
+
+def compiled_callback(kernel: Kernel, layout: DataLayout | None = None):
+    """The process's cfunc for this kernel's law (compiled on first use)."""
+    layout = layout or data_layout()
+    key = (kernel.key, layout)
+    if key not in _CALLBACKS:
+        _CALLBACKS[key] = _make_callback(kernel.law, layout)
+    return _CALLBACKS[key]
+
+
+def cache_info() -> dict:
+    """The cache folder, and per subfolder: generated modules, numba cache files and their bytes."""
+    root = cache_dir()
+    out = {"folder": str(root), "exists": root.is_dir(), "subfolders": {}}
+    for sub in SUBFOLDERS:
+        files = [f for f in (root / sub).rglob("*") if f.is_file()] if (root / sub).is_dir() else []
+        out["subfolders"][sub] = {"modules": sum(f.suffix == ".py" for f in files),
+                                  "damaged": sum(f.suffix == ".py" and not _body_ok(f) for f in files),
+                                  "numba_files": sum(f.suffix in (".nbi", ".nbc") for f in files),
+                                  "bytes": sum(f.stat().st_size for f in files)}
+    return out
+
+
+def clear_cache() -> int:
+    """Remove the cache folder's generated modules and numba's cache of them; returns the bytes freed. Only the
+    subfolders this package writes are touched."""
+    root, freed = cache_dir(), 0
+    for sub in SUBFOLDERS:
+        folder = root / sub
+        if folder.is_dir():
+            freed += sum(f.stat().st_size for f in folder.rglob("*") if f.is_file())
+            shutil.rmtree(folder)
+    return freed
