@@ -5,6 +5,7 @@ LoopOutcome made from it."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -28,7 +29,7 @@ UNSIZED = 1 << 31  # nominal length of MuJoCo arrays the callback indexes only a
 STATUS_RUNNING, STATUS_DIVERGED = 0, 1
 
 
-
+@dataclass
 class SimBuffer:
     """One simulation's sim buffer and record array (kept alive while MuJoCo may use their addresses)."""
 
