@@ -22,7 +22,8 @@ from fjr_mujoco.errors import ConfigError
 #: Units of the standard signals; controller signals not listed here are reported as "-" (mixed units).
 UNITS = {
     "time": "s", "q1": "rad", "dq1": "rad/s", "q2": "rad", "dq2": "rad/s", "qd": "rad", "dqd": "rad/s",
-    "ddqd": "rad/s^2", "u": "N m", "theta_hat": "-", "z1": "rad", "z2": "rad/s", "z3": "rad", "z4": "rad/s",
+    "ddqd": "rad/s^2", "u": "N m", "u_applied": "N m", "theta_hat": "-", "z1": "rad", "z2": "rad/s", "z3": "rad",
+    "z4": "rad/s",
     "x3_star": "rad", "x4_star": "rad/s", "x3_bar": "rad", "x4_bar": "rad/s", "rho1": "rad", "rho2": "rad/s",
     "omega1": "-", "omega2": "-",
 }
@@ -203,9 +204,11 @@ def metrics(result: Result, *, t_transient: float = 5.0) -> dict:
     max_abs_error: max over joints and over t >= t_transient of |q1 - qd| [rad]; rms_error: RMS over the same
     window and all joints [rad]; peak_torque: max |u| over the whole run [N m] (every physics step, from
     meta['peak_abs_u'], when the record is thinned by record_every); rms_torque [N m];
-    theta_hat_final; diverged; interrupted (Ctrl-C: a partial run). Window metrics are NaN (reported as null in
-    JSON) when the run ends before
-    t_transient.
+    peak_torque_applied: max |u_applied| [N m], the torque MuJoCo applied (clamped to the motors' rating; every
+    physics step, meta['peak_abs_u_applied']); saturation_fraction: the fraction of control periods in which
+    MuJoCo clamped at least one motor (saturation_fraction_per_joint: per motor); torque_limit: the rating [N m]
+    per motor (None: no limit); theta_hat_final; diverged; interrupted (Ctrl-C: a partial run). Window metrics
+    are NaN (reported as null in JSON) when the run ends before t_transient.
     """
     t = result.time
     e = np.atleast_2d((result["q1"] - result["qd"]).T).T
@@ -220,6 +223,7 @@ def metrics(result: Result, *, t_transient: float = 5.0) -> dict:
         "max_abs_error_per_joint": np.max(np.abs(e[win]), axis=0).tolist() if has_win else None,
         "peak_torque": _peak_torque(result, u),
         "rms_torque": float(np.sqrt(np.mean(u**2))) if u.size else float("nan"),
+        **_saturation(result),
         "theta_hat_final": float(result["theta_hat"][-1]) if "theta_hat" in result.signals and t.size else None,
         "theta_hat_max": float(np.max(result["theta_hat"])) if "theta_hat" in result.signals and t.size else None,
         "diverged": result.diverged,
@@ -228,6 +232,21 @@ def metrics(result: Result, *, t_transient: float = 5.0) -> dict:
     if result.diverged:
         out["divergence"] = result.divergence.as_dict()
     return out
+
+
+def _saturation(result: Result) -> dict:
+    """Applied-torque metrics from the loop's counters in meta (NaN for results made before they existed)."""
+    meta = result.meta
+    periods = int(meta.get("control_periods") or 0)
+    peak = meta.get("peak_abs_u_applied")
+    sat = meta.get("saturated_periods")
+    nan = float("nan")
+    return {
+        "peak_torque_applied": max(float(p) for p in peak) if peak else nan,
+        "saturation_fraction": meta.get("saturated_periods_any", 0) / periods if periods else nan,
+        "saturation_fraction_per_joint": [int(s) / periods for s in sat] if periods and sat else None,
+        "torque_limit": meta.get("torque_limit"),
+    }
 
 
 def _peak_torque(result: Result, u: np.ndarray) -> float:

@@ -118,6 +118,47 @@ class RobotModel:
         m.opt.timestep = float(dt)
         return self.with_model(m)
 
+    @property
+    def torque_limit(self) -> np.ndarray:
+        """(n,) rated motor torque [N m] that MuJoCo clamps the applied torque (``actuator_force``) to: the
+        smaller of the motor's ``forcerange`` (when ``forcelimited``) and ``ctrlrange`` (when ``ctrllimited``; the
+        motors have gear 1, so torque = ctrl), as min(-lo, hi); inf where the motor has no limit."""
+        m = self.model
+        a = self.actuator_id
+        out = np.full(self.n, np.inf)
+        for lim, rng in ((m.actuator_forcelimited[a], m.actuator_forcerange[a]),
+                         (m.actuator_ctrllimited[a], m.actuator_ctrlrange[a])):
+            on = np.asarray(lim, dtype=bool)
+            out[on] = np.minimum(out[on], np.minimum(-rng[on, 0], rng[on, 1]))
+        return out
+
+    def with_torque_limit(self, limit) -> RobotModel:
+        """A copy whose motors are clamped by MuJoCo to |torque| <= ``limit`` (scalar or (n,) [N m]; inf: no
+        limit): ``actuator_forcerange`` = (-limit, limit) with ``forcelimited`` on, ``ctrllimited`` off (so a limit
+        in the file's ctrlrange does not clamp twice). The original is untouched."""
+        lim = np.broadcast_to(np.asarray(limit, dtype=float), (self.n,))
+        if np.any(np.isnan(lim)) or np.any(lim <= 0):
+            raise ConfigError(f"{self.source}: torque limits must be > 0 N m (inf: none), got {lim.tolist()}")
+        m = copy.deepcopy(self.model)
+        for i, a in enumerate(self.actuator_id):
+            m.actuator_ctrllimited[a] = 0
+            finite = bool(np.isfinite(lim[i]))
+            m.actuator_forcelimited[a] = 1 if finite else 0
+            m.actuator_forcerange[a] = (-lim[i], lim[i]) if finite else (0.0, 0.0)
+        return self.with_model(m)
+
+    @property
+    def control_rate(self) -> float | None:
+        """The arm's published control rate [Hz] stored in the model as ``<custom><numeric name="control_rate"
+        data="HZ"/></custom>``, or None when the model gives none."""
+        k = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_NUMERIC, "control_rate")
+        if k < 0:
+            return None
+        rate = float(self.model.numeric_data[self.model.numeric_adr[k]])
+        if not (np.isfinite(rate) and rate > 0):
+            raise ModelError(f"{self.source}: custom numeric 'control_rate' must be > 0 Hz, got {rate}")
+        return rate
+
     def keyframe_link_angles(self, name: str = "home") -> np.ndarray | None:
         """(n,) link angles [rad] of the model's keyframe ``name``, or None when it has no such keyframe."""
         k = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, name)

@@ -5,8 +5,9 @@ Per physics step of length dt (``model.opt.timestep``):
      ``mj_forward`` before ``mj_step`` for RK4, whose split step would not be RK4);
   2. every ``control_every`` steps the controller computes u from those sensors and integrates its own states
      over the control period (zero-order hold);
-  3. u goes to the motors, the disturbances -f1(q1, q1'), -f2(q2, q2') to ``qfrc_applied`` (the paper writes
-     f1, f2 on the left-hand side of eqs. 1-2);
+  3. u goes to the motors (MuJoCo clamps the applied torque, ``actuator_force``, to the motor's rating when the
+     model has one; both are recorded, as ``u`` and ``u_applied``), the disturbances -f1(q1, q1'), -f2(q2, q2')
+     to ``qfrc_applied`` (the paper writes f1, f2 on the left-hand side of eqs. 1-2);
   4. the state is integrated (``mj_step2`` / ``mj_step``).
 A run stops at the first non-finite or runaway value (or a MuJoCo bad-acceleration warning, after which
 MuJoCo would silently reset the state) and keeps everything recorded before it.
@@ -151,6 +152,10 @@ def _python_loop(robot: RobotModel, controller: Controller, reference: Reference
     keep = None
     j = 0  # next record row
     peak_u = np.zeros(n)  # max |u| per joint over every step (the record may be thinned by record_every)
+    applied = d.actuator_force  # MuJoCo's applied torque of the last step (clamped to the rating): a live view
+    peak_applied = np.zeros(n)
+    saturated = np.zeros(n, dtype=np.int64)  # control periods in which MuJoCo clamped the torque, per joint
+    periods = saturated_any = 0
     lim = np.concatenate([np.full(2 * n, limits.angle), np.full(2 * n, limits.rate), np.full(n, limits.torque)])
     interrupted = False
     try:
@@ -177,11 +182,13 @@ def _python_loop(robot: RobotModel, controller: Controller, reference: Reference
                 check_row(t, meas, u, signals, limits, robot)
             if divergence is None:
                 np.maximum(peak_u, np.abs(u), out=peak_u)
-            if divergence is not None or k % record_every == 0:
+            recorded = divergence is not None or k % record_every == 0
+            if recorded:
                 time_arr[j] = t
                 for key, v in (("q1", meas.q1), ("dq1", meas.dq1), ("q2", meas.q2), ("dq2", meas.dq2),
                                ("qd", ref.qd), ("dqd", ref.dqd), ("ddqd", ref.ddqd), ("u", u)):
                     base[key][j] = v
+                base["u_applied"][j] = np.nan  # filled after the step (none is taken at a divergence)
                 for key, v in signals.items():
                     ctrl_log[key][j] = v
                 j += 1
@@ -202,13 +209,22 @@ def _python_loop(robot: RobotModel, controller: Controller, reference: Reference
                 divergence = qacc_divergence(t + dt)
                 keep = j
                 break
+            u_app = applied[act]  # the torque this step applied (mj_step2 computed it from ctrl)
+            if recorded:
+                base["u_applied"][j - 1] = u_app
+            np.maximum(peak_applied, np.abs(u_app), out=peak_applied)
+            if k % control_every == 0:
+                periods += 1
+                clamped = u_app != u
+                saturated += clamped
+                saturated_any += bool(clamped.any())
             if progress is not None and k % 1000 == 0:
                 progress(t)
     except KeyboardInterrupt:  # keep what was recorded; the caller decides what to do
         interrupted = True
         keep = j
     return LoopOutcome(time_arr, base, ctrl_log, j if keep is None else keep, divergence, interrupted, peak_u,
-                       warning_counts(d))
+                       warning_counts(d), peak_applied, saturated, periods, saturated_any)
 
 
 

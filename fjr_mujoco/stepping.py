@@ -23,8 +23,10 @@ from fjr_mujoco.robot import RobotModel
 
 DisturbanceFn = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 INITIAL_MODES = ("rest", "reference", "consistent")
-#: Signals every record holds, each (rows, n), in this order; the controller's own signals follow.
-BASE_SIGNALS = ("q1", "dq1", "q2", "dq2", "qd", "dqd", "ddqd", "u")
+#: Signals every record holds, each (rows, n), in this order; the controller's own signals follow. ``u`` is the
+#: commanded torque (what the law asks, written to ``ctrl``), ``u_applied`` MuJoCo's ``actuator_force`` (the
+#: torque the motor applied, clamped to the rating; NaN in the row a run stopped at, where no step was taken).
+BASE_SIGNALS = ("q1", "dq1", "q2", "dq2", "qd", "dqd", "ddqd", "u", "u_applied")
 
 
 @dataclass(frozen=True, eq=False)
@@ -206,7 +208,9 @@ class LoopOutcome:
     """What a step loop (the Python one of :mod:`fjr_mujoco.simulate` or the compiled one in
     :mod:`fjr_mujoco.compiled`) hands back to the
     one place that builds the :class:`Result`: the record rows (``keep`` of them are valid), how it ended, the
-    per-step peak |u| and MuJoCo's warning counters (name -> count, those > 0)."""
+    per-step peak |u| and MuJoCo's warning counters (name -> count, those > 0); ``peak_applied``: the per-step peak
+    |applied torque| (n,) [N m]; ``saturated``: per joint, the number of control periods whose applied torque
+    differed from the commanded one (MuJoCo clamped it); ``periods``: the number of control periods run."""
 
     time: np.ndarray
     base: dict[str, np.ndarray]
@@ -216,6 +220,10 @@ class LoopOutcome:
     interrupted: bool
     peak_u: np.ndarray
     warnings: dict[str, int]
+    peak_applied: np.ndarray | None = None
+    saturated: np.ndarray | None = None
+    periods: int = 0
+    saturated_any: int = 0  # control periods in which at least one motor was clamped
 
 
 def warning_counts(d: mujoco.MjData) -> dict[str, int]:
@@ -262,6 +270,10 @@ def build_result(robot: RobotModel, controller: Controller, reference: Reference
         "integrator": mujoco.mjtIntegrator(m.opt.integrator).name.removeprefix("mjINT_"),
         "control_every": control_every, "record_every": record_every, "peak_abs_u": out.peak_u.tolist(),
         "control_period": control_every * dt, "duration": duration,
+        "torque_limit": [float(v) if np.isfinite(v) else None for v in robot.torque_limit],
+        "peak_abs_u_applied": None if out.peak_applied is None else out.peak_applied.tolist(),
+        "saturated_periods": None if out.saturated is None else [int(v) for v in out.saturated],
+        "saturated_periods_any": int(out.saturated_any), "control_periods": int(out.periods),
         "controller": controller.describe(), "reference": reference.describe(),
         "initial_state": x0.as_dict() | ({"mode": initial} if isinstance(initial, str) else {}),
         "disturbance": disturbance.description if disturbance else "none",

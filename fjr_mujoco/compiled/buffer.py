@@ -1,5 +1,6 @@
 """The sim buffer: one simulation's header, law parameters, controller states, held torque and signals,
-reference parameters, peak |u| and record array, as the compiled callback reads and writes them; and the
+reference parameters, peak |u|, the motors' clamp (MuJoCo's applied torque), peak applied torque, saturated
+control periods and record array, as the compiled callback reads and writes them; and the
 LoopOutcome made from it."""
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from fjr_mujoco.compiled.kernel import Kernel
+from fjr_mujoco.compiled.kernel import Kernel, actuator_clamp
 from fjr_mujoco.compiled.layout import MAGIC, LayoutError, counts_by_name
 from fjr_mujoco.compiled.reference import ref_params
 from fjr_mujoco.controllers.base import Controller, Measurement
@@ -22,7 +23,7 @@ from fjr_mujoco.stepping import BASE_SIGNALS, LoopOutcome, check_row, qacc_diver
 # header words
 (H_STATUS, H_K, H_J, H_ROWS, H_REC_EVERY, H_CTRL_EVERY, H_N, H_BADQACC0, H_LAST_T, H_DT_CTRL, H_REC_ADDR, H_WIDTH,
  H_PARAMS, H_STATE, H_IDX, H_REF, H_PEAK, H_U, H_SIG, H_NSIG, H_LIM, H_SCRATCH, H_SIZE, H_JERK, H_STEPS,
- H_DIST, H_WARN) = range(27)
+ H_DIST, H_WARN, H_CLAMP, H_PEAK_APPLIED, H_SAT, H_PERIODS, H_SAT_ANY) = range(32)
 HEADER = 32
 NWARNING = len(mujoco.MjData(mujoco.MjModel.from_xml_string("<mujoco/>")).warning)  #: MuJoCo's warning kinds
 UNSIZED = 1 << 31  # nominal length of MuJoCo arrays the callback indexes only at validated indices
@@ -58,6 +59,24 @@ class SimBuffer:
     def peak_u(self) -> np.ndarray:
         p = int(self.buf[H_PEAK])
         return self.buf[p:p + self.n].copy()
+
+    @property
+    def peak_applied(self) -> np.ndarray:
+        p = int(self.buf[H_PEAK_APPLIED])
+        return self.buf[p:p + self.n].copy()
+
+    @property
+    def saturated(self) -> np.ndarray:
+        p = int(self.buf[H_SAT])
+        return self.buf[p:p + self.n].astype(np.int64)
+
+    @property
+    def periods(self) -> int:
+        return int(self.buf[H_PERIODS])
+
+    @property
+    def saturated_any(self) -> int:
+        return int(self.buf[H_SAT_ANY])
 
     @property
     def stop_warnings(self) -> dict[str, int]:
@@ -104,19 +123,20 @@ def make_buffer(robot: RobotModel, kernel: Kernel, reference: Reference, state: 
     sections = [("params", params), ("state", state), ("idx", idx), ("ref", rp), ("peak", np.zeros(n)),
                 ("u", np.zeros(n)), ("sig", np.zeros(kernel.nsig)),
                 ("lim", np.array([limits.angle, limits.rate, limits.torque, th_at])), ("scratch", np.zeros(9 * n)),
-                ("dist", _dist_params(disturbance, n)), ("warn", np.zeros(NWARNING))]
+                ("dist", _dist_params(disturbance, n)), ("warn", np.zeros(NWARNING)),
+                ("clamp", actuator_clamp(robot).ravel()), ("peak_applied", np.zeros(n)), ("sat", np.zeros(n))]
     size = HEADER + sum(len(a) for _, a in sections)
     buf = np.zeros(size)
     at = HEADER
     for (_name, a), h in zip(sections, (H_PARAMS, H_STATE, H_IDX, H_REF, H_PEAK, H_U, H_SIG, H_LIM, H_SCRATCH,
-                                         H_DIST, H_WARN), strict=True):
+                                         H_DIST, H_WARN, H_CLAMP, H_PEAK_APPLIED, H_SAT), strict=True):
         buf[h] = at
         buf[at:at + len(a)] = a
         at += len(a)
     if kernel.nstate != len(state):
         raise ConfigError(f"kernel {kernel.key}: state has {len(state)} values, expected {kernel.nstate}")
     rows = (steps + record_every - 1) // record_every + 1
-    width = 1 + 8 * n + kernel.nsig
+    width = 1 + len(BASE_SIGNALS) * n + kernel.nsig
     rec = np.empty((rows, width))  # rows are read only once written (outcome keeps the first H_J of them)
     buf[[H_STATUS, H_K, H_J, H_ROWS, H_REC_EVERY, H_CTRL_EVERY, H_N, H_BADQACC0, H_LAST_T, H_DT_CTRL, H_WIDTH,
          H_NSIG, H_SIZE, H_JERK, H_STEPS]] = [STATUS_RUNNING, 0, 0, rows, record_every, control_every, n, badqacc0,
@@ -150,7 +170,7 @@ def split_record(sb: SimBuffer, keep: int) -> tuple[np.ndarray, dict, dict]:
     n, rec = sb.n, sb.rec
     time = rec[:, 0]
     base = {key: rec[:, 1 + r * n:1 + (r + 1) * n] for r, key in enumerate(BASE_SIGNALS)}
-    ctrl, at = {}, 1 + 8 * n
+    ctrl, at = {}, 1 + len(BASE_SIGNALS) * n
     for name, shape in sb.kernel.signals:
         size = math.prod(shape)
         ctrl[name] = rec[:, at:at + size].reshape((rec.shape[0], *shape))
@@ -180,5 +200,6 @@ def outcome(robot: RobotModel, sb: SimBuffer, warnings: dict[str, int], limits, 
     time = cut(time)
     base = {k: cut(v) for k, v in base.items()}
     ctrl = {k: cut(v) for k, v in ctrl.items()}
-    return LoopOutcome(time, base, ctrl, keep, divergence, interrupted, sb.peak_u, warnings)
+    return LoopOutcome(time, base, ctrl, keep, divergence, interrupted, sb.peak_u, warnings, sb.peak_applied,
+                       sb.saturated, sb.periods, sb.saturated_any)
 

@@ -12,6 +12,7 @@ from numba import carray, cfunc, njit, types
 
 from fjr_mujoco.compiled.buffer import (
     H_BADQACC0,
+    H_CLAMP,
     H_CTRL_EVERY,
     H_DIST,
     H_DT_CTRL,
@@ -25,10 +26,14 @@ from fjr_mujoco.compiled.buffer import (
     H_NSIG,
     H_PARAMS,
     H_PEAK,
+    H_PEAK_APPLIED,
+    H_PERIODS,
     H_REC_ADDR,
     H_REC_EVERY,
     H_REF,
     H_ROWS,
+    H_SAT,
+    H_SAT_ANY,
     H_SCRATCH,
     H_SIG,
     H_SIZE,
@@ -49,6 +54,21 @@ from fjr_mujoco.compiled.reference import ref_eval, ref_eval_order4
 from fjr_mujoco.robot import USERDATA_WORDS
 
 TIME, NUM, CTRL, QFRC, UD, SENS, WORDS, WARN, NW = 0, 0, 0, 0, 0, 0, 1, 0, 0  # @LAYOUT
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
+def applied(b, c0, n, i, x):
+    """MuJoCo's actuator_force of a plain gain-1 motor commanded x: ctrl clipped to ctrlrange, then the force to
+    forcerange, each clip as mju_clip (x < lo: lo; x > hi: hi; else x, NaN passing); +-inf where a limit is off."""
+    if x < b[c0 + i]:
+        x = b[c0 + i]
+    elif x > b[c0 + n + i]:
+        x = b[c0 + n + i]
+    if x < b[c0 + 2 * n + i]:
+        x = b[c0 + 2 * n + i]
+    elif x > b[c0 + 3 * n + i]:
+        x = b[c0 + 3 * n + i]
+    return x
 
 
 # inline="always" here, on the reference evaluation and on every built-in law and its helpers (numba IR inlining): the
@@ -106,8 +126,11 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
                 rec[j, 1 + (4 + r) * n + i] = ref[r, i]
         for i in range(n):
             rec[j, 1 + 7 * n + i] = u[i]
+        c0 = int(b[H_CLAMP])
+        for i in range(n):  # the applied torque (none at the row a run stops at: the Python loop takes no step)
+            rec[j, 1 + 8 * n + i] = applied(b, c0, n, i, u[i]) if ok else math.nan
         for i in range(nsig):
-            rec[j, 1 + 8 * n + i] = sig[i]
+            rec[j, 1 + 9 * n + i] = sig[i]
         b[H_J] = j + 1
     b[H_LAST_T] = t
     b[H_K] = k + 1
@@ -121,6 +144,20 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
         return
     for i in range(n):
         ctrl[int(idx[4 * n + i])] = u[i]
+    c0, pa0, st0 = int(b[H_CLAMP]), int(b[H_PEAK_APPLIED]), int(b[H_SAT])
+    period = k % int(b[H_CTRL_EVERY]) == 0
+    if period:
+        b[H_PERIODS] += 1
+    clamped = False
+    for i in range(n):  # peak applied torque over every step, control periods in which MuJoCo clamps
+        x = applied(b, c0, n, i, u[i])
+        if abs(x) > b[pa0 + i]:
+            b[pa0 + i] = abs(x)
+        if period and x != u[i]:
+            b[st0 + i] += 1
+            clamped = True
+    if clamped:
+        b[H_SAT_ANY] += 1
     d0 = int(b[H_DIST])
     for f in range(2):  # f1 on the links (q1, q1'), f2 on the rotors (q2, q2'): qfrc_applied = -f, as the Python loop
         o = d0 + f * (4 + 5 * n)

@@ -94,9 +94,36 @@ def compiled_kernel(robot: RobotModel, controller: Controller, reference: Refere
     if isinstance(own, Reference) and own.describe() != reference.describe():
         raise ConfigError("the controller's own reference differs from the simulated one (the compiled law uses "
                           "the latter)")
+    actuator_clamp(robot)
     kernel = kernel_for(controller)
     ref_params(reference)
     return kernel
+
+
+def actuator_clamp(robot: RobotModel) -> np.ndarray:
+    """(4, n) [ctrl lo, ctrl hi, force lo, force hi] of the robot's motors, -inf / inf where a limit is off: what the
+    callback applies to the commanded torque to get MuJoCo's ``actuator_force`` (ctrl clipped to ctrlrange when
+    ctrllimited, force = ctrl for a plain motor of gain 1, then clipped to forcerange when forcelimited, each clip
+    as MuJoCo's ``mju_clip``). ConfigError for a motor whose force is not that (activation dynamics, a bias, a gain
+    other than 1, a delay, actuator damping, or clamping disabled), which the callback cannot mirror."""
+    m = robot.model
+    a = np.asarray(robot.actuator_id)
+    if m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL):
+        raise ConfigError("the model disables ctrl clamping (clampctrl): the applied torque is not mirrored")
+    for what, bad in (("activation dynamics", m.actuator_dyntype[a] != 0),
+                      ("a bias", m.actuator_biastype[a] != 0),
+                      ("a gain other than 1", (m.actuator_gaintype[a] != 0) | (m.actuator_gainprm[a, 0] != 1.0)),
+                      ("a delay", np.asarray(getattr(m, "actuator_delay", np.zeros(m.nu)))[a] != 0),
+                      ("actuator damping", np.asarray(getattr(m, "actuator_damping", np.zeros(m.nu)))[a] != 0)):
+        if np.any(bad):
+            raise ConfigError(f"a motor with {what}: the callback does not mirror MuJoCo's applied torque")
+    out = np.empty((4, len(a)))
+    for row, (lim, rng) in enumerate(((m.actuator_ctrllimited[a], m.actuator_ctrlrange[a]),
+                                      (m.actuator_forcelimited[a], m.actuator_forcerange[a]))):
+        on = np.asarray(lim, dtype=bool)
+        out[2 * row] = np.where(on, rng[:, 0], -np.inf)
+        out[2 * row + 1] = np.where(on, rng[:, 1], np.inf)
+    return out
 
 
 def unsupported(robot: RobotModel, controller: Controller, reference: Reference, disturbance) -> str | None:
