@@ -28,6 +28,31 @@ class _Parser(argparse.ArgumentParser):
                   if " " in self.prog else f"fjr: error: {message} (see 'fjr --help')\n")
 
 
+def torque_limit_arg(text: str) -> str | tuple[float, ...]:
+    """--torque-limit rated | none | VALUE[,VALUE...] [N m] -> RunSpec.torque_limit."""
+    if text in ("rated", "none"):
+        return text
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--torque-limit '{text}': choose rated, none or VALUE[,VALUE...] [N m] (one value for "
+                          "every motor or one per motor)") from None
+
+
+def _add_drive_options(p, *, default_rate: str) -> None:
+    """--control-rate and --torque-limit, the same on run, sweep and compare."""
+    p.add_argument("--control-rate", type=float, default=None, metavar="HZ",
+                   help="control rate [Hz], separate from the physics step (zero-order hold; the period must be a "
+                        f"whole number of physics steps; inf: every step); default: {default_rate}")
+    p.add_argument("--torque-limit", type=torque_limit_arg, default="rated", metavar="rated|none|VALUE[,VALUE...]",
+                   help="motor torque limit enforced by MuJoCo: rated (default: the model's rating, see its "
+                        "README), none, or values [N m] (one for every motor or one per motor)")
+
+
+_RATE_DEFAULT = ("the model's published rate (panda_flex: Franka's 1 kHz), else 1 kHz on arms, else every physics "
+                 "step (the single link, as in the paper)")
+
+
 def _gain_pairs(items: list[str]) -> dict[str, float]:
     out = {}
     for it in items:
@@ -54,8 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--case", default=None, help="the paper's single-link case a or b (single-link models only)")
     r.add_argument("--duration", type=float, default=20.0, help="simulated time [s] (default 20)")
     r.add_argument("--dt", type=float, default=None, help="physics time step [s] (default: the model's)")
-    r.add_argument("--control-every", type=int, default=1,
-                   help="control period as a whole number of physics steps (zero-order hold; default 1)")
+    r.add_argument("--control-every", type=int, default=None,
+                   help="control period as a whole number of physics steps (instead of --control-rate)")
+    _add_drive_options(r, default_rate=_RATE_DEFAULT)
     r.add_argument("--initial", default=None,
                    help="initial state: reference, rest or consistent (the rest state the controller holds); "
                         "default: consistent with --gains suggested (whose fast rotor stage turns the reference "
@@ -188,6 +214,7 @@ def _add_sweep_parser(sub) -> None:
     s.add_argument("--x3-law", default=None,
                    help="backstepping first virtual control (printed, feedforward, scaled, feedforward_scaled; "
                         "default as fjr run), see 'fjr run --help'")
+    _add_drive_options(s, default_rate=_RATE_DEFAULT)
     s.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask distributed scheduler address (e.g. tcp://host:8786) instead of local processes")
     s.add_argument("--batch", type=int, default=16, metavar="N",
@@ -215,6 +242,7 @@ def _add_compare_parser(sub) -> None:
                    help="pairs needing more physics steps than this are listed as not run (default 2e7)")
     c.add_argument("--workers", type=int, default=None, help="worker processes of the sweeps (default: all cores)")
     c.add_argument("--out", default="runs/compare", help="output folder (default runs/compare)")
+    _add_drive_options(c, default_rate=_RATE_DEFAULT)
 
 
 def _cmd_compare(a: argparse.Namespace) -> int:
@@ -239,7 +267,8 @@ def _cmd_compare(a: argparse.Namespace) -> int:
     out = Path(a.out)
     check_output_dir(out)
     cfg = CompareConfig(models=models, controllers=controllers, duration=a.duration, spec=a.spec, samples=a.samples,
-                        seed=a.seed, max_steps=a.max_steps, workers=a.workers)
+                        seed=a.seed, max_steps=a.max_steps, workers=a.workers, control_rate=a.control_rate,
+                        torque_limit=a.torque_limit)
     rows = run_compare(cfg, out)
     ok = sum(r["status"] == "ok" for r in rows)
     print(f"fjr compare: {len(rows)} pairs, {ok} ran to the end; wrote {out / 'table.md'}, {out / 'table.csv'}, "
@@ -259,7 +288,7 @@ def _cmd_sweep(a: argparse.Namespace) -> int:
                       theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None, bounds=a.bounds,
                       gains=a.gains,
                       design_box=tuple(a.design_box) if a.design_box else None, dsc_law=a.dsc_law,
-                      x3_law=a.x3_law)
+                      x3_law=a.x3_law, control_rate=a.control_rate, torque_limit=a.torque_limit)
     s = run_sweep(cfg, a.samples, a.out, workers=a.workers, scheduler=a.scheduler, progress=not a.no_progress,
                   figures=not a.no_figures, batch=a.batch)
     err = s["max_abs_error_total"] or {}
@@ -274,7 +303,8 @@ def run_spec_from_args(a: argparse.Namespace):
     """The :class:`~fjr_mujoco.run.RunSpec` described by ``fjr run``'s arguments (the namespace stops here)."""
     from fjr_mujoco.run import RunSpec
     return RunSpec(model=a.model, controller=a.controller, case=a.case, duration=a.duration, dt=a.dt,
-                   control_every=a.control_every, initial=a.initial, gains=a.gains,
+                   control_every=a.control_every, control_rate=a.control_rate, torque_limit=a.torque_limit,
+                   initial=a.initial, gains=a.gains,
                    gain=tuple(sorted(_gain_pairs(a.gain).items())), bounds=a.bounds,
                    design_box=tuple(a.design_box) if a.design_box else None, filter_init=a.filter_init,
                    theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None, law=a.law, cancel_a2=a.cancel_a2,
@@ -370,6 +400,11 @@ def _cmd_run(a: argparse.Namespace) -> int:
     th = met["theta_hat_final"]
     print(f"  max |z1| (t >= {plan.transient:g} s) = {met['max_abs_error']:.4g} rad, RMS = {met['rms_error']:.4g} "
           f"rad, peak |u| = {met['peak_torque']:.4g} N m" + (f", theta-hat final = {th:.4g}" if th is not None else ""))
+    limit = met["torque_limit"]
+    print(f"  control period {plan.control_period:g} s ({plan.control_every} step(s)); applied torque peak "
+          f"{met['peak_torque_applied']:.4g} N m, limit "
+          + ("none" if not any(v is not None for v in limit) else f"{limit} N m")
+          + f", saturated in {100 * met['saturation_fraction']:.3g} % of control periods")
     if not np.any(result.time >= plan.transient):
         if stopped:
             print(f"  (the run stopped at t = {met['t_end']:.4g} s, before the metrics window t >= "
@@ -378,7 +413,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
             print(f"  (no samples at t >= --transient {plan.transient:g} s: the error metrics are undefined; lower "
                   f"--transient)")
     if "dt_check" in met:
-        period = spec.control_every * dt
+        period = plan.control_period
         print(f"  dt check (plant step refined, control period {period:g} s held): {met['dt_check']['message']}")
         print(f"  control-rate check (control period refined with the step): "
               f"{met['control_rate_check']['message']}")
@@ -453,6 +488,12 @@ def _add_flexify_parser(sub) -> None:
                         "ROS_PACKAGE_PATH, AMENT_PREFIX_PATH, installed Python distributions' share folders)")
     f.add_argument("--timestep", type=float, default=None,
                    help="output time step [s] (default: 0.1 / the fastest spring mode, printed)")
+    f.add_argument("--torque-limit", default=None, metavar="none|VALUE[,VALUE...]",
+                   help="motors' rated torque [N m], one value or one per flexible joint (default: the URDF's "
+                        "<limit effort>, or the MJCF's actuatorfrcrange / actuator forcerange; none: no limit)")
+    f.add_argument("--control-rate", type=float, default=None, metavar="HZ",
+                   help="the arm's published control rate [Hz] written into the model (default: --robot's "
+                        "control_rate in examples/robots.toml, else none: fjr run then uses 1 kHz)")
     f.add_argument("--home", default=None, metavar="Q1,...",
                    help="link angles [rad] of the keyframe 'home', one per flexible joint (default: the input's "
                         "'home', else the joint-range midpoints)")
@@ -520,6 +561,10 @@ def _cmd_flexify(a: argparse.Namespace) -> int:
         home = _per_joint_arg(a.home, "home")
         home = [home] if isinstance(home, float) else home
     timestep = a.timestep if a.timestep is not None else cfg.get("timestep")
+    torque_limit = cfg.get("torque_limit")
+    if a.torque_limit is not None:
+        torque_limit = "none" if a.torque_limit == "none" else _per_joint_arg(a.torque_limit, "torque-limit")
+    control_rate = a.control_rate if a.control_rate is not None else cfg.get("control_rate")
     argv = " ".join(x[2:] + "=" if x.startswith("--") else x for x in sys.argv[1:]).replace("= ", "=")
     header = (f"GENERATED by fjr flexify from {src.name} (command line, options without their '--'): {argv}\n"
               f"Drive values from {origin}.\n" + (cfg.get("sources", "") + "\n" if cfg.get("sources") else ""))
@@ -528,7 +573,8 @@ def _cmd_flexify(a: argparse.Namespace) -> int:
             src, out, stiffness=params["stiffness"], rotor_inertia=params["rotor_inertia"],
             motor_damping=params["motor_damping"], joints=_name_list(a.joints) or cfg.get("joints"),
             exclude=_name_list(a.exclude) or cfg.get("exclude", ()), timestep=timestep, home=home,
-            header=header.replace("--", "-"), package_path=a.package_path, scene=True)
+            header=header.replace("--", "-"), package_path=a.package_path, scene=True,
+            torque_limit=torque_limit, control_rate=control_rate)
     except ValueError as exc:
         raise ConfigError(" ".join(str(exc).split())) from None
     robot = load_robot(rep.scene)  # the output follows the convention (raises otherwise)
@@ -541,6 +587,9 @@ def _cmd_flexify(a: argparse.Namespace) -> int:
           "N m s/rad")
     print(f"  keyframe 'home': q = {np.round(rep.home, 4).tolist()} rad ({rep.home_source})")
     print(f"  time step: {rep.timestep_rule}")
+    lim = [v if np.isfinite(v) else None for v in rep.torque_limits]
+    print(f"  motor torque limits (MuJoCo forcerange): {lim} N m"
+          + (f"; control rate {rep.control_rate:g} Hz" if rep.control_rate is not None else ""))
     for note in rep.notes:
         print(f"  {note}")
     print(f"  run it: fjr run {rep.scene.parent} --duration 2   (the arms' default DSC law runs at dt = min(this "

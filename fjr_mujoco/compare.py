@@ -50,6 +50,8 @@ class CompareConfig:
     seed: int = 0
     max_steps: float = 2e7
     workers: int | None = None
+    control_rate: float | None = None  # [Hz] every run's (fjr_mujoco.run.RunSpec.control_rate; None: its default)
+    torque_limit: str | tuple[float, ...] = "rated"  # fjr_mujoco.run.RunSpec.torque_limit
 
 
 def control_energy(result: Result) -> float:
@@ -95,7 +97,8 @@ def run_pair(cfg: CompareConfig, model: str, controller: str, out: Path, *, prog
     rdir.mkdir(parents=True, exist_ok=True)
     rec: dict = {"model": model, "controller": controller}
     try:
-        plan = plan_run(RunSpec(model=model, controller=controller, duration=cfg.duration, max_steps=math.inf))
+        plan = plan_run(RunSpec(model=model, controller=controller, duration=cfg.duration, max_steps=math.inf,
+                                control_rate=cfg.control_rate, torque_limit=cfg.torque_limit))
     except FjrError as exc:
         rec.update(status="not run", note=f"refused: {' '.join(str(exc).split())}")
         write_json(rdir / "status.json", rec)
@@ -123,7 +126,8 @@ def run_pair(cfg: CompareConfig, model: str, controller: str, out: Path, *, prog
         s = plan.spec
         sweep = SweepConfig(model=model, spec=load_spec(cfg.spec), seed=cfg.seed, controller=controller,
                             duration=cfg.duration, initial=plan.initial, transient=plan.transient,
-                            gains=s.gains, dsc_law=plan.dsc_options.law if plan.dsc_options else None)
+                            gains=s.gains, dsc_law=plan.dsc_options.law if plan.dsc_options else None,
+                            control_rate=cfg.control_rate, torque_limit=cfg.torque_limit)
         summary = run_sweep(sweep, cfg.samples, rdir / "sweep", workers=cfg.workers, progress=progress,
                             figures=False)
         rec["perturbed"] = {"success_rate": summary["success_rate"], "samples": summary["samples"]}

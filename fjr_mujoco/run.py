@@ -37,6 +37,7 @@ GAIN_CHOICES = ("printed", "suggested")
 CASE_BOUNDS = ("printed", "assumption3")  # with --case: the paper's printed phi, or phi satisfying Assumption 3
 MODEL_BOUNDS = ("design", "paper")  # without --case: designed from the model, or the paper's single-link phi
 BOX_MARGIN = 0.5  # [rad] the derived DSC laws' default design box: the reference's range widened by this
+DEFAULT_ARM_RATE = 1000.0  # [Hz] control rate of a multi-joint arm whose model publishes none (a common servo rate)
 
 
 @dataclass(frozen=True)
@@ -89,8 +90,18 @@ class RunSpec:
     """A closed-loop run as the user describes it; None means "the documented default" (see :func:`plan_run`).
 
     model: a name under ``models/`` or a path to an MJCF file. controller: a key of :data:`CONTROLLERS`.
-    case: the paper's single-link case ("a", "b"), single-joint models only. duration [s]; dt [s] (None: the
-    model's, lowered to what the gain rule needs). gains: "printed" (the paper's Sec. 5 values) or "suggested"
+    case: the paper's single-link case ("a", "b"), single-joint models only. duration [s]; dt [s]: the physics
+    step (None: at a control rate, min(the model's, :func:`affordable_dt`), shortened so the control period is a
+    whole number of steps; else the model's, lowered to what the gain rule needs).
+    control_rate [Hz]: how often the controller runs (zero-order hold in between), separate from the physics step;
+    inf: every physics step; None: the model's published rate (``<custom><numeric name="control_rate">``, e.g.
+    Franka's 1 kHz), else :data:`DEFAULT_ARM_RATE` on a multi-joint arm, else every step (the single link keeps the
+    paper's setting). The control period must be a whole number of physics steps (refused otherwise).
+    control_every: instead of control_rate, the period as a number of physics steps (the older setting).
+    Every gain rule designs for the control period, not the physics step.
+    torque_limit: "rated" (the motors' rating in the model, which MuJoCo enforces: ``actuator_forcerange``),
+    "none", or values [N m] (one for every motor or one per motor) that replace the rating.
+    gains: "printed" (the paper's Sec. 5 values) or "suggested"
     (the DSC gain rule, :mod:`fjr_mujoco.tuning`; for backstepping :func:`fjr_mujoco.tuning.suggest_backstepping`).
     gain: overrides as (name, value) pairs. bounds: with a case
     "printed" | "assumption3", else "design" | "paper". design_box: (lo, hi) [rad] workspace of the bound design.
@@ -115,7 +126,9 @@ class RunSpec:
     case: str | None = None
     duration: float = 20.0
     dt: float | None = None
-    control_every: int = 1
+    control_every: int | None = None
+    control_rate: float | None = None
+    torque_limit: str | tuple[float, ...] = "rated"
     initial: str | None = None
     gains: str | None = None
     gain: tuple[tuple[str, float], ...] = ()
@@ -143,9 +156,25 @@ class RunSpec:
             raise ConfigError(f"duration must be > 0 s, got {self.duration}")
         if self.dt is not None and not (math.isfinite(self.dt) and self.dt > 0):
             raise ConfigError(f"dt must be > 0 s, got {self.dt}")
-        if int(self.control_every) != self.control_every or self.control_every < 1:
+        if self.control_every is not None and (int(self.control_every) != self.control_every
+                                               or self.control_every < 1):
             raise ConfigError(f"control_every (--control-every) must be a whole number >= 1 of physics steps, got "
                               f"{self.control_every}")
+        if self.control_rate is not None:
+            if not (self.control_rate > 0):  # NaN fails too; inf: every physics step
+                raise ConfigError(f"control_rate (--control-rate) must be > 0 Hz (inf: every physics step), got "
+                                  f"{self.control_rate}")
+            if self.control_every is not None:
+                raise ConfigError("give control_rate (--control-rate) or control_every (--control-every), not both")
+        if isinstance(self.torque_limit, str):
+            if self.torque_limit not in ("rated", "none"):
+                raise ConfigError(f"torque_limit (--torque-limit) '{self.torque_limit}' is unknown; choose rated, "
+                                  "none or VALUE[,VALUE...] [N m]")
+        else:
+            vals = tuple(float(v) for v in self.torque_limit)
+            if not vals or any(not (v > 0) for v in vals):
+                raise ConfigError(f"torque_limit (--torque-limit) values must be > 0 N m, got {list(vals)}")
+            object.__setattr__(self, "torque_limit", vals)
         if self.record_every is not None and (int(self.record_every) != self.record_every or self.record_every < 1):
             raise ConfigError(f"record_every (--record-every) must be a whole number >= 1 of physics steps, got "
                               f"{self.record_every}")
@@ -224,6 +253,12 @@ class RunPlan:
     steps: int
     notes: tuple[str, ...]
     bs_options: object | None = None  # BacksteppingOptions of a backstepping x3* variant (x3_law, link weight)
+    control_every: int = 1  # physics steps per control period (from the spec's control rate or control_every)
+
+    @property
+    def control_period(self) -> float:
+        """[s] the controller's sampling period, control_every physics steps."""
+        return self.control_every * self.dt
 
     @property
     def dt(self) -> float:
@@ -239,24 +274,27 @@ class RunPlan:
         dt (the controller runs faster), which says how far the sampled law is from its continuous-time form."""
         robot = self.robot.with_timestep(dt)
         spacing = self.record_every * self.dt
-        spec, what = self.spec, "same controller"
+        spec, what, every = self.spec, "same controller", self.control_every
         if hold_control_period:
-            k = self.spec.control_every * self.dt / dt
+            k = self.control_every * self.dt / dt
             if abs(k - round(k)) > 1e-9 * k or round(k) < 1:
-                raise ConfigError(f"holding the control period {self.spec.control_every * self.dt:g} s at dt = "
+                raise ConfigError(f"holding the control period {self.control_period:g} s at dt = "
                                   f"{dt:g} s needs a whole number of steps per period, got {k:.6g} (use a "
                                   "factor 1/k, e.g. 0.5)")
-            spec = replace(spec, control_every=int(round(k)))
-            what = f"same controller, same control period {self.spec.control_every * self.dt:g} s"
-        return replace(self, spec=spec, robot=robot, steps=int(round(self.spec.duration / dt)),
+            every = int(round(k))
+            what = f"same controller, same control period {self.control_period:g} s"
+        return replace(self, spec=spec, robot=robot, steps=int(round(self.spec.duration / dt)), control_every=every,
                        record_every=max(1, int(round(spacing / dt))),
                        notes=(*self.notes, f"rerun at dt = {dt:g} s ({what}) for the step check"))
 
     def describe(self) -> dict:
         """JSON-able provenance: the spec and what was decided."""
         from dataclasses import asdict
-        return {"spec": asdict(self.spec), "dt": self.dt, "initial": self.initial, "transient": self.transient,
-                "record_every": self.record_every, "notes": list(self.notes)}
+        return {"spec": asdict(self.spec), "dt": self.dt, "control_every": self.control_every,
+                "control_period": self.control_period,
+                "torque_limit": [float(v) if np.isfinite(v) else None for v in self.robot.torque_limit],
+                "initial": self.initial, "transient": self.transient, "record_every": self.record_every,
+                "notes": list(self.notes)}
 
 
 @dataclass
@@ -404,6 +442,63 @@ def affordable_dt(robot) -> float:
     return float(min(float(robot.model.opt.timestep), float(f"{nice:.3g}")))
 
 
+def control_timing(spec: RunSpec, robot, notes: list[str]) -> tuple[float | None, float | None, int]:
+    """(control period [s] or None, physics step dt [s] or None, physics steps per control period) of a run.
+
+    A finite control rate (the spec's, else the model's published one, else :data:`DEFAULT_ARM_RATE` on a
+    multi-joint arm without a paper case): the period is 1 / rate and dt the spec's, or min(the model's step,
+    :func:`affordable_dt`: dt omega_max ~ 0.01 for the fastest spring mode) shortened to the next whole fraction of
+    the period; a spec dt that does not divide the period is refused. Otherwise (rate inf, control_every given, or
+    one joint without a rate: the paper's control at every step) the period is None (control_every steps of the dt
+    decided later) and dt the spec's (None: decided by the caller, as before)."""
+    rate = spec.control_rate
+    if rate is None and spec.control_every is None:
+        rate = robot.control_rate
+        if rate is not None:
+            notes.append(f"control rate: {rate:g} Hz, the model's published rate (--control-rate to change)")
+        elif robot.n > 1 and spec.case is None:
+            rate = DEFAULT_ARM_RATE
+            notes.append(f"control rate: {rate:g} Hz (the default on arms whose model publishes none; "
+                         "--control-rate to change)")
+    if rate is None or not math.isfinite(rate):
+        return None, spec.dt, int(spec.control_every or 1)
+    period = 1.0 / rate
+    if spec.dt is not None:
+        k = period / spec.dt
+        if round(k) < 1 or abs(k - round(k)) > 1e-9 * k:
+            raise ConfigError(f"{robot.source}: the control period 1 / {rate:g} Hz = {period:g} s is not a whole "
+                              f"number of physics steps dt = {spec.dt:g} s (ratio {k:.6g}); choose dt = period / k "
+                              f"for a whole k (e.g. {period / max(1, math.ceil(k - 1e-9)):.6g} s), or another rate")
+        return period, float(spec.dt), int(round(k))
+    target = min(float(robot.model.opt.timestep), affordable_dt(robot))
+    k = max(1, math.ceil(period / target * (1 - 1e-12)))
+    dt = period / k
+    notes.append(f"dt = {dt:.6g} s: the control period {period:g} s in {k} physics step(s) of at most min(the "
+                 f"model's {robot.model.opt.timestep:g} s, 0.01 / omega_max = {0.01 / robot.fastest_mode():.3g} s "
+                 "on the 1-2-5 scale), for the spring modes")
+    return period, dt, k
+
+
+def apply_torque_limit(robot, limit, notes: list[str]):
+    """The robot with the run's motor torque limit (``RunSpec.torque_limit``) as MuJoCo actuator limits."""
+    if limit == "rated":
+        rated = robot.torque_limit
+        if np.all(np.isinf(rated)):
+            notes.append("torque limit: none (the model gives no motor rating)")
+        else:
+            notes.append(f"torque limit: the model's rating {[float(v) for v in rated]} N m, enforced by MuJoCo "
+                         "(--torque-limit none to lift it)")
+        return robot
+    if limit == "none":
+        return robot.with_torque_limit(np.inf)
+    vals = np.asarray(limit, dtype=float)
+    if vals.size not in (1, robot.n):
+        raise ConfigError(f"{robot.source}: torque_limit (--torque-limit) needs 1 or {robot.n} values (one per "
+                          f"motor: {', '.join(robot.joint_names)}), got {vals.size}")
+    notes.append(f"torque limit: {vals.tolist()} N m (given), enforced by MuJoCo")
+    return robot.with_torque_limit(vals)
+
+
 def reference_centre(robot) -> tuple[np.ndarray, str]:
     """(n,) centre of the reference [rad] and where it came from: keyframe ``home``, else the joint-range midpoints
     (0 for unlimited joints; see RobotModel.home_or_midpoints)."""
@@ -478,7 +573,7 @@ def plan_run(spec: RunSpec) -> RunPlan:
     if not dsc_family and s.dsc_law is not None:
         raise ConfigError(f"dsc law (--dsc-law) applies to the DSC controllers, not to '{s.controller}'")
     suggestion = None
-    dt = s.dt
+    period, dt, control_every = control_timing(s, robot, notes)
     dsc_options = None
     bs_options = None
     if dsc_family and dsc_law != "printed":
@@ -495,7 +590,8 @@ def plan_run(spec: RunSpec) -> RunPlan:
             notes.append(f"dt = {dt:g} s for the {dsc_law} law: min(the model's {robot.model.opt.timestep:g} s, "
                          f"0.01 / omega_max = {0.01 / robot.fastest_mode():.3g} s on the 1-2-5 scale); set dt "
                          "to trade error for speed (docs/law_tradeoff.md)")
-        suggestion = suggest_law(robot, design, law=dsc_law, dt=dt, per_joint=s.link_weight == "per-joint")
+        rule_dt = period if period is not None else control_every * dt  # the rule designs for the control period
+        suggestion = suggest_law(robot, design, law=dsc_law, dt=rule_dt, per_joint=s.link_weight == "per-joint")
         bounds = suggestion.bounds
         notes.append(f"law: {dsc_law}, a derived variant of Theorem 2 (not the printed eq. 41; --dsc-law printed "
                      f"for the paper's): {suggestion.summary()}")
@@ -516,7 +612,8 @@ def plan_run(spec: RunSpec) -> RunPlan:
             notes.append(f"dt = {dt:g} s for the backstepping {x3_law} x3 law: min(the model's "
                          f"{robot.model.opt.timestep:g} s, 0.01 / omega_max = {0.01 / robot.fastest_mode():.3g} s on "
                          "the 1-2-5 scale), as the DSC variants; set dt to trade error for speed")
-        suggestion = suggest_backstepping(robot, design, dt=dt, x3_law=x3_law,
+        rule_dt = period if period is not None else control_every * dt  # the rule designs for the control period
+        suggestion = suggest_backstepping(robot, design, dt=rule_dt, x3_law=x3_law,
                                           per_joint=s.link_weight == "per-joint", cancel_a2=s.cancel_a2)
         bounds = suggestion.bounds
         what = ("a derived variant of Theorem 1 (not the printed eq. 19; --x3-law printed for the paper's)"
@@ -545,7 +642,10 @@ def plan_run(spec: RunSpec) -> RunPlan:
         from fjr_mujoco.tuning import suggest_gains
         suggestion = suggest_gains(design)
         notes.append(suggestion.summary())
-        if dt is None and suggestion.dt_max < robot.model.opt.timestep:
+        if period is not None and suggestion.dt_max < period:
+            notes.append(f"the suggested gains need a control period <= {suggestion.dt_max:.3g} s; this run's is "
+                         f"{period:g} s (the control rate is kept: the sampled loop may diverge)")
+        elif dt is None and suggestion.dt_max < robot.model.opt.timestep:
             dt = suggestion.dt_max
             notes.append(f"dt lowered from the model's {robot.model.opt.timestep:g} s to {dt:.3g} s for the "
                          "suggested gains (set dt to override)")
@@ -556,6 +656,7 @@ def plan_run(spec: RunSpec) -> RunPlan:
                      "from Pinocchio, K, J, B from the MJCF) and keeps it under a perturbed plant")
     parts = {"robot": robot, "design": design, "suggestion": suggestion}
     gains = apply_overrides(entry.default_gains(parts), dict(s.gain), s.controller)
+    robot = apply_torque_limit(robot, s.torque_limit, notes)
     if dt is not None:
         robot = robot.with_timestep(dt)
     if not s.allow_large_dt:
@@ -581,14 +682,14 @@ def plan_run(spec: RunSpec) -> RunPlan:
         transient = float(s.transient)
     steps = int(round(s.duration / dt))
     from fjr_mujoco.simulate import resolve_record_every
-    record_every = resolve_record_every(dt, s.control_every, s.record_every, s.record_rate)
+    record_every = resolve_record_every(dt, control_every, s.record_every, s.record_rate)
     if s.record_every is None and s.record_rate is None and record_every > 1:
         notes.append(f"record: one row every {record_every} steps, at min(the control rate, 1 kHz) (the divergence "
                      "test and the peak torque still see every step)")
     plan = RunPlan(spec=s, robot=robot, bounds=bounds, design=design, suggestion=suggestion, gains=gains,
                    reference=reference, disturbance=disturbance, initial=initial, transient=transient,
                    dsc_options=dsc_options, record_every=record_every, steps=steps, notes=tuple(notes),
-                   bs_options=bs_options)
+                   bs_options=bs_options, control_every=control_every)
     if steps > s.max_steps:
         cost = measured_step_cost(plan)
         estimate = (f"about {steps * cost / 3600:.3g} h at the {cost * 1e6:.3g} us/step measured on this machine"
@@ -621,7 +722,7 @@ def build_run(plan: RunPlan | RunSpec, *, plant=None, disturbance=None, nonideal
         plan = plan_run(plan)
     entry = CONTROLLERS[plan.spec.controller]
     controller = entry.build(plan)
-    control_every = plan.spec.control_every
+    control_every = plan.control_every
     if nonideal is not None and not nonideal.is_ideal:
         from fjr_mujoco.controllers.nonideal import NonIdealController
         controller = NonIdealController(controller, nonideal, rng)
@@ -633,5 +734,6 @@ def build_run(plan: RunPlan | RunSpec, *, plant=None, disturbance=None, nonideal
                control_every=control_every)
 
 
-__all__ = ["CONTROLLERS", "ControllerEntry", "ReferenceSpec", "Run", "RunPlan", "RunSpec", "apply_overrides",
-           "build_run", "plan_run", "reference_centre", "register_controller"]
+__all__ = ["CONTROLLERS", "DEFAULT_ARM_RATE", "ControllerEntry", "ReferenceSpec", "Run", "RunPlan", "RunSpec",
+           "apply_overrides", "apply_torque_limit", "build_run", "control_timing",
+           "plan_run", "reference_centre", "register_controller"]

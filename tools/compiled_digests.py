@@ -6,6 +6,12 @@ signal (names, shapes and float64 bytes, in name order), the time vector, the pe
 were made on; ``check`` recomputes them and prints the cases that changed. ``tests/test_compiled_digests.py``
 checks a cheap subset in the suite.
 
+The cases pin the settings the digests were made with, which are no longer the defaults (issue 22): control at
+every physics step (``control_rate=inf``; the arms now default to their real rate, 1 kHz) and no motor torque limit
+(``torque_limit="none"``; the shipped arms now carry a rating). ``u_applied`` (the applied torque, recorded since
+issue 22) is left out of the digest: it did not exist when the digests were made, and with no limit it equals ``u``
+(tests/test_real_drives.py checks that).
+
 Why a CPU name is stored: the compiled baselines let LLVM fuse multiply-adds (``fastmath={'contract'}``), so their
 last bits depend on the instruction set the JIT targets. A digest is only comparable on the CPU it was made on;
 elsewhere the check falls back to the stored summary numbers within a rounding tolerance.
@@ -24,6 +30,7 @@ import numpy as np
 DIGEST_FILE = Path(__file__).resolve().parents[1] / "tests" / "data" / "compiled_digests.json"
 
 MODELS = {"single_link": 0.3, "two_link_planar": 0.2, "two_link_paper": 0.2, "three_link": 0.1, "panda_flex": 0.02}
+NEW_SIGNALS = ("u_applied",)  # recorded since the digests were made (see the module docstring)
 CONTROLLERS = ("dsc", "backstepping", "dsc_nonadaptive", "pd_gravity", "torque_pd", "composite",
                "feedback_linearization", "command_filtered")
 
@@ -41,7 +48,8 @@ def cpu_name() -> str:
 
 def run_case(model: str, controller: str):
     from fjr_mujoco.run import RunSpec, build_run, plan_run
-    plan = plan_run(RunSpec(model=model, controller=controller, duration=MODELS[model], backend="compiled"))
+    plan = plan_run(RunSpec(model=model, controller=controller, duration=MODELS[model], backend="compiled",
+                            control_rate=float("inf"), torque_limit="none"))
     return build_run(plan).simulate()
 
 
@@ -49,7 +57,7 @@ def digest(result) -> dict:
     """SHA-256 of the result's numbers, and a few summary values for the cross-CPU fallback."""
     h = hashlib.sha256()
     arrays = {"time": np.asarray(result.time, dtype=np.float64)} | {
-        k: np.asarray(v, dtype=np.float64) for k, v in result.signals.items()}
+        k: np.asarray(v, dtype=np.float64) for k, v in result.signals.items() if k not in NEW_SIGNALS}
     for name in sorted(arrays):
         a = np.ascontiguousarray(arrays[name])
         h.update(name.encode() + str(a.shape).encode() + a.tobytes())

@@ -61,6 +61,8 @@ class SweepConfig:
     design_box: tuple[float, float] | None = None  # workspace (lo, hi) [rad] of the bound design (None: joint ranges)
     dsc_law: str | None = None  # DSC variant (fjr_mujoco.run.RunSpec.dsc_law; None: the builder's default)
     x3_law: str | None = None  # backstepping variant (fjr_mujoco.run.RunSpec.x3_law; None: the builder's default)
+    control_rate: float | None = None  # [Hz] (fjr_mujoco.run.RunSpec.control_rate; None: the builder's default)
+    torque_limit: str | tuple[float, ...] = "rated"  # fjr_mujoco.run.RunSpec.torque_limit
 
     def identity(self) -> dict:
         """What a resumed sweep must share with the original (JSON-able)."""
@@ -79,7 +81,7 @@ class SweepConfig:
                        gains=self.gains, bounds=None if self.bounds == "design" else self.bounds,  # the default
                        design_box=self.design_box,
                        theta_bounds=self.theta_bounds, transient=self.transient, dsc_law=self.dsc_law,
-                       x3_law=self.x3_law)
+                       x3_law=self.x3_law, control_rate=self.control_rate, torque_limit=self.torque_limit)
 
 
 def nominal_plan(cfg: SweepConfig):
