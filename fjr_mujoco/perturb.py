@@ -9,6 +9,14 @@ Model parameters (:func:`apply_changes`):
 parameter            model field                                                 unit
 ==================== =========================================================== ==============
 stiffness            ``tendon_stiffness`` of ``<joint>_spring`` (K)              N m/rad
+stiffness_quadratic  ``tendon_stiffnesspoly[0]`` of the spring: k2 of the        N m/rad^2
+                     polynomial spring K x + k2 x^2 + k3 x^3 (x = q1 - q2)
+stiffness_cubic      ``tendon_stiffnesspoly[1]``: k3, a hardening gear (k3 > 0)  N m/rad^3
+rotor_friction       ``dof_frictionloss`` of ``<joint>_rotor`` (Coulomb          N m
+                     friction of the motor and gear)
+torque_limit         ``actuator_forcerange`` = (-v, v) of ``<joint>_motor``,     N m
+                     ``forcelimited`` on (``ctrllimited`` off): the motor's
+                     rating, which MuJoCo clamps the applied torque to
 rotor_inertia        ``dof_armature`` of ``<joint>_rotor`` (J or B of eq. 2)     kg m^2
 motor_damping        ``dof_damping`` of ``<joint>_rotor``                        N m s/rad
 link_damping         ``dof_damping`` of ``<joint>`` (viscous link friction)      N m s/rad
@@ -61,6 +69,10 @@ from fjr_mujoco.robot import RobotModel
 
 PARAMETERS: dict[str, str] = {
     "stiffness": "N m/rad",
+    "stiffness_quadratic": "N m/rad^2",
+    "stiffness_cubic": "N m/rad^3",
+    "rotor_friction": "N m",
+    "torque_limit": "N m",
     "rotor_inertia": "kg m^2",
     "motor_damping": "N m s/rad",
     "link_damping": "N m s/rad",
@@ -78,9 +90,9 @@ DISTURBANCE_PARAMETERS: dict[str, str] = {
     f"{f}_{form}": unit for f in ("f1", "f2") for form, unit in
     (("cos", "N m"), ("bias", "N m"), ("sin_amp", "N m"), ("sin_omega", "rad/s"), ("sin_phase", "rad"))
 }
-_POSITIVE = {"stiffness", "rotor_inertia", "link_mass_scale", "link_mass", "link_inertia_scale",
+_POSITIVE = {"stiffness", "torque_limit", "rotor_inertia", "link_mass_scale", "link_mass", "link_inertia_scale",
              "rotor_body_inertia"}
-_SIGNED = {"com_x", "com_y", "com_z"}
+_SIGNED = {"com_x", "com_y", "com_z", "stiffness_quadratic", "stiffness_cubic"}
 #: Fields ``mj_setConst`` recomputes from the primary ones (they may change with any inertial change).
 DERIVED_FIELDS = frozenset({
     "actuator_acc0", "actuator_length0", "body_invweight0", "body_subtreemass", "cam_poscom0", "cam_pos0",
@@ -91,6 +103,10 @@ DERIVED_FIELDS = frozenset({
 #: Primary fields each parameter writes (``tests/test_perturb.py`` checks nothing else changes).
 FIELDS: dict[str, frozenset[str]] = {
     "stiffness": frozenset({"tendon_stiffness"}),
+    "stiffness_quadratic": frozenset({"tendon_stiffnesspoly"}),
+    "stiffness_cubic": frozenset({"tendon_stiffnesspoly"}),
+    "rotor_friction": frozenset({"dof_frictionloss"}),
+    "torque_limit": frozenset({"actuator_forcerange", "actuator_forcelimited", "actuator_ctrllimited"}),
     "rotor_inertia": frozenset({"dof_armature"}),
     "motor_damping": frozenset({"dof_damping"}),
     "link_damping": frozenset({"dof_damping"}),
@@ -133,6 +149,12 @@ def nominal_value(robot: RobotModel, name: str) -> float:
     b = int(robot.link_body[i])
     if param == "stiffness":
         return float(m.tendon_stiffness[robot.tendon_id[i]])
+    if param in ("stiffness_quadratic", "stiffness_cubic"):
+        return float(m.tendon_stiffnesspoly[robot.tendon_id[i], int(param == "stiffness_cubic")])
+    if param == "rotor_friction":
+        return float(m.dof_frictionloss[robot.rotor_dof[i]])
+    if param == "torque_limit":
+        return float(robot.torque_limit[i])
     if param == "rotor_inertia":
         return float(m.dof_armature[robot.rotor_dof[i]])
     if param == "rotor_body_inertia":
@@ -213,6 +235,15 @@ def apply_changes(robot: RobotModel, changes: Mapping[str, float]) -> RobotModel
         b = int(robot.link_body[i])
         if param == "stiffness":
             m.tendon_stiffness[robot.tendon_id[i]] = v
+        elif param in ("stiffness_quadratic", "stiffness_cubic"):
+            m.tendon_stiffnesspoly[robot.tendon_id[i], int(param == "stiffness_cubic")] = v
+        elif param == "rotor_friction":
+            m.dof_frictionloss[robot.rotor_dof[i]] = v
+        elif param == "torque_limit":
+            a = robot.actuator_id[i]
+            m.actuator_ctrllimited[a] = 0  # the rating is the force range alone (no second clamp on ctrl)
+            m.actuator_forcelimited[a] = 1
+            m.actuator_forcerange[a] = (-v, v)
         elif param == "rotor_inertia":
             if f"{robot.joint_names[i]}.rotor_body_inertia" in vals:
                 raise ConfigError(f"perturbation '{name}': cannot be combined with "

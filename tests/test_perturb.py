@@ -42,7 +42,9 @@ def _fields(m: mujoco.MjModel) -> dict[str, np.ndarray]:
 # a value for each parameter that differs from the nominal of the inline model
 VALUES = {"stiffness": 7.0, "rotor_inertia": 0.7, "motor_damping": 3.0, "link_damping": 0.2, "link_friction": 0.1,
           "link_mass_scale": 1.3, "link_mass": 0.8, "link_inertia_scale": 1.2, "com_x": 0.01, "com_y": 0.02,
-          "com_z": -0.03, "rotor_body_inertia": 0.9}
+          "com_z": -0.03, "rotor_body_inertia": 0.9, "stiffness_quadratic": 0.5, "stiffness_cubic": 40.0,
+          "rotor_friction": 0.05, "torque_limit": 3.0}
+OPTIONAL = {"body_iquat", "actuator_ctrllimited"}  # may stay: a still-principal tensor, a ctrllimited already off
 
 
 @pytest.mark.parametrize("param", [*PARAMETERS, "payload.mass"])
@@ -56,7 +58,7 @@ def test_only_intended_fields_change(robot, param):
     changed = {k for k in before if not np.array_equal(before[k], after[k], equal_nan=True)}
     primary = changed - DERIVED_FIELDS
     # body_iquat may stay when the new tensor is still principal in the old frame
-    assert primary <= FIELDS[param] and primary >= FIELDS[param] - {"body_iquat"}, (param, sorted(changed))
+    assert primary <= FIELDS[param] and primary >= FIELDS[param] - OPTIONAL, (param, sorted(changed))
     assert _fields(robot.model).keys() == before.keys()  # the original is untouched
     assert all(np.array_equal(before[k], v, equal_nan=True) for k, v in _fields(robot.model).items())
 
