@@ -7,7 +7,10 @@ For every chosen hinge joint ``<j>`` the output gets, following the project's fl
   negligible mass (1e-6 kg) and inertia (1e-9 kg m^2);
 - a fixed tendon ``<j>_spring`` = q_j - q_rotor with ``stiffness`` = K and ``springlength`` 0, i.e. the joint
   spring tau = K (q_j - q_rotor) on both joints;
-- a motor ``<j>_motor`` on ``<j>_rotor`` (gear 1, no control limits); actuators that drove ``<j>`` are removed;
+- a motor ``<j>_motor`` on ``<j>_rotor`` (gear 1), its torque rating as MuJoCo's ``forcerange`` (forcelimited):
+  the ``torque_limit`` given, else the rigid joint's ``actuatorfrcrange`` (where MuJoCo's URDF import puts
+  ``<limit effort=...>``), else the ``forcerange`` of the actuator that drove ``<j>``; none (unlimited, with a note)
+  when the input gives none; actuators that drove ``<j>`` are removed;
 - sensors ``<j>_pos``, ``<j>_vel``, ``<j>_rotor_pos``, ``<j>_rotor_vel``.
 
 Joints that are not made flexible are welded (removed, the body fixed at its ``qpos0`` pose, with the actuators,
@@ -72,7 +75,8 @@ class FlexifyReport:
     """What :func:`build_flexible` wrote and decided. ``joints``: the flexible joints, in model order; ``rigid``:
     (joint, why) for every joint left rigid (welded, or kept as it was with ``weld_rigid=False``); ``timestep`` [s]
     with ``timestep_rule`` (how it was chosen); ``omega_max`` [rad/s]: the fastest linearised spring mode at
-    ``home`` (n,) [rad]; ``notes``: lines the caller should print (mesh conversions, warnings)."""
+    ``home`` (n,) [rad]; ``notes``: lines the caller should print (mesh conversions, warnings); ``torque_limits``
+    [N m] the motors' ratings (inf: none); ``control_rate`` [Hz] written to the model (None: none)."""
 
     path: Path
     joints: tuple[str, ...]
@@ -84,6 +88,8 @@ class FlexifyReport:
     home_source: str
     scene: Path | None = None
     notes: list[str] = field(default_factory=list)
+    torque_limits: tuple[float, ...] = ()  # [N m] per flexible joint, inf: none
+    control_rate: float | None = None  # [Hz] written to the model, or None
 
 
 def flexify(
@@ -122,6 +128,8 @@ def build_flexible(
     package_path: Iterable[str | os.PathLike[str]] = (),
     contacts: bool | None = None,
     scene: bool = False,
+    torque_limit: ParamLike | str | None = None,
+    control_rate: float | None = None,
 ) -> FlexifyReport:
     """Write a flexible-joint MJCF model built from a rigid MJCF or URDF arm.
 
@@ -149,6 +157,12 @@ def build_flexible(
         package_path: extra folders holding robot packages (for ``package://`` URIs).
         contacts: keep the geoms' contacts; ``None``: kept for MJCF input, disabled for URDF input.
         scene: also write ``scene.xml`` beside the output (floor, light, a ``front`` camera framing the arm).
+        torque_limit: the motors' rated torque [N m], > 0 (float, dict or list), written as MuJoCo's motor
+            ``forcerange``; ``"none"``: no limit; ``None``: the input's (URDF ``<limit effort>``, which MuJoCo imports
+            as the joint's ``actuatorfrcrange``, or the forcerange of the MJCF actuator on the joint), none with a note
+            for the joints where it gives none.
+        control_rate: the arm's published control rate [Hz], written as ``<custom><numeric name="control_rate">``
+            (``fjr run``'s default control rate); ``None``: none written.
 
     Returns:
         a :class:`FlexifyReport`.
@@ -184,6 +198,10 @@ def build_flexible(
     inertia = _per_joint(rotor_inertia, "rotor_inertia", names, "kg m^2", strictly_positive=True, rigid=rigid_names)
     damping = _per_joint(motor_damping, "motor_damping", names, "N m s/rad", strictly_positive=False,
                          rigid=rigid_names)
+    limits = _torque_limits(rigid, names, torque_limit, rigid_names, notes)
+    if control_rate is not None and (isinstance(control_rate, bool) or not isinstance(control_rate, (int, float))
+                                     or not (math.isfinite(control_rate) and control_rate > 0)):
+        raise ModelError(f"flexify: control_rate must be a finite number > 0 [Hz], got {control_rate!r}")
     _check_free_names(spec, names, in_path)
     if timestep is not None:
         if isinstance(timestep, bool) or not isinstance(timestep, (int, float)) or not (
@@ -200,7 +218,9 @@ def build_flexible(
         for jname, _ in left_rigid:
             _weld(spec, jname, in_path)
     for name in names:
-        _add_rotor(spec, rigid, name, k[name], inertia[name], damping[name])
+        _add_rotor(spec, rigid, name, k[name], inertia[name], damping[name], limits[name])
+    if control_rate is not None:
+        spec.add_numeric(name="control_rate", data=[float(control_rate)])
     if contacts is None:
         contacts = not is_urdf
     if not contacts:
@@ -260,7 +280,8 @@ def build_flexible(
     rigid_out = tuple((j, why if weld_rigid else f"{why}; kept as it was (weld_rigid=False)")
                       for j, why in left_rigid)
     return FlexifyReport(path=out_path, joints=tuple(names), rigid=rigid_out, timestep=dt, timestep_rule=rule,
-                         omega_max=omega, home=home_q, home_source=home_source, scene=scene_path, notes=notes)
+                         omega_max=omega, home=home_q, home_source=home_source, scene=scene_path, notes=notes,
+                         torque_limits=tuple(limits[n] for n in names), control_rate=control_rate)
 
 
 def _one_line(exc: BaseException) -> str:
@@ -475,8 +496,39 @@ def _check_free_names(spec: mujoco.MjSpec, names: list[str], path: Path) -> None
 # ---------------------------------------------------------------------------------------------------- building
 
 
+def _torque_limits(rigid: mujoco.MjModel, names: list[str], given, rigid_names: list[str],
+                   notes: list[str]) -> dict[str, float]:
+    """Rated motor torque [N m] per flexible joint (inf: none); see build_flexible's ``torque_limit``."""
+    if isinstance(given, str):
+        if given != "none":
+            raise ModelError(f"flexify: torque_limit must be numbers [N m] or 'none', got '{given}'")
+        return dict.fromkeys(names, math.inf)
+    if given is not None:
+        return _per_joint(given, "torque_limit", names, "N m", strictly_positive=True, rigid=rigid_names)
+    out: dict[str, float] = {}
+    for n in names:
+        jid = mujoco.mj_name2id(rigid, mujoco.mjtObj.mjOBJ_JOINT, n)
+        lim = math.inf
+        if rigid.jnt_actfrclimited[jid]:
+            lo, hi = rigid.jnt_actfrcrange[jid]
+            lim = float(min(-lo, hi))
+        for a in range(rigid.nu):
+            if (rigid.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and rigid.actuator_trnid[a, 0] == jid
+                    and rigid.actuator_forcelimited[a]):
+                lo, hi = rigid.actuator_forcerange[a]
+                lim = min(lim, float(abs(rigid.actuator_gear[a, 0]) * min(-lo, hi)))
+        out[n] = lim if lim > 0 else math.inf
+    missing = [n for n in names if math.isinf(out[n])]
+    if missing:
+        notes.append(f"note: the input gives no torque limit (URDF <limit effort=...>, MJCF actuatorfrcrange or "
+                     f"actuator forcerange) for {', '.join(missing)}: their motors are unlimited (--torque-limit "
+                     "sets a rating)")
+    return out
+
+
 def _add_rotor(
-    spec: mujoco.MjSpec, rigid: mujoco.MjModel, name: str, k: float, inertia: float, damping: float
+    spec: mujoco.MjSpec, rigid: mujoco.MjModel, name: str, k: float, inertia: float, damping: float,
+    torque_limit: float = math.inf,
 ) -> None:
     jid = mujoco.mj_name2id(rigid, mujoco.mjtObj.mjOBJ_JOINT, name)
     body = rigid.jnt_bodyid[jid]
@@ -487,6 +539,8 @@ def _add_rotor(
 
     link_joint = spec.joint(name)
     link_joint.armature = 0.0  # the rotor inertia moves to the rotor joint
+    if rigid.jnt_actfrclimited[jid]:  # the rating moves to the motor (no actuator acts on the link joint)
+        link_joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE
 
     # Same frame as the link body at qpos0 (compiled pose relative to the compiled parent), so the rotor hinge with
     # the link hinge's local pos/axis is co-axial with it.
@@ -533,7 +587,11 @@ def _add_rotor(
     motor.set_to_motor()
     motor.gear = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     motor.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-    motor.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    if math.isfinite(torque_limit):  # the rating, enforced by MuJoCo on the applied torque (actuator_force)
+        motor.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        motor.forcerange = [-torque_limit, torque_limit]
+    else:
+        motor.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
 
     for suffix, jname, stype in (
         ("pos", name, mujoco.mjtSensor.mjSENS_JOINTPOS),
@@ -762,7 +820,8 @@ def scene_xml(model: mujoco.MjModel, robot_file: str, qpos: np.ndarray) -> str:
 
 #: Sourced drive values per robot (``fjr flexify --robot NAME``), in the repository's examples folder.
 ROBOTS_TOML = shipped("examples") / "robots.toml"
-DRIVE_KEYS = ("stiffness", "rotor_inertia", "motor_damping", "joints", "exclude", "home", "timestep", "urdf",
+DRIVE_KEYS = ("stiffness", "rotor_inertia", "motor_damping", "joints", "exclude", "home", "timestep", "control_rate",
+              "torque_limit", "urdf",
               "sources")
 
 
@@ -770,7 +829,8 @@ def load_drives(path: str | os.PathLike[str], robot: str | None = None) -> dict:
     """Drive values from a TOML file: its top level, or the table ``robot`` (``examples/robots.toml`` style).
 
     Keys: ``stiffness``, ``rotor_inertia``, ``motor_damping`` (a number, or a table joint -> value), ``joints``,
-    ``exclude`` (lists of names or patterns), ``home`` (table joint -> rad), ``timestep`` [s], ``urdf`` (a path
+    ``exclude`` (lists of names or patterns), ``home`` (table joint -> rad), ``timestep`` [s], ``control_rate``
+    [Hz] (the arm's published rate), ``torque_limit`` (a number or table joint -> N m), ``urdf`` (a path
     or ``package://`` URI of the rigid arm), ``sources`` (text written into the output's header). Unknown keys are
     refused with ConfigError naming the file and the valid keys."""
     try:
