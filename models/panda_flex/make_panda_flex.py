@@ -37,6 +37,14 @@ ROTOR_INERTIA = {
 # Motor viscous damping B [N m s/rad]: not modelled (no published linear value), 0.
 MOTOR_DAMPING = 0.0
 
+# Rated joint torque [N m] (MuJoCo enforces it on the motors, forcerange): Franka's published limits, 87 N m for
+# joints 1-4 and 12 N m for joints 5-7 (Franka Control Interface documentation, "Robot and interface
+# specifications", tau_max; the same as the Panda URDF's <limit effort>).
+TORQUE_LIMIT = {j: 87.0 for j in JOINTS[:4]} | {j: 12.0 for j in JOINTS[4:]}
+
+# Control rate [Hz]: the Franka Control Interface's real-time loop runs at 1 kHz (libfranka documentation).
+CONTROL_RATE = 1000.0
+
 # Time step [s]: the fastest spring mode of the linearised model at the "home" key is about 6.5e3 rad/s (wrist
 # links against the wrist springs; README.md), so dt = 2.5e-5 s gives dt * omega_max = 0.16.
 TIMESTEP = 2.5e-5
@@ -49,6 +57,8 @@ Link inertials: Gaz, Cognetti, Oliva, Robuffo Giordano, De Luca, IEEE RA-L 2019 
 K [N m/rad]: joints 1-4 25e3, joints 5-7 6.1e3 (Harmonic Drive CHA-20A / CHA-14A K2, assumed gear sizes).
 J [kg m^2] (armature of the rotor joints): 0.6057, 0.6057, 0.4625, 0.4625, 0.2055, 0.2055, 0.2055 (Franka FR3
 values listed in the Drake franka_description README). dt = 2.5e-5 s (fastest spring mode ~6.5e3 rad/s).
+Rated torque (motor forcerange) [N m]: 87 (joints 1-4), 12 (joints 5-7), Franka's published tau_max.
+Control rate 1 kHz (custom numeric control_rate): the Franka Control Interface's real-time loop.
 MuJoCo writes 6 significant digits.
 See README.md beside this file."""
 
@@ -63,6 +73,8 @@ def main() -> None:
         joints=JOINTS,
         timestep=TIMESTEP,
         header=HEADER,
+        torque_limit=TORQUE_LIMIT,
+        control_rate=CONTROL_RATE,
     )
 
 

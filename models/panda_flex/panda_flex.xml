@@ -6,6 +6,8 @@ Link inertials: Gaz, Cognetti, Oliva, Robuffo Giordano, De Luca, IEEE RA-L 2019 
 K [N m/rad]: joints 1-4 25e3, joints 5-7 6.1e3 (Harmonic Drive CHA-20A / CHA-14A K2, assumed gear sizes).
 J [kg m^2] (armature of the rotor joints): 0.6057, 0.6057, 0.4625, 0.4625, 0.2055, 0.2055, 0.2055 (Franka FR3
 values listed in the Drake franka_description README). dt = 2.5e-5 s (fastest spring mode ~6.5e3 rad/s).
+Rated torque (motor forcerange) [N m]: 87 (joints 1-4), 12 (joints 5-7), Franka's published tau_max.
+Control rate 1 kHz (custom numeric control_rate): the Franka Control Interface's real-time loop.
 MuJoCo writes 6 significant digits.
 See README.md beside this file.
 -->
@@ -149,13 +151,13 @@ See README.md beside this file.
   </tendon>
 
   <actuator>
-    <general name="joint1_motor" joint="joint1_rotor" ctrllimited="false" forcelimited="false"/>
-    <general name="joint2_motor" joint="joint2_rotor" ctrllimited="false" forcelimited="false"/>
-    <general name="joint3_motor" joint="joint3_rotor" ctrllimited="false" forcelimited="false"/>
-    <general name="joint4_motor" joint="joint4_rotor" ctrllimited="false" forcelimited="false"/>
-    <general name="joint5_motor" joint="joint5_rotor" ctrllimited="false" forcelimited="false"/>
-    <general name="joint6_motor" joint="joint6_rotor" ctrllimited="false" forcelimited="false"/>
-    <general name="joint7_motor" joint="joint7_rotor" ctrllimited="false" forcelimited="false"/>
+    <general name="joint1_motor" joint="joint1_rotor" ctrllimited="false" forcelimited="true" forcerange="-87 87"/>
+    <general name="joint2_motor" joint="joint2_rotor" ctrllimited="false" forcelimited="true" forcerange="-87 87"/>
+    <general name="joint3_motor" joint="joint3_rotor" ctrllimited="false" forcelimited="true" forcerange="-87 87"/>
+    <general name="joint4_motor" joint="joint4_rotor" ctrllimited="false" forcelimited="true" forcerange="-87 87"/>
+    <general name="joint5_motor" joint="joint5_rotor" ctrllimited="false" forcelimited="true" forcerange="-12 12"/>
+    <general name="joint6_motor" joint="joint6_rotor" ctrllimited="false" forcelimited="true" forcerange="-12 12"/>
+    <general name="joint7_motor" joint="joint7_rotor" ctrllimited="false" forcelimited="true" forcerange="-12 12"/>
   </actuator>
 
   <sensor>
@@ -188,6 +190,10 @@ See README.md beside this file.
     <jointpos joint="joint7_rotor" name="joint7_rotor_pos"/>
     <jointvel joint="joint7_rotor" name="joint7_rotor_vel"/>
   </sensor>
+
+  <custom>
+    <numeric name="control_rate" size="1" data="1000"/>
+  </custom>
 
   <keyframe>
     <key name="home" qpos="0 0 0 -1.5708 0 1.5708 0.7854 0.7854 1.5708 0 -1.5708 0 0 0"/>

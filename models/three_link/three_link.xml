@@ -103,9 +103,11 @@
   </tendon>
 
   <actuator>
-    <motor name="joint1_motor" class="motor" joint="joint1_rotor"/>
-    <motor name="joint2_motor" class="motor" joint="joint2_rotor"/>
-    <motor name="joint3_motor" class="motor" joint="joint3_rotor"/>
+    <!-- ILLUSTRATIVE rated torque (README.md, "Rated torque"): joint1 5, joint2 20, joint3 5 N m,
+           about 2.5-3.5x what PD+gravity peaks at on the default reference (1.4 / 8.4 / 1.6 N m); MuJoCo clamps the applied torque (forcerange, autolimits) -->
+    <motor name="joint1_motor" class="motor" joint="joint1_rotor" forcerange="-5 5"/>
+    <motor name="joint2_motor" class="motor" joint="joint2_rotor" forcerange="-20 20"/>
+    <motor name="joint3_motor" class="motor" joint="joint3_rotor" forcerange="-5 5"/>
   </actuator>
 
   <sensor>

@@ -80,8 +80,10 @@
   </tendon>
 
   <actuator>
-    <motor name="joint1_motor" class="motor" joint="joint1_rotor"/>
-    <motor name="joint2_motor" class="motor" joint="joint2_rotor"/>
+    <!-- ILLUSTRATIVE rated torque (README.md, "Rated torque"): joint1 25 N m, joint2 10 N m,
+           about 2.5x what PD+gravity peaks at on the default reference (10.6 / 3.8 N m); MuJoCo clamps the applied torque (forcerange, autolimits) -->
+    <motor name="joint1_motor" class="motor" joint="joint1_rotor" forcerange="-25 25"/>
+    <motor name="joint2_motor" class="motor" joint="joint2_rotor" forcerange="-10 10"/>
   </actuator>
 
   <sensor>
