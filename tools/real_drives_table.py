@@ -65,7 +65,7 @@ def write(out: Path) -> None:
                         f"{_fmt(met['peak_torque'])} | {_fmt(met['peak_torque_applied'])} | "
                         f"{_fmt(100 * met['saturation_fraction'], '.3g')} % | {status} |")
     cmd = " ".join(command("MODEL", "CONTROLLER", Path("OUT")))
-    text = HEADER.format(commit=commit, cmd=cmd, duration=DURATION) + "\n".join(rows) + "\n" + FOOTER
+    text = HEADER.format(commit=commit, cmd=cmd, duration=DURATION) + TABLE_HEAD + "\n".join(rows) + "\n" + FOOTER
     DOC.parent.mkdir(parents=True, exist_ok=True)
     DOC.write_text(text)
     print(f"wrote {DOC}")
@@ -88,9 +88,10 @@ Columns: control period [s]; max |z1| = max |q1 - qd| over t >= 0.75 s (the defa
 (MuJoCo's `actuator_force`, clamped to the rating) [N m]; the fraction of control periods in which MuJoCo clamped
 at least one motor; whether the run diverged.
 
-| model | controller | control period [s] | max \\|z1\\| [rad] | peak commanded \\|u\\| [N m] | peak applied \\|u\\| [N m] | saturated periods | diverged |
-|---|---|---|---|---|---|---|---|
 """
+
+TABLE_HEAD = ("| model | controller | control period [s] | max \\|z1\\| [rad] | peak commanded \\|u\\| [N m] | "
+              "peak applied \\|u\\| [N m] | saturated periods | diverged |\n|---|---|---|---|---|---|---|---|\n")
 
 FOOTER = """
 Reading (the laws are unchanged; only the drive became real):
