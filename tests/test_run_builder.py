@@ -196,8 +196,11 @@ def test_check_dt_reruns_the_same_controller_and_reports_in_metrics(tmp_path, ca
     plan = plan_run(RunSpec(model="two_link_planar", duration=0.1))
     half = plan.at_dt(plan.dt / 2)
     assert half.gains == plan.gains and half.dsc_options == plan.dsc_options and half.steps == 2 * plan.steps
-    assert half.spec.control_every == 1
+    # the control period is the plan's (control_every steps; the arm's 1 kHz at dt 5e-4 s is 2 steps): without
+    # holding it, the steps per period stay and the period halves; held, 4x the steps per period at dt / 4
+    assert plan.control_every == 2 and half.control_every == plan.control_every
     held = plan.at_dt(plan.dt / 4, hold_control_period=True)
-    assert held.spec.control_every == 4 and held.steps == 4 * plan.steps and held.gains == plan.gains
+    assert held.control_every == 4 * plan.control_every and held.control_period == pytest.approx(plan.control_period)
+    assert held.steps == 4 * plan.steps and held.gains == plan.gains
     with pytest.raises(ConfigError, match="whole number"):
         plan.at_dt(plan.dt * 0.3, hold_control_period=True)
