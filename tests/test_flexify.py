@@ -312,6 +312,8 @@ def test_shipped_panda_is_reproducible(tmp_path: Path, monkeypatch: pytest.Monke
         joints=maker.JOINTS,
         timestep=maker.TIMESTEP,
         header=maker.HEADER,
+        torque_limit=maker.TORQUE_LIMIT,
+        control_rate=maker.CONTROL_RATE,
     )
     assert out.read_text() == (PANDA / "panda_flex.xml").read_text()
 

@@ -123,8 +123,10 @@ def test_two_link_planar_sweep_bounded(tmp_path):
     so the bound on max|z1| after 0.5 s is 0.3 A = 0.15 rad (measured 0.102..0.104 rad over the 20 samples, peak
     torque 750..1940 N m in the first milliseconds).
     """
+    # the printed law's rule at its own step, control at every step and no motor limit: the setting this claim was
+    # measured in (the arm's default since issue 22 is 1 kHz at its rating, where the rule's step is not available)
     cfg = SweepConfig(model="two_link_planar", spec=parse_spec(MODERATE), seed=1, duration=1.0, transient=0.5,
-                      gains="suggested", initial="consistent")
+                      gains="suggested", initial="consistent", control_rate=float("inf"), torque_limit="none")
     s = run_sweep(cfg, 20, tmp_path, workers=2, progress=False, figures=False)
     assert s["ok"] == 20 and s["diverged"] == 0 and s["invalid"] == 0
     assert s["max_abs_error"]["max"] < 0.3 * 0.5
@@ -136,7 +138,9 @@ def test_design_box_reaches_the_nominal_design_and_the_sweep_identity(tmp_path):
     resumed sweep must match, and a sweep without the option keeps the identity it had before the option
     existed (no design_box key)."""
     from fjr_mujoco.sweep import nominal_plan
-    whole = SweepConfig(model="three_link", spec=parse_spec({}), gains="suggested", duration=1e-3)
+    # control at every step, so the physics step is the rule's (at a control rate it is the spring modes')
+    whole = SweepConfig(model="three_link", spec=parse_spec({}), gains="suggested", duration=1e-3,
+                        control_rate=float("inf"))
     dt_whole = nominal_plan(whole).dt
     dt_box = nominal_plan(replace(whole, design_box=(-1.0, 1.0))).dt
     assert dt_box > 3 * dt_whole
@@ -234,7 +238,7 @@ def test_batched_sweep_gives_the_same_records(tmp_path, monkeypatch):
     bit-identical to lone compiled runs, tests/test_batch.py): drive and link parameters and a cosine disturbance
     perturbed, so every member compiles and the batch is used (counted); and through run_sweep, table.csv is
     byte-identical with and without --batch. Sensor noise has no compiled form: such samples run one at a time."""
-    import fjr_mujoco.compiled.batch as batch_mod
+    import fjr_mujoco.compiled as batch_mod  # the runner calls compiled.simulate_batch (the package's name)
     from fjr_mujoco.sweep import nominal_plan, run_sample, run_samples
     spec = parse_spec({"parameters": {
         "joint1.stiffness": {"dist": "uniform_rel", "range": 0.2}, "joint1.link_mass_scale": {"dist": "uniform",
