@@ -5,6 +5,7 @@ LoopOutcome made from it."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -29,6 +30,7 @@ STATUS_RUNNING, STATUS_DIVERGED = 0, 1
 
 
 
+@dataclass
 class SimBuffer:
     """One simulation's sim buffer and record array (kept alive while MuJoCo may use their addresses)."""
 
