@@ -49,26 +49,10 @@ BASIN_DURATION = 10.0  # s, basin runs; metrics window [BASIN_DURATION / 2, BASI
 BASIN_OFFSETS = np.linspace(-1.0, 1.0, 11)  # rad, q1(0) - qd(0)
 BASIN_RATES = (0.0, 0.25)  # rad/s, q1'(0) (0.25 = qd'(0))
 THETA_BOUNDS = (1e-3, 0.2)  # projection interval of the robustified variants
+#: every run on the compiled loop (fjr_mujoco.compiled: bit for bit the Python loop's on the single link,
+#: tests/test_fastpath.py); "python" gives the same numbers about 30 times slower
+BACKEND = "compiled"
 TOL_RAD = 2e-3  # rad, step-convergence tolerance on q1: 10 % of the smallest tracking error claimed (0.019 rad)
-
-
-class X4barFeedforwardDSC(DSCController):
-    """Named reading of eq. (50)/(54): u additionally cancels the term z4^T B x4bar' of (50) with the known bound
-    b2 of Assumption 2 (u += b2 x4bar', x4bar' = (x4* - x4bar)/tau4), instead of dominating it by (52)'s
-    1/(eps3 tau4^2) z4. Not the printed (54); reported as the variant "x4bar' in u"."""
-
-    name = "dsc_x4bar_ff"
-
-    def __init__(self, *args, b2: float, **kw):
-        super().__init__(*args, **kw)
-        self.b2 = float(b2)
-
-    def compute(self, t, meas, ref):
-        out = super().compute(t, meas, ref)
-        return out._replace(u=out.u - self.b2 * out.signals["rho2"] / self.gains.tau4)
-
-    def describe(self) -> dict:
-        return super().describe() | {"reading": "u += b2 x4bar' (x4bar' = -rho2/tau4)", "b2": self.b2}
 
 
 @dataclass(frozen=True)
@@ -106,11 +90,11 @@ C1_VALUES = (0.75, 1.5, 3.0, 6.0)
 
 
 def controller(v: Variant, case: str, gains: DSCGains | None = None) -> DSCController:
-    opts = DSCOptions(filter_init=v.filter_init, theta_bounds=v.theta_bounds)
-    gains = gains or DSCGains()
-    if v.x4bar_ff:
-        return X4barFeedforwardDSC(1, paper_bounds(case, v.bounds), gains, opts, b2=paper_case(case).parameters["J"])
-    return DSCController(1, paper_bounds(case, v.bounds), gains, opts)
+    """The variant's controller; "x4bar' in u" is DSCOptions.x4bar_feedforward with b2 = J (the rotor inertia:
+    the bound of Assumption 2 at equality)."""
+    b2 = paper_case(case).parameters["J"] if v.x4bar_ff else None
+    opts = DSCOptions(filter_init=v.filter_init, theta_bounds=v.theta_bounds, x4bar_feedforward=b2)
+    return DSCController(1, paper_bounds(case, v.bounds), gains or DSCGains(), opts)
 
 
 def runner(v: Variant, case: str, duration: float, initial=None, gains: DSCGains | None = None):
@@ -121,7 +105,7 @@ def runner(v: Variant, case: str, duration: float, initial=None, gains: DSCGains
         robot = pc.robot if dt == pc.robot.model.opt.timestep else pc.robot.with_timestep(dt)
         return simulate(robot, controller(v, case, gains), Sinusoid(1), duration=duration,
                         initial=initial if initial is not None else v.initial, disturbance=pc.disturbance,
-                        meta={"case": case, "variant": v.key})
+                        backend=BACKEND, meta={"case": case, "variant": v.key})
 
     return run
 
@@ -409,7 +393,8 @@ def report(rows, results, cont, sweep_rows, basins, c1_rows, a, wall: float) -> 
         "* **Printed filter values** (\"x3bar(0) = 1.5 and x3bar(0) = 3.5\", read as x3bar(0) = 1.5, x4bar(0) = 3.5): "
         "z3(0) = q2 - 1.5 and z4(0) = q2' - 3.5 are large at t = 0; the rows above say at dt = 1 ms whether the loop "
         "survives that burst; the dt check says whether the answer holds at 0.5 ms.",
-        "* **x4bar' in u** (a named reading, `X4barFeedforwardDSC` in this script): (50) contains z4^T B x4bar', which "
+        "* **x4bar' in u** (a named reading, `DSCOptions.x4bar_feedforward` with b2 = J):"
+        " (50) contains z4^T B x4bar', which "
         "the printed (54) dominates with 1/(eps3 tau4^2) z4 (= 131 z4). This reading cancels it with the known b2 "
         "of Assumption 2, u += b2 x4bar'. Not the printed law.",
         f"* **Projection** of theta-hat onto {list(THETA_BOUNDS)} (not in the paper) caps the gain omega2 theta-hat "

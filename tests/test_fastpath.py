@@ -144,6 +144,18 @@ def test_dsc_options_match_python(single, options):
         assert np.max(b["theta_hat"]) == 0.100005
 
 
+def test_dsc_x4bar_feedforward_matches_python(single):
+    """The named reading "x4bar' in u" (DSCOptions.x4bar_feedforward = b2 = J = 1 kg m^2, the single link's rotor
+    inertia) in both loops: bit for bit, and a different run from the printed law's (the term is active: u moves
+    by b2 rho2 / tau4, with tau4 = 0.03 s)."""
+    opts = DSCOptions(x4bar_feedforward=1.0)
+    a, b = both(single.robot, lambda: DSCController(1, paper_bounds("a"), options=opts), Sinusoid(1), duration=2.0)
+    assert_same(a, b)
+    printed = simulate(single.robot, DSCController(1, paper_bounds("a")), Sinusoid(1), duration=2.0,
+                       initial="reference", backend="compiled")
+    assert np.max(np.abs(b["u"] - printed["u"])) > 1e-3
+
+
 def test_paper_case_b_disturbance_matches_python():
     """Case b: perturbed plant and f1 = -0.5 cos q1, f2 = -0.5 cos q2 evaluated in the callback."""
     pc = paper_case("b")

@@ -18,7 +18,7 @@ the single-link law (62). Neither M, C, h nor B enter the law; phi0, phi1, phi2 
 
 Departures from the printed law are options (:class:`DSCOptions`), all off by default except where the
 printed text is ambiguous (the filter initial values, see ``filter_init``). ``DSCOptions.law`` names the variant
-of the first virtual control (derived in docs/derivations.md, "Theorem 2 variants"):
+of the first virtual control (derived in docs/theory/derivations.md, "Theorem 2 variants"):
 
     printed             x3* = -G1 z2,                 G1 = c2 + 1/2 + omega1 theta-hat                   (41)
     feedforward         x3* = x1 - G1 z2              (K x1 leaves Assumption 3's phi0: phi0 bounds C x2 + h)
@@ -84,12 +84,17 @@ class DSCOptions:
     link_weight: W [s^2] for the scaled laws (required there, refused otherwise): the link velocity loop's
         poles are G1 lambda_i(W M^-1 K), so W = 1 / max lambda(M^-1 K) makes G1 the loop bandwidth in rad/s. A
         tuple of n positive numbers is a per-joint (diagonal) weight (:func:`fjr_mujoco.tuning.link_modes`).
+    x4bar_feedforward: ``None`` (the printed (54)) or b2 [kg m^2], the rotor-inertia bound of Assumption 2: a named
+        reading of (50)/(54) in which u also cancels the term z4^T B x4bar' of (50) with b2, u += b2 x4bar'
+        (x4bar' = (x4* - x4bar) / tau4 = -rho2 / tau4), instead of dominating it by (52)'s 1/(eps3 tau4^2) z4.
+        Not the printed law; the single-link report calls it "x4bar' in u".
     """
 
     filter_init: str = "eq37"
     theta_bounds: tuple[float, float] | None = None
     law: str = "printed"
     link_weight: float | tuple[float, ...] | None = None
+    x4bar_feedforward: float | None = None
 
     def __post_init__(self):
         if self.filter_init not in FILTER_INITS:
@@ -110,6 +115,10 @@ class DSCOptions:
         elif self.link_weight is not None:
             raise GainError(f"DSCOptions: link_weight is used only by the scaled laws, got {self.link_weight!r} "
                             f"with law {self.law!r}")
+        b2 = self.x4bar_feedforward
+        if b2 is not None and not (isinstance(b2, (int, float)) and not isinstance(b2, bool) and np.isfinite(b2)
+                                   and b2 > 0):
+            raise GainError(f"DSCOptions: x4bar_feedforward must be None or b2 > 0 [kg m^2], got {b2!r}")
 
     @property
     def feedforward(self) -> bool:
@@ -191,6 +200,8 @@ class DSCController(Controller):
         e = meas.q1 - meas.q2
         omega2 = float(e @ e) / (2 * g.eps1) + self.bounds.phi2(meas.q2, meas.dq2) / (2 * g.eps2)
         u = -(self._k_u + omega2 * th) * z4
+        if self.options.x4bar_feedforward is not None:  # the named reading "x4bar' in u" (DSCOptions)
+            u = u - self.options.x4bar_feedforward * rho2 / g.tau4
         lam = g.gamma * (omega1 * float(z2 @ z2) + omega2 * float(z4 @ z4))
         self._pending = (x3s, x4s, lam)
         return ControlOutput(u, {

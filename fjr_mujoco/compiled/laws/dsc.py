@@ -13,7 +13,7 @@ from fjr_mujoco.errors import ConfigError
 
 DSC_SIGNALS_N = ("z1", "z2", "z3", "z4", "x3_star", "x4_star", "x3_bar", "x4_bar", "rho1", "rho2")
 DSC_SIGNALS_1 = ("omega1", "omega2", "theta_hat")
-KNOWN_OPTIONS = ("filter_init", "theta_bounds", "law", "link_weight")
+KNOWN_OPTIONS = ("filter_init", "theta_bounds", "law", "link_weight", "x4bar_feedforward")
 
 
 @njit(cache=True, inline="always")
@@ -46,7 +46,8 @@ def dsc_law(t, meas, ref, p, st, u, sig, dt):
     """DSC (dsc.py: compute then advance), element by element in the reference's order of operations, with no
     temporary arrays. p: c1, c2, c3, delta1, k_omega1, k_u, tau3, tau4, eps1, eps2, gamma, sigma, bounded, lo,
     hi, phi0[5], phi1[5], phi2[5], the three factors of dsc_at_period, then the law variant (dsc.py
-    DSCOptions.law): scaled, feedforward, frozen theta-hat (dsc_nonadaptive) flags and the link weight W (n);
+    DSCOptions.law): scaled, feedforward, frozen theta-hat (dsc_nonadaptive) flags, the link weight W (n)
+    and b2 of DSCOptions.x4bar_feedforward (0: off);
     st: x3bar (n), x4bar (n), theta_hat;
     sig: z1, z2, z3, z4, x3*, x4*, x3bar, x4bar, rho1, rho2 (n each), omega1, omega2, theta_hat."""
     n = meas.shape[1]
@@ -66,6 +67,7 @@ def dsc_law(t, meas, ref, p, st, u, sig, dt):
     z4z4 = 0.0
     a3, a4, decay = p[30], p[31], p[32]  # exp(-dt/tau3), exp(-dt/tau4), exp(-sigma dt): dsc_at_period
     scaled, feedforward, frozen = p[33] != 0.0, p[34] != 0.0, p[35] != 0.0
+    b2ff = p[36 + n]  # DSCOptions.x4bar_feedforward (b2), 0: the printed (54)
     for i in range(n):
         x3bar, x4bar = st[i], st[n + i]
         z1 = q1[i] - ref[0, i]
@@ -81,6 +83,8 @@ def dsc_law(t, meas, ref, p, st, u, sig, dt):
         rho2 = x4bar - x4s
         z4 = dq2[i] - x4bar
         u[i] = -gu * z4
+        if b2ff != 0.0:  # DSCOptions.x4bar_feedforward: u += b2 x4bar' = -b2 rho2 / tau4
+            u[i] = u[i] - b2ff * rho2 / _tau4
         z2z2 += z2 * z2
         z4z4 += z4 * z4
         sig[i] = z1
@@ -128,7 +132,8 @@ def dsc_kernel(c) -> Kernel:
                   1.0 if tb is not None else 0.0, *(tb if tb is not None else (0.0, 0.0)),
                   *poly_coeffs(b.phi0, "phi0", "dsc"), *poly_coeffs(b.phi1, "phi1", "dsc"),
                   *poly_coeffs(b.phi2, "phi2", "dsc"),
-                  float(opt.scaled), float(opt.feedforward), float(frozen), *weight])
+                  float(opt.scaled), float(opt.feedforward), float(frozen), *weight,
+                  opt.x4bar_feedforward or 0.0])
     return Kernel("dsc", dsc_law, p, 2 * n + 1,
                   lambda ctl: np.concatenate([ctl.x3bar, ctl.x4bar, [ctl.theta_hat]]),
                   tuple((nm, (n,)) for nm in DSC_SIGNALS_N) + tuple((nm, ()) for nm in DSC_SIGNALS_1),
