@@ -31,31 +31,58 @@ def _mark_divergence(ax, r: Result) -> None:
         ax.axvline(r.time[-1] if r.time.size else 0.0, color="r", ls=":", lw=1)
 
 
+def run_title(r: Result) -> str:
+    """What ran, in one line: model, controller (and its law variant), control rate, torque limit, backend. The
+    model is named by its folder or file name, never by an absolute path."""
+    m = r.meta
+    src = Path(str(m.get("model", "")))
+    model = src.parent.name if src.name == "scene.xml" else (src.stem or "model")
+    ctrl = m.get("controller") if isinstance(m.get("controller"), dict) else {}
+    name = ctrl.get("name", "controller")
+    opts = ctrl.get("options") if isinstance(ctrl.get("options"), dict) else {}
+    law = opts.get("law") or opts.get("x3_law") or (ctrl["law"] if isinstance(ctrl.get("law"), str) else None)
+    parts = [model, name + (f" ({law})" if law and law != "printed" else "")
+             + (" [model-based]" if ctrl.get("model_based") else "")]
+    period = m.get("control_period")
+    if period:
+        rate = 1.0 / float(period)
+        parts.append(f"control {rate / 1e3:.3g} kHz" if rate >= 1e3 else f"control {rate:.3g} Hz")
+    limit = m.get("torque_limit")
+    parts.append("torque unlimited" if limit in (None, "none") else f"torque limit {limit}")
+    if m.get("backend"):
+        parts.append(f"{m['backend']} loop")
+    return ", ".join(parts)
+
+
 def plot_tracking(r: Result, path: str | os.PathLike[str], *, title: str = "") -> Path:
-    """Per joint: q1 against qd, tracking error z1, motor torque u; and theta-hat."""
+    """Per joint: q1 against qd, tracking error z1, motor torque u (and the applied torque where the record has
+    it); theta-hat only for the controllers that have one. The title says what ran (:func:`run_title`)."""
     n = r["q1"].shape[1]
-    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+    has_theta = "theta_hat" in r.signals
+    fig, axes = plt.subplots(4 if has_theta else 3, 1, figsize=(8, 9 if has_theta else 7), sharex=True)
     t = r.time
     for j in range(n):
         name = (list(r.joint_names) or [f"joint{j + 1}"] * n)[j]
         axes[0].plot(t, r["q1"][:, j], label=f"q1 {name}")
         axes[0].plot(t, r["qd"][:, j], "--", color="k", lw=0.8)
         axes[1].plot(t, r["q1"][:, j] - r["qd"][:, j], label=name)
-        axes[2].plot(t, r["u"][:, j], label=name)
-    if "theta_hat" in r.signals:
+        line, = axes[2].plot(t, r["u"][:, j], label=name)
+        if "u_applied" in r.signals:
+            axes[2].plot(t, r["u_applied"][:, j], ":", color=line.get_color(), lw=1.0)
+    if has_theta:
         axes[3].plot(t, r["theta_hat"])
+        axes[3].set_ylabel("theta-hat [-]")
     axes[0].set_ylabel("q1, qd [rad]")
     axes[1].set_ylabel("z1 = q1 - qd [rad]")
-    axes[2].set_ylabel("u [N m]")
-    axes[3].set_ylabel("theta-hat [-]")
-    axes[3].set_xlabel("t [s]")
+    axes[2].set_ylabel("u [N m]" + (" (dotted: applied)" if "u_applied" in r.signals else ""))
+    axes[-1].set_xlabel("t [s]")
     for ax in axes:
         ax.grid(alpha=0.3)
         _mark_divergence(ax, r)
     if n <= 8:
         axes[1].legend(fontsize=7, ncol=min(n, 4))
     status = " — DIVERGED at t = {:.4g} s ({})".format(r.time[-1], r.divergence["signal"]) if r.diverged else ""
-    fig.suptitle((title or r.meta.get("model", "")) + status, fontsize=10)
+    fig.suptitle((title or run_title(r)) + status, fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
 
