@@ -6,14 +6,14 @@ keyframe (q = 0 without one), default gains (``XGains.for_robot``), the nominal 
 model affords: min(model dt, 0.2/omega_max) (check_timestep's limit), and for dsc_nonadaptive the tuning rule's
 dt_max where that is smaller. A run needing more than --max-steps steps is not run and the table says so.
 The controller's compute + advance are timed inside the loop (Python, this machine; the machine is shared, so
-the times are upper bounds). Writes docs/baselines_measured.md; nothing here is asserted in the tests.
+the times are upper bounds). Writes docs/results/baselines_measured.md; nothing here is asserted in the tests.
 ``--scale PARAM=FACTOR`` (repeatable, e.g. link_mass_scale=1.2, stiffness=0.8) runs a perturbed plant instead:
 every joint's PARAM (fjr_mujoco.perturb names) multiplied by FACTOR (link_mass_scale: set to FACTOR), the
 controller still built from the nominal model; use it with ``--out``.
 
     PYTHONPATH=. python benchmarks/baselines.py [--models ...] [--controllers ...] [--max-steps 200000]
     PYTHONPATH=. python benchmarks/baselines.py --models two_link_planar three_link --scale link_mass_scale=1.2 \
-        --out docs/baselines_perturbed.md
+        --out docs/results/baselines_perturbed.md
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from fjr_mujoco.robot import available_models, load_robot
 from fjr_mujoco.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "docs/baselines_measured.md"
+OUT = ROOT / "docs/results/baselines_measured.md"
 DURATION = {"single_link": 20.0, "two_link_planar": 10.0, "two_link_paper": 20.0, "three_link": 6.0,
             "panda_flex": 0.5}  # [s]; the transient is the first half
 

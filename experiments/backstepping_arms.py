@@ -10,7 +10,7 @@ min(5 s, duration / 4). Three tables:
              and the start-up torque (4 s);
   defaults   ``fjr run MODEL --controller backstepping`` defaults with the step check at dt / 2 (20 s; panda_flex
              10 s on the Python loop with CasADi, only with --panda: about 4 min per run plus 8 min for its check).
-Writes OUT/results.json and OUT/summary.md (markdown tables as in docs/derivations.md, "Theorem 1 variants").
+Writes OUT/results.json and OUT/summary.md (markdown tables as in docs/theory/derivations.md, "Theorem 1 variants").
 
 Usage: python experiments/backstepping_arms.py [--out DIR] [--only variants|stages|defaults] [--panda]
 """

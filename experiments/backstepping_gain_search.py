@@ -1,7 +1,7 @@
 """Gain search for the backstepping law of Theorem 1 (corrected) on the paper's single-link cases a and b.
 
 Only the designer's constants change (Theorem 1 holds for any c_i, delta_j, eps_j, gamma, sigma, nu > 0); the
-plant, the printed phi and the law are those of docs/derivations.md. Reference Sinusoid(1) (0.5 rad, 0.5 rad/s),
+plant, the printed phi and the law are those of docs/theory/derivations.md. Reference Sinusoid(1) (0.5 rad, 0.5 rad/s),
 initial = "reference", 20 s, metrics over [5, 20] s.
 
 Part 1, linearisation (no MuJoCo): the closed loop of the single-link equations

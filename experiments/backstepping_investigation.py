@@ -1,7 +1,7 @@
 """Why the backstepping controller (Theorem 1) diverges, and whether any documented configuration tracks.
 
 Paper single-link cases a and b, Sinusoid(1) reference, initial="reference", printed phi, paper gains; 20 s.
-Sweeps (docs/derivations.md, "Investigation"):
+Sweeps (docs/theory/derivations.md, "Investigation"):
   dt     : physics/control step 1e-3, 1e-4, 2e-5 s at nu = 1, 1e2, 1e4 (corrected and printed law);
   nu     : logspace(-2, 6, 9) at dt = 1 ms (corrected law);
   knownB : law="knownB" (B = J known, a departure from Assumption 2) with and without cancel_a2, nu sweep;

@@ -5,7 +5,7 @@ For each arm and each law it runs the closed loop and plots max |z1| after the t
   tuned printed     fjr_mujoco.tuning.suggest_gains, the documented rule for the printed law, at its dt (one point;
                     skipped when it needs more than MAX_STEPS physics steps)
   printed@dt        the printed law x3* = -G1 z2 with tuning.suggest(law="printed", dt=...) over the dt grid
-  feedforward, scaled, feedforward_scaled: the variants of docs/derivations.md with tuning.suggest(dt=...), the
+  feedforward, scaled, feedforward_scaled: the variants of docs/theory/derivations.md with tuning.suggest(dt=...), the
                     scaled ones with the per-joint weight of tuning.link_modes
   feedforward_scaled (scalar W): the same with one weight 1 / max lambda(M^-1 K) for every joint
   backstepping <x3 law>: Theorem 1 with each x3* variant (BacksteppingOptions.x3_law) and the gains of

@@ -73,11 +73,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="backstepping: corrected (default), printed, knownB (B = J known; not Assumption 2)")
     r.add_argument("--dsc-law", default=None,
                    help="DSC first virtual control: printed (eq. 41), feedforward, scaled or feedforward_scaled "
-                        "(derived variants, docs/derivations.md, gains from their rule at the run's dt); default: "
+                        "(derived variants, docs/theory/derivations.md, gains from their rule at the run's dt); "
+                        "default: "
                         "printed on one joint or with --case, feedforward_scaled on arms")
     r.add_argument("--x3-law", default=None,
                    help="backstepping first virtual control: printed (eq. 19), feedforward, scaled or "
-                        "feedforward_scaled (the DSC variants' derivation for Theorem 1, docs/derivations.md; gains "
+                        "feedforward_scaled (the DSC variants' derivation for Theorem 1, docs/theory/derivations.md; "
+                        "gains "
                         "from tuning.suggest_backstepping at the run's dt); default: printed on one joint or with "
                         "--case, feedforward_scaled on arms")
     r.add_argument("--link-weight", default="per-joint",

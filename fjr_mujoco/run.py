@@ -394,7 +394,7 @@ def affordable_dt(robot) -> float:
 
     The variants' rule (:func:`fjr_mujoco.tuning.suggest`) sets the link-loop bandwidth from the step (w_l ~ 1/dt),
     so dt is what trades error for speed; dt omega_max ~ 0.01 is where the measured trade-off
-    (docs/law_tradeoff.md) reaches max |z1| <= 1e-2 rad on every shipped arm: two_link_planar 5e-4 s,
+    (docs/results/law_tradeoff.md) reaches max |z1| <= 1e-2 rad on every shipped arm: two_link_planar 5e-4 s,
     three_link 1e-4 s, panda_flex 1e-5 s (two_link_paper keeps its 1e-3 s).
     """
     target = 0.01 / robot.fastest_mode()
@@ -482,7 +482,7 @@ def plan_run(spec: RunSpec) -> RunPlan:
     dsc_options = None
     bs_options = None
     if dsc_family and dsc_law != "printed":
-        # a derived variant of Theorem 2 (docs/derivations.md): its gains come from the rule that starts from
+        # a derived variant of Theorem 2 (docs/theory/derivations.md): its gains come from the rule that starts from
         # the affordable step, never the paper's
         if s.gains is not None:
             raise ConfigError(f"dsc law '{dsc_law}' takes its gains from its own rule (tuning.suggest_law); gains "
@@ -494,7 +494,7 @@ def plan_run(spec: RunSpec) -> RunPlan:
             dt = affordable_dt(robot)
             notes.append(f"dt = {dt:g} s for the {dsc_law} law: min(the model's {robot.model.opt.timestep:g} s, "
                          f"0.01 / omega_max = {0.01 / robot.fastest_mode():.3g} s on the 1-2-5 scale); set dt "
-                         "to trade error for speed (docs/law_tradeoff.md)")
+                         "to trade error for speed (docs/results/law_tradeoff.md)")
         suggestion = suggest_law(robot, design, law=dsc_law, dt=dt, per_joint=s.link_weight == "per-joint")
         bounds = suggestion.bounds
         notes.append(f"law: {dsc_law}, a derived variant of Theorem 2 (not the printed eq. 41; --dsc-law printed "
@@ -502,8 +502,8 @@ def plan_run(spec: RunSpec) -> RunPlan:
         dsc_options = replace(suggestion.options, filter_init=s.filter_init, theta_bounds=s.theta_bounds)
         gains_choice = "suggested"
     elif bs and (x3_law != "printed" or s.gains == "suggested"):
-        # a derived variant of Theorem 1 (docs/derivations.md, "Theorem 1 variants"), or the printed x3* (19) with
-        # explicitly suggested gains: the gains of tuning.suggest_backstepping at the run's step
+        # a derived variant of Theorem 1 (docs/theory/derivations.md, "Theorem 1 variants"), or the printed x3* (19)
+        # with explicitly suggested gains: the gains of tuning.suggest_backstepping at the run's step
         if s.gains == "printed":
             raise ConfigError(f"x3 law '{x3_law}' takes its gains from its own rule (tuning.suggest_backstepping); "
                               "gains 'printed' go with the printed law (--x3-law printed)")

@@ -1,7 +1,7 @@
 """Gains for the DSC law of Theorem 2 scaled to a model.
 
 :func:`suggest_gains`: the printed law, gains from the model (below); it dictates the time step.
-:func:`suggest` / :func:`suggest_law`: the printed law and its variants (``DSCOptions.law``, docs/derivations.md,
+:func:`suggest` / :func:`suggest_law`: the printed law and its variants (``DSCOptions.law``, docs/theory/derivations.md,
 "Theorem 2 variants"), gains from the time step (or link bandwidth) the user can afford, with the predicted static
 error; :func:`feedforward_design` and :func:`link_modes` supply what the feed-forward and per-joint scaled laws
 need.
@@ -77,7 +77,7 @@ Cost of the rule: x3* has no feed-forward, so the quasi-static link error is abo
 some 20 % of a 0.5 rad reference with G1 ~ 1.7 s; a smaller error needs a larger G1, hence a larger w_c and a
 proportionally smaller time step, or a larger c1, which this rule leaves at the printed 1.5. :func:`suggest`
 starts from the affordable step instead and sets c1 from the slowest link pole; its feed-forward laws remove
-K q1 from the error and its scaled laws remove the floor G1 > c2 + 1/2 s (docs/derivations.md, "Theorem 2
+K q1 from the error and its scaled laws remove the floor G1 > c2 + 1/2 s (docs/theory/derivations.md, "Theorem 2
 variants").
 The linearised single-joint loop with K = k2, I = k2 / w_s2, J = b1 and b2, B = 0 is checked (eigenvalues) and
 reported.
@@ -191,11 +191,11 @@ def suggest_gains(design: BoundDesign, *, theta_hat0: float = 0.01, c2: float = 
     return GainSuggestion(g, dt_max, report)
 
 
-# ---- the paper's law family on stiff arms: feed-forward and scaled variants (docs/derivations.md) -------------
+# ---- the paper's law family on stiff arms: feed-forward and scaled variants (docs/theory/derivations.md) -------------
 def feedforward_design(robot, design: BoundDesign) -> BoundDesign:
     """``design`` with phi0, theta0 refitted for the feed-forward laws: |C q1' + h|^2 <= theta0 phi0 on the same box.
 
-    With x3* = x1 - ..., the spring term K x1 of Assumption 3's (4) is cancelled by the law (docs/derivations.md,
+    With x3* = x1 - ..., the spring term K x1 of Assumption 3's (4) is cancelled by the law (docs/theory/derivations.md,
     "feedforward"), so phi0 bounds only C q1' + h. Same samples, seed, LP fit and margin as
     :func:`fjr_mujoco.design.design_bounds`; the paper's theta is recomputed from the new theta0.
     """
@@ -236,7 +236,7 @@ def link_modes(robot, design: BoundDesign, *, diagonal: bool = True) -> LinkMode
     W is divided by the margined max eigenvalue so that lam_max = 1: the fastest link pole is G1 [rad/s] and
     the slowest G1 lam_min. diagonal=False: the scalar W = 1 / max lambda(M^-1 K) (the range it leaves).
     Uses M(q) and K of the model: a departure from Assumption 2 (which gives only bounds), named in
-    docs/derivations.md ("scaled").
+    docs/theory/derivations.md ("scaled").
     """
     from fjr_mujoco.dynamics import LinkDynamics
 
@@ -338,7 +338,7 @@ def suggest(design: BoundDesign, *, law: str = "feedforward_scaled", dt: float |
     ``bandwidth`` [rad/s] (exactly one; ``design`` is the bound design the controller uses, for the feed-forward
     laws the one of :func:`feedforward_design`).
 
-    The rule (docs/derivations.md, "A gain rule from the affordable step"):
+    The rule (docs/theory/derivations.md, "A gain rule from the affordable step"):
       1. rotor stage: the step must resolve the rotor velocity loop of the lightest rotor, k_u dt / b1 <= 2
          explicitly (measured limit; ``dt_ratio`` = 0.5 keeps it at 0.5 b1 / k_u), and the filters, dt <= dt_ratio
          tau3; with tau3 = tau4 = 1 / (kappa w_l) and k_u = lam b2 / tau4 (the heaviest rotor's velocity loop at
@@ -453,7 +453,7 @@ def suggest(design: BoundDesign, *, law: str = "feedforward_scaled", dt: float |
     return LawSuggestion(law, g, options, dt_need, w_l, err, report, design)
 
 
-ARM_LAW = "feedforward_scaled"  # the best paper-family variant on the arms (docs/derivations.md, measured)
+ARM_LAW = "feedforward_scaled"  # the best paper-family variant on the arms (docs/theory/derivations.md, measured)
 
 
 def suggest_law(robot, design: BoundDesign, *, law: str = ARM_LAW, dt: float | None = None,
@@ -479,7 +479,7 @@ def _box_max_single(design: BoundDesign, which: str, n_samples: int = 2000) -> f
     return float(np.max(_phi_values(getattr(design, which), q, v)))
 
 
-# ---- Theorem 1 (adaptive backstepping) with the same x3* variants (docs/derivations.md, "Theorem 1 variants") -----
+# ---- Theorem 1 (adaptive backstepping) with the same x3* variants (docs/theory/derivations.md, "Theorem 1 variants")
 def linear_loop_backstepping(I: float, K: float, J: float, W: float, G1: float, a1: float, k3: float, k4: float, *,
                              feedforward: bool = True, cancel_a2: bool = False, dt: float | None = None) -> np.ndarray:
     """Eigenvalues of the linearised single-joint backstepping loop (state q1, q1', q2, q2'), theta-hat frozen,
@@ -560,7 +560,7 @@ def suggest_backstepping(robot, design: BoundDesign, *, dt: float, x3_law: str =
 
     The law has no filters: x3*' and x4*' are differentiated analytically, but only their known parts can be
     cancelled (``cancel_a2``) or dominated (Lemma 2's psi's); the unknown x2' = M^-1 (...) and the unknown rotor
-    inertia B leave the stage rates to separate the loops (docs/derivations.md, "Gain search"). The rule:
+    inertia B leave the stage rates to separate the loops (docs/theory/derivations.md, "Gain search"). The rule:
       1. rotor velocity loop: c4 = ``rotor`` b1 / dt (c4 dt / b1 = 1, half the explicit limit 2 of u = -c4 z4
          on the lightest rotor); z3 stage: c3 + 1 = ``stage3`` / dt (default 0.25). The start-up torque is
          about c4 (c3 + 1) |z3(0)|, z3(0) = K^-1 g(q1) from the "reference" initial state (the rotor holds the

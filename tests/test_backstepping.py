@@ -124,13 +124,13 @@ def test_theta_hat_integration_exact():
     assert c.theta_hat == pytest.approx(th0 * np.exp(-s * 0.5) + Psi / s * (1 - np.exp(-s * 0.5)), rel=1e-12)
 
 
-# ---- documented finding: no configuration of Theorem 1 tracks (docs/derivations.md, "Investigation") ----------
+# ---- documented finding: no configuration of Theorem 1 tracks (docs/theory/derivations.md, "Investigation") ----------
 
 @pytest.mark.parametrize("case, t_div", [("a", 0.894), ("b", 1.058)])
 def test_corrected_law_diverges_on_paper_cases(case, t_div):
     """Not a tracking bound: the corrected law at the paper gains, nu = 1, dt = 1 ms diverges (|u| > 1e8) at the
     documented time (+-10 ms: deterministic simulation, the margin only absorbs platform rounding near blow-up).
-    If this starts to track, docs/derivations.md and this test must be revised."""
+    If this starts to track, docs/theory/derivations.md and this test must be revised."""
     from fjr_mujoco.paper import paper_bounds, paper_case
     from fjr_mujoco.simulate import simulate
     pc, ref = paper_case(case), Sinusoid(1)

@@ -126,7 +126,8 @@ def test_backend_choice_and_errors():
 
 def test_backstepping_runs_on_panda_flex():
     """n = 7 end to end: a few steps on panda_flex give finite torques (stability at the paper's gains is not
-    claimed: the arm needs the gain separation of docs/derivations.md, see docs/controller_complexity.md)."""
+    claimed: the arm needs the gain separation of docs/theory/derivations.md, see
+    docs/results/controller_complexity.md)."""
     from fjr_mujoco.design import design_bounds
     from fjr_mujoco.reference import Sinusoid
     from fjr_mujoco.robot import load_robot

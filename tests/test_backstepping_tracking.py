@@ -1,5 +1,5 @@
 """Backstepping (Theorem 1, corrected law) tracks the paper's single-link cases with
-``BacksteppingGains.tracking_single_link()`` (c3 = 30, c4 = 500, nu = 1e4; docs/derivations.md, "Gain search").
+``BacksteppingGains.tracking_single_link()`` (c3 = 30, c4 = 500, nu = 1e4; docs/theory/derivations.md, "Gain search").
 
 All runs: printed phi, Sinusoid(1) (0.5 rad, 0.5 rad/s), initial = "reference", dt = 1 ms (the model's step).
 """
@@ -79,7 +79,7 @@ def test_remark4_direction_backstepping(case):
 
 
 def test_rotor_gain_is_what_stabilises():
-    """The mechanism (docs/derivations.md): with the tracking gains but the paper's c4 = 3 the corrected law
+    """The mechanism (docs/theory/derivations.md): with the tracking gains but the paper's c4 = 3 the corrected law
     diverges (|u| > 1e8) in case a before 2 s (measured 0.353 s, c3 = 30); with c4 = 500 it tracks (above)."""
     r = _run("a", 2.0, c4=3.0)
     assert r.diverged and r.divergence["time"] < 2.0

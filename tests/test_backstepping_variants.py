@@ -1,4 +1,4 @@
-"""The backstepping x3* variants (BacksteppingOptions.x3_law; docs/derivations.md, "Theorem 1 variants").
+"""The backstepping x3* variants (BacksteppingOptions.x3_law; docs/theory/derivations.md, "Theorem 1 variants").
 
 x3* = ff x1 - W (c2 + 1/2 + omega1 theta-hat) z2 (ff = 0, W = I: eq. 19). Checked here:
   * the pieces are the derived ones: x3*, dx3*/dtheta-hat, J3, A2 of a variant are ff x1 + W (printed piece) and
@@ -226,7 +226,7 @@ def rules(arm):
 
 def _step19_margin(robot, design, r, s, W, *, feedforward: bool) -> np.ndarray:
     """Samples of (1/a) z2^T K W M^-1 K (x3* - ff x1) + G1 |z2|^2 (must be <= 0), U1's z2 weight K W / a with
-    a = (k1 min W)^2 / m2 (docs/derivations.md, "Theorem 1 variants": step 1 is the DSC's)."""
+    a = (k1 min W)^2 / m2 (docs/theory/derivations.md, "Theorem 1 variants": step 1 is the DSC's)."""
     dyn = LinkDynamics(robot)
     K = np.diag(robot.stiffness)
     a = (design.k1 * W.min()) ** 2 / design.m2
@@ -284,7 +284,7 @@ def _x2_bound_ratio(robot, design, r, *, feedforward: bool, k_factor: float = 1.
 
 @pytest.mark.parametrize("x3_law", ["feedforward_scaled", "scaled"])
 def test_lemma2_x2_bound_holds_along_trajectory(arm, rules, x3_law):
-    """Lemma 2's bound on the unknown x2' as the variants use it (docs/derivations.md, "Theorem 1 variants"):
+    """Lemma 2's bound on the unknown x2' as the variants use it (docs/theory/derivations.md, "Theorem 1 variants"):
     |x2'|^2 <= (3 / m1^2)(k2^2 |x3 - ff x1|^2 + theta0 phi0 + theta1 phi1) (<= kappa (|x3 - ff x1|^2 + phi0 + phi1)),
     phi0 without K x1 for the feed-forward law (tuning.feedforward_design), at every recorded state of 0.2 s at the
     rule's gains (dt = 5e-4 s), x2' from the plant's link equation (two_link_planar has no link damping and no
@@ -373,7 +373,8 @@ def test_run_builder_defaults(arm):
 @pytest.mark.parametrize("model, window", [("two_link_planar", 0.5), ("three_link", 0.5)])
 def test_default_backstepping_tracks_the_arms(model, window):
     """Issue 14's target for the paper family on the arms, with fjr run's backstepping defaults (2 s here; 20 s is
-    measured in docs/derivations.md): max |z1| after the transient <= 0.01 rad at the default step (two_link_planar
+    measured in docs/theory/derivations.md): max |z1| after the transient <= 0.01 rad at the default step
+    (two_link_planar
     5e-4 s, three_link 1e-4 s: dt >= 1e-4 s as the target asks)."""
     from fjr_mujoco.run import RunSpec, build_run, plan_run
     p = plan_run(RunSpec(model=model, controller="backstepping", duration=2.0))

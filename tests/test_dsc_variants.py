@@ -1,6 +1,6 @@
 """The DSC law variants (DSCOptions.law) and the gain rule tuning.suggest, checked on the arms.
 
-Theory checks along closed-loop trajectories on two_link_planar and three_link (docs/derivations.md, "Theorem 2
+Theory checks along closed-loop trajectories on two_link_planar and three_link (docs/theory/derivations.md, "Theorem 2
 variants"), each shown to fail on a mutated law:
   * the step (41) -> (42) of each variant: with the variant's Lyapunov weight a, the feedback part of x3* makes
     (1/a) z2^T K M^-1 K (x3* - [x1]) <= -G1 |z2|^2 at every sample (true M(q1) and K of the plant);
@@ -155,7 +155,7 @@ def _weight(s, n: int) -> np.ndarray:
 
 def _step41_margin(robot, design, r, s, *, feedforward: bool) -> np.ndarray:
     """Samples of (1/a) z2^T K W M^-1 K (x3* - [x1]) + G1 |z2|^2 (must be <= 0): U1's z2 weight is K W / a with
-    a = (k1 min W)^2 / m2 (docs/derivations.md, "scaled"; for a scalar W this is the printed weight K / a with
+    a = (k1 min W)^2 / m2 (docs/theory/derivations.md, "scaled"; for a scalar W this is the printed weight K / a with
     a = W k1^2 / m2)."""
     dyn = LinkDynamics(robot)
     K = np.diag(robot.stiffness)

@@ -33,7 +33,7 @@ def test_cli_arguments_become_the_same_spec_as_the_python_api():
 
 
 def test_affordable_step_of_the_arm_variants():
-    """dt = min(model dt, 0.01 / omega_max) on the 1-2-5 scale: the values docs/law_tradeoff.md measured."""
+    """dt = min(model dt, 0.01 / omega_max) on the 1-2-5 scale: the values docs/results/law_tradeoff.md measured."""
     from fjr_mujoco.robot import load_robot
     from fjr_mujoco.run import affordable_dt
     got = {m: affordable_dt(load_robot(m)) for m in ("two_link_planar", "two_link_paper", "three_link", "panda_flex")}

@@ -47,7 +47,7 @@ def test_eq21_needs_a_at_most_k1sq_over_m2():
 
 
 def test_theta_covers_lemma2_constant():
-    """kappa (Lemma 2) <= paper theta with the printed a, but not with a = k1^2/m2 (see docs/derivations.md)."""
+    """kappa (Lemma 2) <= paper theta with the printed a, but not with a = k1^2/m2 (see docs/theory/derivations.md)."""
     for case in ("a", "b"):
         c = paper_case_constants(case)
         assert c.kappa() <= c.theta_paper(c.a_printed())
@@ -92,7 +92,7 @@ def test_remark4_direction_dsc(case):
     """Remark 4: smaller delta gives smaller max|z1| over [5, 12] s. Measured (a / b): delta1 0.005 -> 0.01 raises
     it 0.0189 -> 0.0251 / 0.0248 -> 0.0309; delta2 0.04 -> 0.02 lowers it to 0.0173 / 0.0217 (differences of
     >= 8 %, far above the run-to-run spread of a deterministic simulation, which is 0). Not asserted because it
-    does not hold at 1 kHz: delta1 = 0.0025, c2 = 6, c1 = 3 diverge in case a (docs/derivations.md)."""
+    does not hold at 1 kHz: delta1 = 0.0025, c2 = 6, c1 = 3 diverge in case a (docs/theory/derivations.md)."""
     base = _max_err(case)
     assert _max_err(case, delta1=0.01) > 1.2 * base
     assert _max_err(case, delta2=0.02) < 0.95 * base

@@ -85,7 +85,9 @@ def main(argv=None) -> int:
         same = got["sha256"] == stored["cases"][cid]["sha256"]
         bad += not same
         print(("same   " if same else "CHANGED"), cid, flush=True)
-    print(f"{len(chosen) - bad} same, {bad} changed (digests made on: {stored['cpu'][:40]}...)")
+    import fjr_mujoco
+    print(f"{len(chosen) - bad} same, {bad} changed (package {fjr_mujoco.__file__}; digests made on "
+          f"{stored['cpu'][:40]}...)")
     return 1 if bad else 0
 
 

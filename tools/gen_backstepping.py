@@ -8,10 +8,10 @@ For n > 3 the controller does not need this tool: ``fjr_mujoco/controllers/_bs_c
 expressions by automatic differentiation at run time (CasADi, in milliseconds). The symbolic route explodes:
 measured (2-core machine shared with other jobs, ``nice``), n = 4 took 577 s wall (97 s CPU) and 66 MB, 708357
 raw operations, 3403 after CSE (n = 3: 38 s, 263494 / 2137; before the x3* variants' parameters); n = 5
-unfinished after 28 min (stopped); see docs/controller_complexity.md.
+unfinished after 28 min (stopped); see docs/results/controller_complexity.md.
 
 For n joints it builds, symbolically, z1, z2, omega1, x3* (19, or one of its variants below), its Jacobians,
-psi1, psi2 (Lemma 2, eq. 9, constructed explicitly, see docs/derivations.md), Psi2, x4* (26, with the
+psi1, psi2 (Lemma 2, eq. 9, constructed explicitly, see docs/theory/derivations.md), Psi2, x4* (26, with the
 tuning-function sign as a parameter ``s``: s = +1 corrected, s = -1 printed; and ``ca2``: 1 cancels the known
 part A2 of x3*' in x4* instead of dominating it with psi2, a departure from Lemma 2, 0 is Theorem 1),
 dx4*/dtheta-hat and the Jacobians of x4* that make up F3. Everything is emitted as plain ``math`` code after
@@ -25,7 +25,7 @@ where phi0 + phi1 = a0 + aq2 |x1|^2 + asin2 |sin x1|^2 + av2 |x2|^2 + av4 |x2|^4
 
     x3* = ff x1 - W (c2 + 1/2 + omega1 theta-hat) z2,   W = diag(w_0, ..., w_{n-1}) [s^2]
 
-(ff = 0, W = I: eq. 19 as printed; ``BacksteppingOptions.x3_law``, docs/derivations.md "Theorem 1 variants").
+(ff = 0, W = I: eq. 19 as printed; ``BacksteppingOptions.x3_law``, docs/theory/derivations.md "Theorem 1 variants").
 With ff = 1 the bounds' phi0 bounds |C x2 + h|^2 without K x1, so Lemma 2's bound on the unknown
 x2' = M^-1 (K (x3 - x1) - C x2 - h - f1) is written with the spring deflection,
 |x2'|^2 <= kappa (|x3 - ff x1|^2 + phi0 + phi1), which psi1 (here) and psi3 (in the controller) carry.

@@ -6,7 +6,7 @@ same output order and layout, so :class:`fjr_mujoco.controllers.backstepping.Bac
 differences for n = 4..7 (the x3* variants, parameters ff and w: also tests/test_backstepping_variants.py).
 Building takes milliseconds (no symbolic expansion: CasADi's SX graph with its own
 common subexpressions), where sympy took 3, 12, 38 s for n = 1, 2, 3 and about 10 min for n = 4
-(docs/controller_complexity.md).
+(docs/results/controller_complexity.md).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Adaptive backstepping controller of Theorem 1 (eqs. 7, 19, 20, 26, 32), re-derived; see docs/derivations.md.
+"""Adaptive backstepping controller of Theorem 1 (eqs. 7, 19, 20, 26, 32), re-derived; see docs/theory/derivations.md.
 
 For n joints, x1 = q1, x2 = q1', x3 = q2, x4 = q2', one scalar estimate theta-hat:
 
@@ -17,7 +17,7 @@ For n joints, x1 = q1, x2 = q1', x3 = q2, x4 = q2', one scalar estimate theta-ha
       u = -(c4 + 1/2 + omega2 theta-hat - gamma omega2 z3^T dx3*/dtheta-hat) z4 + B (A3 + dx4*/dtheta-hat th')
     theta-hat' = Psi - sigma theta-hat                                                                        (20)
 ``BacksteppingOptions`` holds further named departures (cancel A2 in x4*, theta-hat projection) and the variants of
-the first virtual control, ``x3_law`` (the same step as the DSC's ``DSCOptions.law``; docs/derivations.md,
+the first virtual control, ``x3_law`` (the same step as the DSC's ``DSCOptions.law``; docs/theory/derivations.md,
 "Theorem 1 variants"), whose change the generated derivatives carry into A2, J3, psi1, x4*, A3, J4, dx4*/dtheta-hat:
 
     printed             x3* = -G1 z2,   G1 = c2 + 1/2 + omega1 theta-hat                                      (19)
@@ -155,7 +155,7 @@ class BacksteppingGains:
         """Gains with which the corrected law tracks the paper's single-link cases a and b at dt = 1 ms.
 
         c3 = 30, c4 = 500, nu = 1e4; everything else is the paper's (Theorem 1 holds for any positive values).
-        Why (docs/derivations.md, "Gain search"; experiments/backstepping_gain_search.py): at the paper's
+        Why (docs/theory/derivations.md, "Gain search"; experiments/backstepping_gain_search.py): at the paper's
         c4 = 3 the rotor velocity loop (c4 + B)/J = 7 rad/s is far slower than the link loop it serves,
         G1 K/I = 35..83 rad/s (G1 = c2 + 1/2 + omega1 theta-hat on the path), and x4* is never cancelled (B unknown),
         so the loop is unstable (frozen-theta-hat linearisation max Re lambda = +13.6 / +22.6 1/s, a / b).

@@ -23,7 +23,7 @@ command filters (x_{i+1}c, x_{i+1}c') from x_{i+1}^0:  xc'' = -2 zeta wn xc' + w
 compensators ("cascade", default):
     xi1' = -k1 xi1 + xi2 + (x2c - x2^0),  xi2' = -k2 xi2 + G2 xi3 + G2 (x3c - x3^0),  xi3' = -k3 xi3 + (x4c - x4^0)
 and xi4 = 0. Then v1' = -k1 v1 + v2, v2' = -k2 v2 - v1 + G2 v3, v3' = -k3 v3 - G2^T v2 + v4, v4' = -k4 v4 - v3,
-so V = 1/2 sum |v_i|^2 has V' = -sum k_i |v_i|^2 (re-derived here; docs/baselines.md).
+so V = 1/2 sum |v_i|^2 has V' = -sum k_i |v_i|^2 (re-derived here; docs/theory/baselines.md).
 
 Coupling weight w (a gain): the printed law has w = 1 (V = 1/2 sum |v_i|^2). For a flexible joint G2 = M^-1 K is
 of the order of the squared spring mode (10^2..10^6 1/s^2 on the shipped models), and w = 1 makes alpha3 carry

@@ -52,7 +52,7 @@ class CompositeGains:
         to 1 s) -- (0.2, 0.7), (0.2, 1.0), (0.15, 0.7), (0.2, 1.5), (0.1, 0.7), (0.1, 1.0) -- only this one
         decays; the others grow (at 0.2/0.7 |u| passes 1e8 N m at 0.47 s; (0.1, 0.7) grows alike at
         dt = 2.5e-5 and 1.25e-5 s, so a property of the continuous loop, not of the sampling): the two time
-        scales are not separated enough there. docs/baselines.md gives the numbers."""
+        scales are not separated enough there. docs/theory/baselines.md gives the numbers."""
         nominal = NominalModel(robot)
         I = np.diag(nominal.dyn.M(home(robot)))
         wc = slow_ratio * float(np.min(nominal.spring_modes(home(robot))))

@@ -5,7 +5,7 @@ M. W. Spong, "Modeling and control of elastic joint robots", ASME J. Dyn. Sys. M
 elastic joints", ICRA 1998 (for the reduced model the static feedback below already linearises; their
 dynamic algorithm is needed for the complete model, not implemented here).
 
-Derivation (docs/baselines.md has it in full). With tau(q, v, a) = M(q) a + C(q, v) v + h(q) (the RNEA) and
+Derivation (docs/theory/baselines.md has it in full). With tau(q, v, a) = M(q) a + C(q, v) v + h(q) (the RNEA) and
 the spring torque tau_s = K (q2 - q1), the link equation is tau(q1, q1', q1'') + D1 q1' = tau_s. The link
 angle y = q1 has relative degree 4: differentiating along the motion,
 

@@ -15,7 +15,7 @@ storage function
     V = 1/2 q1'^T M q1' + 1/2 q2'^T J_theta q2' + 1/2 (q2 - q1)^T K (q2 - q1) + 1/2 (q2d - q2)^T Kp (q2d - q2)
         + U(q1) - h(qd)^T q2                                      (U: gravity potential, dU/dq1 = h)
 
-has V' = -q1'^T D1 q1' - q2'^T (Kd + (J_theta/J) Bm) q2' <= 0 (docs/baselines.md; tests/test_baselines.py
+has V' = -q1'^T D1 q1' - q2'^T (Kd + (J_theta/J) Bm) q2' <= 0 (docs/theory/baselines.md; tests/test_baselines.py
 checks the balance on a free-motion run). The joint torque is *not* read from a torque sensor here: the
 testbed's sensors are the two encoders, so tau_J = K_nominal (q2 - q1) (deflection-based torque sensing, as
 series-elastic drives do). Under a perturbed stiffness this measurement is mis-scaled by K_nominal / K_plant,
