@@ -18,6 +18,14 @@ Horizons: 2 s at the run builder's dt on every model but panda_flex, where the b
 backstepping (~200 us/step here): PANDA_STEPS = 4000 (0.1 s) keeps this file within its time budget. The full
 2 s on panda_flex was run once (this machine, after the fusion and L D L^T): states within 4.5e-13 rad and
 1.9e-11 rad/s for all five laws (feedback linearisation the largest).
+
+Diverging runs. Past the onset of a blow-up, a loop's growth amplifies last-bit differences by its own growth
+factor, so the values compared there test the CPU's rounding, not the law: on an AMD EPYC with AVX-512 the
+backstepping run of tests/test_fast_nonideal.py reached z3 ~ 9.7e14 with the two loops 5.8e8 apart (6e-7
+relative). For a run that diverges, :func:`assert_same` therefore compares the signals on the rows before the
+blow-up's onset (:func:`blowup_onset`: the first row whose largest state exceeds 10 times the largest state of the
+run's first fifth, a growth no tracking run makes) and the divergence event itself (time, signal, joint, kind of
+reason), which is what a diverging run is asserted to be.
 """
 
 from __future__ import annotations
@@ -54,19 +62,34 @@ def _pair(spec: RunSpec):
     return a, b
 
 
+def blowup_onset(r) -> int:
+    """Index of the first record row whose largest |state| exceeds 10 times the largest |state| over the run's
+    first fifth (at least 1 rad or rad/s); the row count when there is none (module docstring)."""
+    x = np.max(np.abs(np.concatenate([r[k].reshape(len(r.time), -1) for k in STATES], axis=1)), axis=1)
+    if x.size == 0:
+        return 0
+    ref = max(1.0, float(np.max(x[: max(1, x.size // 5)])))
+    above = np.nonzero(x > 10 * ref)[0]
+    return int(above[0]) if above.size else x.size
+
+
 def assert_same(a, b, *, sig_tol: float = SIG_TOL):
     """Same rows and time stamps, same signal names and shapes, states within STATE_TOL + RTOL, every other
-    signal within sig_tol of its scale, same divergence (time, signal, joint, reason) and MuJoCo warnings."""
+    signal within sig_tol of its scale, same divergence (time, signal, joint, reason) and MuJoCo warnings. A
+    diverging run's signals are compared up to the blow-up's onset (module docstring)."""
     assert list(a.signals) == list(b.signals)
     np.testing.assert_array_equal(a.time, b.time)
+    rows = len(a.time) if a.divergence is None else blowup_onset(a)
     for k in a.signals:
         assert a[k].shape == b[k].shape, k
+        ak, bk = a[k][:rows], b[k][:rows]
         if k in STATES:  # the issue's bound [rad, rad/s]; relative part for diverging runs (docstring)
-            np.testing.assert_allclose(b[k], a[k], rtol=RTOL, atol=STATE_TOL, err_msg=k)
+            np.testing.assert_allclose(bk, ak, rtol=RTOL, atol=STATE_TOL, err_msg=k)
         else:  # rounding carried through gains and solves: relative to the signal's scale (docstring)
-            scale = max(1.0, float(np.max(np.abs(a[k]))) if a[k].size else 1.0)
-            np.testing.assert_allclose(b[k], a[k], rtol=0, atol=sig_tol * scale, err_msg=k)
-    np.testing.assert_allclose(b.meta["peak_abs_u"], a.meta["peak_abs_u"], rtol=sig_tol)
+            scale = max(1.0, float(np.max(np.abs(ak))) if ak.size else 1.0)
+            np.testing.assert_allclose(bk, ak, rtol=0, atol=sig_tol * scale, err_msg=k)
+    if a.divergence is None:  # a diverging run's peak is set in its blow-up
+        np.testing.assert_allclose(b.meta["peak_abs_u"], a.meta["peak_abs_u"], rtol=sig_tol)
     assert a.meta["mujoco_warnings"] == b.meta["mujoco_warnings"]
     da, db = a.divergence, b.divergence
     assert (da is None) == (db is None)
@@ -202,3 +225,26 @@ def test_fjr_run_says_the_compiled_loop_is_used(tmp_path, capsys):
     assert main(["run", "two_link_planar", "--controller", "pd_gravity", "--duration", "0.05", "--out",
                  str(tmp_path)]) == 0
     assert "controller pd_gravity (compiled loop)" in capsys.readouterr().out
+
+
+def _synthetic(q, diverged: bool):
+    from fjr_mujoco.result import Result
+    t = np.arange(len(q)) * 1e-3
+    sig = {k: np.asarray(q, float).reshape(-1, 1).copy() for k in STATES} | {"u": np.zeros((len(q), 1))}
+    dv = {"time": float(t[-1]), "signal": "q1", "joint": "j", "value": float(q[-1]), "reason": "|q1| = x > 1"} \
+        if diverged else None
+    return Result.from_run(t, sig, dt=1e-3, joint_names=("j",), divergence=dv, meta={"peak_abs_u": [0.0],
+                                                                                        "mujoco_warnings": {}})
+
+
+def test_diverging_runs_compared_up_to_the_blowup_only():
+    """The comparison of two diverging runs ignores rows past the onset (values 1e6 apart at 1e14) but still sees
+    a difference before it (1e-6 rad at row 3): the check is portable and can fail."""
+    q = [0.1, 0.2, 0.1, 0.2, 0.1, 50.0, 1e6, 1e14]
+    a = _synthetic(q, True)
+    assert blowup_onset(a) == 5  # 50 > 10 x max(1, max |q| over the first fifth)
+    assert_same(a, _synthetic(q[:-1] + [1e14 + 1e6], True))
+    with pytest.raises(AssertionError):
+        assert_same(a, _synthetic(q[:3] + [0.2 + 1e-6] + q[4:], True))
+    with pytest.raises(AssertionError):  # a tracking run is compared on every row
+        assert_same(_synthetic(q, False), _synthetic(q[:-1] + [1e14 + 1e6], False))
