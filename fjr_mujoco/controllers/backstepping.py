@@ -55,17 +55,19 @@ import numpy as np
 
 from fjr_mujoco.bounds import BoundingFunctions, PolynomialBounds
 from fjr_mujoco.controllers import _bs_generated as gen
-from fjr_mujoco.controllers.base import Controller, ControlOutput, Measurement, validate_positive
+from fjr_mujoco.controllers.base import Controller, ControlOutput, Measurement, check_theta_bounds, validate_positive
+from fjr_mujoco.controllers.virtual_control import LAWS as FIRST_LAWS
+from fjr_mujoco.controllers.virtual_control import FirstVirtualControl
 from fjr_mujoco.errors import ConfigError, GainError
 from fjr_mujoco.reference import Reference, RefSample
 
 LAWS = ("corrected", "printed", "knownB")
 BACKENDS = ("auto", "generated", "casadi")
-X3_LAWS = ("printed", "feedforward", "scaled", "feedforward_scaled")  # the names of DSCOptions.law
+X3_LAWS = FIRST_LAWS  # the names of DSCOptions.law (controllers/virtual_control.py)
 
 
 @dataclass(frozen=True)
-class BacksteppingOptions:
+class BacksteppingOptions(FirstVirtualControl):
     """Departures from Theorem 1 (all off by default), each reported beside the corrected/printed results.
 
     cancel_a2: x4* gets ``+ A2`` (the known part of d x3*/dt, eq. 8) and drops psi2, i.e. the known part is
@@ -87,45 +89,14 @@ class BacksteppingOptions:
     x3_law: str = "printed"
     link_weight: float | tuple[float, ...] | None = None
 
+    _LAW_FIELD = "x3_law"
+    _LAWS_NAME = "x3 laws"
+
     def __post_init__(self):
-        if self.theta_bounds is not None:
-            lo, hi = self.theta_bounds
-            if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
-                raise GainError(f"BacksteppingOptions: theta_bounds must satisfy 0 < lo < hi, got "
-                                f"{self.theta_bounds}")
+        check_theta_bounds(self)
         if self.rotor_inertia is not None and not all(np.isfinite(b) and b > 0 for b in self.rotor_inertia):
             raise GainError(f"BacksteppingOptions: rotor_inertia must be > 0, got {self.rotor_inertia}")
-        if self.x3_law not in X3_LAWS:
-            raise GainError(f"BacksteppingOptions: x3_law must be one of {X3_LAWS}, got {self.x3_law!r}")
-        if self.scaled:
-            w = self.link_weight
-            vals = w if isinstance(w, tuple) else (w,)
-            if w is None or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
-                                    and v > 0 for v in vals):
-                raise GainError(f"BacksteppingOptions: x3_law {self.x3_law!r} needs link_weight > 0 [s^2] (a "
-                                f"number, about 1 / max lambda(M^-1 K), or a tuple of n per-joint weights), got {w!r}")
-        elif self.link_weight is not None:
-            raise GainError(f"BacksteppingOptions: link_weight is used only by the scaled x3 laws, got "
-                            f"{self.link_weight!r} with x3_law {self.x3_law!r}")
-
-    @property
-    def feedforward(self) -> bool:
-        """x3* carries the measured link angle x1."""
-        return self.x3_law in ("feedforward", "feedforward_scaled")
-
-    @property
-    def scaled(self) -> bool:
-        """x3*'s feedback part is weighted by link_weight."""
-        return self.x3_law in ("scaled", "feedforward_scaled")
-
-    def weights(self, n: int) -> np.ndarray:
-        """(n,) the diagonal of W (ones for the unscaled laws); a tuple must have n entries."""
-        w = self.link_weight if self.scaled else 1.0
-        if isinstance(w, tuple):
-            if len(w) != n:
-                raise GainError(f"BacksteppingOptions: link_weight has {len(w)} entries, the robot {n} joints")
-            return np.asarray(w, float)
-        return np.full(n, float(w))
+        self.check_first_virtual_control()
 
 
 @dataclass(frozen=True)

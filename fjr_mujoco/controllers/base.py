@@ -75,3 +75,13 @@ def validate_positive(obj, names: tuple[str, ...] | None = None) -> None:
         if not isinstance(v, (int, float)) or isinstance(v, bool) or not np.isfinite(v) or not v > 0:
             raise GainError(f"{type(obj).__name__}: {f.name} must be a finite number > 0, got {v!r}")
 
+
+
+def check_theta_bounds(options) -> None:
+    """GainError unless ``options.theta_bounds`` (the projection interval of theta-hat) is None or (lo, hi) with
+    0 < lo < hi, both finite."""
+    tb = options.theta_bounds
+    if tb is not None:
+        lo, hi = tb
+        if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+            raise GainError(f"{type(options).__name__}: theta_bounds must satisfy 0 < lo < hi, got {tb}")

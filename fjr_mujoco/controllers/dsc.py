@@ -36,7 +36,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from fjr_mujoco.bounds import BoundingFunctions
-from fjr_mujoco.controllers.base import Controller, ControlOutput, Measurement, validate_positive
+from fjr_mujoco.controllers.base import Controller, ControlOutput, Measurement, check_theta_bounds, validate_positive
+from fjr_mujoco.controllers.virtual_control import LAWS as FIRST_LAWS
+from fjr_mujoco.controllers.virtual_control import FirstVirtualControl
 from fjr_mujoco.errors import GainError
 from fjr_mujoco.reference import RefSample
 
@@ -65,11 +67,11 @@ class DSCGains:
 
 
 FILTER_INITS = ("eq37", "printed")
-LAWS = ("printed", "feedforward", "scaled", "feedforward_scaled")
+LAWS = FIRST_LAWS  # controllers/virtual_control.py, shared with backstepping
 
 
 @dataclass(frozen=True)
-class DSCOptions:
+class DSCOptions(FirstVirtualControl):
     """Named choices where the paper is silent or ambiguous, and departures from the printed law.
 
     filter_init: ``"eq37"`` sets x3bar(0) = x3*(0), x4bar(0) = x4*(0) as eq. (37) prescribes; ``"printed"``
@@ -99,36 +101,12 @@ class DSCOptions:
     def __post_init__(self):
         if self.filter_init not in FILTER_INITS:
             raise GainError(f"DSCOptions: filter_init must be one of {FILTER_INITS}, got {self.filter_init!r}")
-        if self.theta_bounds is not None:
-            lo, hi = self.theta_bounds
-            if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
-                raise GainError(f"DSCOptions: theta_bounds must satisfy 0 < lo < hi, got {self.theta_bounds}")
-        if self.law not in LAWS:
-            raise GainError(f"DSCOptions: law must be one of {LAWS}, got {self.law!r}")
-        if self.scaled:
-            w = self.link_weight
-            vals = w if isinstance(w, tuple) else (w,)
-            if w is None or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
-                                    and v > 0 for v in vals):
-                raise GainError(f"DSCOptions: law {self.law!r} needs link_weight > 0 [s^2] (a number, about "
-                                f"1 / max lambda(M^-1 K), or a tuple of n per-joint weights), got {w!r}")
-        elif self.link_weight is not None:
-            raise GainError(f"DSCOptions: link_weight is used only by the scaled laws, got {self.link_weight!r} "
-                            f"with law {self.law!r}")
+        check_theta_bounds(self)
+        self.check_first_virtual_control()
         b2 = self.x4bar_feedforward
         if b2 is not None and not (isinstance(b2, (int, float)) and not isinstance(b2, bool) and np.isfinite(b2)
                                    and b2 > 0):
             raise GainError(f"DSCOptions: x4bar_feedforward must be None or b2 > 0 [kg m^2], got {b2!r}")
-
-    @property
-    def feedforward(self) -> bool:
-        """x3* carries the measured link angle x1."""
-        return self.law in ("feedforward", "feedforward_scaled")
-
-    @property
-    def scaled(self) -> bool:
-        """x3*'s feedback part is weighted by link_weight."""
-        return self.law in ("scaled", "feedforward_scaled")
 
 
 class DSCController(Controller):
