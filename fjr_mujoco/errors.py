@@ -32,6 +32,12 @@ class ConfigError(FjrError, ValueError):
     """A configuration value (case, reference, perturbation spec, option) is invalid."""
 
 
+class OutputError(ConfigError):
+    """An output path cannot be written: a file where a folder is needed (or the reverse), a folder without write
+    permission or on a read-only file system, or a file the command did not write and would replace. Raised before
+    any work, naming the path and the reason."""
+
+
 class SimulationError(FjrError, RuntimeError):
     """The simulation cannot be run as asked (e.g. time step too large for the model)."""
 
