@@ -33,13 +33,16 @@ from pathlib import Path
 
 import numpy as np
 
-from fjr_mujoco.errors import ConfigError
+from fjr_mujoco.atomic import check_dir_target
+from fjr_mujoco.errors import ConfigError, OutputError
 from fjr_mujoco.result import Result, metrics, write_json, write_text
 from fjr_mujoco.sweep.spec import Spec, resolve, sample
 from fjr_mujoco.sweep.tables import records_table, summarize
 
 BOUND_SOURCES = ("design", "paper")
 GAIN_SOURCES = ("printed", "suggested")
+#: Files run_sweep writes in its output folder (checked before any work)
+OUTPUT_FILES = ("sweep.json", "table.csv", "wall_times.csv", "summary.json")
 SCHEDULER_TIMEOUT_S = 10  # [s] a Dask scheduler that does not answer in this time is reported as unreachable
 
 
@@ -62,6 +65,9 @@ class SweepConfig:
     dsc_law: str | None = None  # DSC variant (fjr_mujoco.run.RunSpec.dsc_law; None: the builder's default)
     x3_law: str | None = None  # backstepping variant (fjr_mujoco.run.RunSpec.x3_law; None: the builder's default)
 
+    def __post_init__(self):
+        check_seed(self.seed)
+
     def identity(self) -> dict:
         """What a resumed sweep must share with the original (JSON-able)."""
         d = asdict(self)
@@ -80,6 +86,54 @@ class SweepConfig:
                        design_box=self.design_box,
                        theta_bounds=self.theta_bounds, transient=self.transient, dsc_law=self.dsc_law,
                        x3_law=self.x3_law)
+
+
+def check_seed(seed) -> int:
+    """``seed`` as an int, or ConfigError: numpy's ``default_rng([seed, index])`` takes whole numbers >= 0 only."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError(f"--seed must be a whole number >= 0 (samples draw from numpy's default_rng([seed, index])), "
+                          f"got {seed!r}")
+    return int(seed)
+
+
+def check_fixed(cfg: SweepConfig, plan) -> None:
+    """Refuse, before the first sample, a spec whose fixed (non-varying) values make every sample invalid: each
+    fixed gain, non-ideality, model and disturbance value is applied to the nominal plan as a sample would apply it
+    (the varying ones at their nominal). Raises ConfigError naming the spec file and the parameter(s)."""
+    from fjr_mujoco.controllers.nonideal import NonIdeal
+    from fjr_mujoco.errors import GainError
+    from fjr_mujoco.perturb import apply_changes, is_model_parameter, make_disturbance
+    from fjr_mujoco.run import apply_overrides
+
+    rng = np.random.default_rng(0)  # a non-varying distribution does not use it
+    fixed = {k: d.sample(rng) for k, d in cfg.spec.parameters.items() if not d.varies}
+    if not fixed:
+        return
+    def group(keep) -> dict[str, float]:
+        return {k: v for k, v in fixed.items() if keep(k)}
+
+    def short(values: dict[str, float]) -> dict[str, float]:
+        return {k.partition(".")[2]: v for k, v in values.items()}
+
+    gains = group(lambda k: k.startswith("gain."))
+    nonideal = group(lambda k: k.startswith("nonideal."))
+    model = group(lambda k: k.split(".")[0] not in ("gain", "nonideal") and is_model_parameter(k))
+    if "payload.mass" not in model:  # a payload position alone is checked with the (varying) mass, per sample
+        model = {k: v for k, v in model.items() if not k.startswith("payload.")}
+    disturbance = group(lambda k: k.split(".")[0] not in ("gain", "nonideal") and not is_model_parameter(k))
+    checks = [(gains, lambda: apply_overrides(plan.gains, short(gains), cfg.controller)),
+              (nonideal, lambda: NonIdeal(**short(nonideal))),
+              (model, lambda: apply_changes(plan.robot, model)),
+              (disturbance, lambda: make_disturbance(plan.robot, disturbance))]
+    for values, check in checks:
+        if not values:
+            continue
+        try:
+            check()
+        except (ConfigError, GainError, TypeError) as exc:
+            names = ", ".join(f"{k} = {v:g}" for k, v in values.items())
+            raise ConfigError(f"{cfg.spec.source}: fixed value(s) {names} make every sample invalid: "
+                              f"{' '.join(str(exc).split())}") from None
 
 
 def nominal_plan(cfg: SweepConfig):
@@ -205,7 +259,45 @@ def _make_executor(workers: int | None, scheduler: str | None):
             raise ConfigError(f"--scheduler {scheduler}: no Dask scheduler answered at that address within "
                               f"{SCHEDULER_TIMEOUT_S} s ({' '.join(str(exc).split())[:160]})") from None
         return client.get_executor(), client
-    return ProcessPoolExecutor(max_workers=workers or os.cpu_count()), None
+    return ProcessPoolExecutor(max_workers=workers or os.cpu_count(), initializer=die_with_parent,
+                               initargs=(os.getpid(),)), None
+
+
+#: [s] how often a pool worker checks that the process that made its pool is still there
+PARENT_POLL_S = 0.2
+
+
+def die_with_parent(parent: int) -> None:
+    """Pool initializer: end this worker process when its parent ``parent`` (the pid that made the pool) is gone.
+
+    A SIGKILL of the parent gives it no time to shut its pool down, and its workers would wait on their task pipe
+    forever (orphans, parent PID 1). On Linux the kernel sends them SIGKILL when the parent dies
+    (``prctl(PR_SET_PDEATHSIG)``); everywhere a daemon thread also polls ``os.getppid()`` every
+    :data:`PARENT_POLL_S` seconds and exits the worker once it changed."""
+    import threading
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            import signal
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):  # no libc prctl: the polling thread below still ends the worker
+            pass
+    start = os.getppid()
+    if start != parent:  # the parent died before this worker started (or a fork server stands between them)
+        try:
+            os.kill(parent, 0)
+        except ProcessLookupError:
+            os._exit(1)
+        except PermissionError:
+            pass
+
+    def watch() -> None:
+        while os.getppid() == start:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="fjr-die-with-parent", daemon=True).start()
 
 
 def run_sweep(cfg: SweepConfig, samples: int, out: str | os.PathLike[str], *, workers: int | None = None,
@@ -220,8 +312,12 @@ def run_sweep(cfg: SweepConfig, samples: int, out: str | os.PathLike[str], *, wo
     if int(batch) != batch or batch < 1:
         raise ConfigError(f"--batch must be a whole number >= 1, got {batch}")
     out = Path(out)
+    check_dir_target(out, what="sweep output folder", files=OUTPUT_FILES)  # before any work
+    if (out / "figures").exists() and not (out / "figures").is_dir():
+        raise OutputError(f"sweep output folder {out}: '{out / 'figures'}' is a file where the figures folder goes")
     plan = nominal_plan(cfg)  # bad settings are refused here, before anything is written
     cfg = replace(cfg, spec=resolve(cfg.spec, plan.robot, plan.gains, cfg.controller))
+    check_fixed(cfg, plan)
     ident = cfg.identity()
     cfg_file = out / "sweep.json"
     if cfg_file.exists():
