@@ -16,6 +16,11 @@ t >= transient [rad], peak and RMS torque [N m], control energy (the integral of
 the time step [s], and the controller's compute time per control step [us] (its ``compute`` + ``advance`` on the
 recorded states of the nominal run, Python path, median of repeated passes). Every number in ``table.csv`` and
 ``table.md`` is recomputed from the saved runs by :func:`table_rows`.
+
+The compute time is a wall-clock measurement, so it lives apart: in ``timings.csv`` (model, controller,
+compute_us) and each pair's ``runs/<model>/<controller>/timing.json``, never in ``table.csv`` or ``status.json``,
+which are byte-identical between runs of the same command (an interrupted and rerun compare included), as a sweep's
+``table.csv`` is. ``table.md``, the table for reading, shows the compute column from ``timings.csv``.
 """
 
 from __future__ import annotations
@@ -35,9 +40,13 @@ from fjr_mujoco.errors import FjrError
 from fjr_mujoco.result import Result, metrics, write_json, write_text
 
 COLUMNS = ("model", "controller", "model_based", "status", "dt", "max_abs_error", "rms_error", "peak_torque",
-           "rms_torque", "control_energy", "compute_us", "perturbed_success_rate", "perturbed_samples",
+           "rms_torque", "control_energy", "perturbed_success_rate", "perturbed_samples",
            "perturbed_max_abs_error_p50", "perturbed_max_abs_error_max", "perturbed_rms_error_p50",
            "perturbed_peak_torque_p50", "note")
+#: Columns of ``timings.csv`` (wall-clock measurements, kept out of ``table.csv``)
+TIMING_COLUMNS = ("model", "controller", "compute_us")
+#: Files run_compare writes in its output folder (checked before any work)
+OUTPUT_FILES = ("table.csv", "table.md", "timings.csv", "compare.png", "compare.json")
 
 
 @dataclass(frozen=True)
@@ -50,6 +59,10 @@ class CompareConfig:
     seed: int = 0
     max_steps: float = 2e7
     workers: int | None = None
+
+    def __post_init__(self):
+        from fjr_mujoco.sweep.runner import check_seed
+        check_seed(self.seed)
 
 
 def control_energy(result: Result) -> float:
@@ -93,6 +106,8 @@ def run_pair(cfg: CompareConfig, model: str, controller: str, out: Path, *, prog
     from fjr_mujoco.run import RunSpec, build_run, plan_run
     rdir = _run_dir(out, model, controller)
     rdir.mkdir(parents=True, exist_ok=True)
+    for stale in ("nominal.npz", "timing.json"):  # a previous run's, which this one may not replace
+        (rdir / stale).unlink(missing_ok=True)
     rec: dict = {"model": model, "controller": controller}
     try:
         plan = plan_run(RunSpec(model=model, controller=controller, duration=cfg.duration, max_steps=math.inf))
@@ -110,7 +125,7 @@ def run_pair(cfg: CompareConfig, model: str, controller: str, out: Path, *, prog
     run = build_run(plan)
     r = run.simulate(meta={"compare": {"model": model, "controller": controller}})
     r.save(rdir / "nominal.npz")
-    rec["compute_us"] = compute_cost_us(run, r)
+    write_json(rdir / "timing.json", {"compute_us": compute_cost_us(run, r)})  # wall clock: not in status.json
     if r.diverged:
         dv = r.divergence
         rec.update(status="diverged", note=f"diverged at t = {dv['time']:.4g} s ({dv['signal']}, {dv['reason']})")
@@ -141,7 +156,7 @@ def table_rows(out: Path, pairs: list[tuple[str, str]]) -> list[dict]:
         row = {c: None for c in COLUMNS} | {"model": Path(model).stem, "controller": controller,
                                               "model_based": CONTROLLERS[controller].model_based,
                                               "status": rec["status"], "note": rec.get("note", ""),
-                                              "dt": rec.get("dt"), "compute_us": rec.get("compute_us")}
+                                              "dt": rec.get("dt"), "compute_us": _compute_us(rdir)}
         if (rdir / "nominal.npz").exists():
             r = Result.load(rdir / "nominal.npz")
             m = metrics(r, t_transient=rec["transient"])
@@ -163,6 +178,22 @@ def table_rows(out: Path, pairs: list[tuple[str, str]]) -> list[dict]:
                                                         if x.get("max_abs_error") is not None), default=None))
         rows.append(row)
     return rows
+
+
+def _compute_us(rdir: Path) -> float | None:
+    """The pair's compute time [us] from its ``timing.json`` (None if it did not run)."""
+    p = rdir / "timing.json"
+    return json.loads(p.read_text())["compute_us"] if p.is_file() else None
+
+
+def timings_csv(rows: list[dict]) -> str:
+    """``timings.csv``: the wall-clock compute time of each pair (apart from the reproducible ``table.csv``)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(TIMING_COLUMNS)
+    for r in rows:
+        w.writerow([r["model"], r["controller"], "" if r["compute_us"] is None else repr(r["compute_us"])])
+    return buf.getvalue()
 
 
 def _fmt(v, spec: str = ".3g") -> str:
@@ -233,8 +264,11 @@ def plot_compare(rows: list[dict], path: Path) -> Path:
 
 
 def run_compare(cfg: CompareConfig, out: str | Path, *, progress: bool = False) -> list[dict]:
-    """Run every pair (resuming nothing: each pair is rerun) and write table.md, table.csv, compare.png."""
+    """Run every pair (resuming nothing: each pair is rerun; their sweeps resume) and write table.md, table.csv,
+    timings.csv, compare.png. The output folder is checked before any work."""
+    from fjr_mujoco.atomic import check_dir_target
     out = Path(out)
+    check_dir_target(out, what="compare output folder", files=OUTPUT_FILES)
     pairs = [(m, c) for m in cfg.models for c in cfg.controllers]
     for m, c in pairs:
         rec = run_pair(cfg, m, c, out, progress=progress)
@@ -242,6 +276,7 @@ def run_compare(cfg: CompareConfig, out: str | Path, *, progress: bool = False) 
               flush=True)
     rows = table_rows(out, pairs)
     write_text(out / "table.csv", rows_csv(rows))
+    write_text(out / "timings.csv", timings_csv(rows))
     write_text(out / "table.md", rows_markdown(rows, cfg))
     plot_compare(rows, out / "compare.png")
     write_json(out / "compare.json", {"config": {**cfg.__dict__, "models": list(cfg.models),
@@ -249,5 +284,5 @@ def run_compare(cfg: CompareConfig, out: str | Path, *, progress: bool = False) 
     return rows
 
 
-__all__ = ["COLUMNS", "CompareConfig", "compute_cost_us", "control_energy", "plot_compare", "run_compare",
-           "run_pair", "rows_csv", "rows_markdown", "table_rows"]
+__all__ = ["COLUMNS", "OUTPUT_FILES", "TIMING_COLUMNS", "CompareConfig", "compute_cost_us", "control_energy",
+           "plot_compare", "run_compare", "run_pair", "rows_csv", "rows_markdown", "table_rows", "timings_csv"]
