@@ -140,9 +140,9 @@ class RunSpec:
         if self.controller not in CONTROLLERS:
             raise ConfigError(f"controller '{self.controller}' is unknown; choose one of {', '.join(CONTROLLERS)}")
         if not (math.isfinite(self.duration) and self.duration > 0):
-            raise ConfigError(f"duration must be > 0 s, got {self.duration}")
+            raise ConfigError(f"duration must be > 0 s and finite, got {self.duration}")
         if self.dt is not None and not (math.isfinite(self.dt) and self.dt > 0):
-            raise ConfigError(f"dt must be > 0 s, got {self.dt}")
+            raise ConfigError(f"dt must be > 0 s and finite, got {self.dt}")
         if int(self.control_every) != self.control_every or self.control_every < 1:
             raise ConfigError(f"control_every (--control-every) must be a whole number >= 1 of physics steps, got "
                               f"{self.control_every}")
@@ -160,7 +160,7 @@ class RunSpec:
         if self.gains is not None and self.gains not in GAIN_CHOICES:
             raise ConfigError(f"gains '{self.gains}' is unknown; choose one of {', '.join(GAIN_CHOICES)}")
         if self.transient is not None and not (math.isfinite(self.transient) and self.transient >= 0):
-            raise ConfigError(f"transient (--transient) must be >= 0 s, got {self.transient}")
+            raise ConfigError(f"transient (--transient) must be >= 0 s and finite, got {self.transient}")
         if self.design_box is not None:
             lo, hi = self.design_box
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
@@ -196,8 +196,8 @@ class RunSpec:
         if self.link_weight not in ("per-joint", "scalar"):
             raise ConfigError(f"link weight '{self.link_weight}' (--link-weight) is unknown; choose per-joint or "
                               "scalar")
-        if self.max_steps <= 0:
-            raise ConfigError(f"max_steps must be > 0, got {self.max_steps}")
+        if not self.max_steps > 0:  # inf: no limit
+            raise ConfigError(f"max_steps (--max-steps) must be > 0 (inf: no limit), got {self.max_steps}")
 
     def with_gains(self, overrides: Mapping[str, float]) -> RunSpec:
         """This spec with more gain overrides (later values win)."""
