@@ -12,7 +12,8 @@ URDFs shipped by robot packages (ROS description packages, ``example-robot-data`
 
 :func:`prepare_urdf` rewrites a URDF for MuJoCo: every mesh MuJoCo will load is resolved (``package://``,
 ``file://`` or a path relative to the URDF) and copied into an asset folder beside the output; a mesh in a format
-MuJoCo cannot decode (``.dae`` and others) is converted to STL with ``trimesh``; one that cannot be converted is
+MuJoCo cannot decode (``.dae`` and others), or of its own formats but unreadable to it (an ASCII or corrupt STL),
+is converted to STL with ``trimesh``; one that cannot be converted is
 replaced by a box of its bounds (or a 1 cm sphere when the file cannot be read at all), with a note naming it.
 In a URDF the link inertials come from ``<inertial>``, never from the geometry, so a mesh never changes the
 dynamics. ``<visual>`` elements are dropped, as MuJoCo's URDF importer does by default (``discardvisual``).
@@ -149,6 +150,19 @@ def _convert(src: Path, dst: Path) -> str | None:
     return None
 
 
+def _mujoco_cannot_read(src: Path) -> str | None:
+    """None if MuJoCo decodes the mesh file ``src`` (of a format it reads), else its reason (one line)."""
+    from xml.sax.saxutils import quoteattr
+
+    import mujoco
+    try:
+        mujoco.MjModel.from_xml_string(f'<mujoco><asset><mesh name="m" file={quoteattr(str(src.resolve()))}/>'
+                                       '</asset></mujoco>')
+    except Exception as exc:  # noqa: BLE001 - any decoder failure: the mesh is converted or replaced instead
+        return "MuJoCo cannot read it: " + " ".join(str(exc).split("Element name")[0].split())
+    return None
+
+
 def _bounds(src: Path) -> tuple[list[float], list[float]] | None:
     try:
         import trimesh
@@ -186,19 +200,20 @@ def prepare_urdf(path: Path, asset_dir: Path, *, package_path=()) -> PreparedURD
             src = resolve_uri(uri, path.parent, folders, what=f"{path.name}: mesh")
             if src not in done:
                 asset_dir.mkdir(parents=True, exist_ok=True)
-                if src.suffix.lower() in MUJOCO_MESH_SUFFIXES:
+                unread = _mujoco_cannot_read(src) if src.suffix.lower() in MUJOCO_MESH_SUFFIXES else ""
+                if unread is None:
                     dst = _unique(asset_dir, src.stem, src.suffix.lower(), used)
                     shutil.copyfile(src, dst)
                     prep.copied.append(src)
                     done[src] = dst
-                else:
+                else:  # a format MuJoCo cannot decode, or a file of its own formats it cannot read (e.g. corrupt)
                     dst = _unique(asset_dir, src.stem, ".stl", used)
                     why = _convert(src, dst)
                     if why is None:
                         prep.converted.append((src, dst))
                         done[src] = dst
                     else:
-                        prep.replaced.append((uri, why))
+                        prep.replaced.append((uri, f"{unread}; {why}" if unread else why))
                         done[src] = None
             dst = done[src]
             if dst is not None:
