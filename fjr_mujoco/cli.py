@@ -1,7 +1,13 @@
 """Command line: ``fjr run``, ``fjr models``, ``fjr sweep``, ``fjr flexify``.
 
-Exit codes: 0 success, 2 bad input (one-line message, no traceback), 3 the simulation diverged (the partial
-result is kept), 130 interrupted.
+Exit codes: 0 success, 2 bad input (one-line message, no traceback; also a study in which nothing could run:
+every sweep sample invalid, no compare pair run), 3 the simulation diverged (the partial result is kept), 130
+interrupted.
+
+Every output a command writes is checked before any work (:mod:`fjr_mujoco.atomic`'s probes: a parent that is a
+file, a folder where a file goes, no write permission, a read-only file system), so a long run never fails at its
+last write. MuJoCo's own warnings go to ``mujoco_warnings.log`` in the command's output folder (``fjr run``,
+``fjr sweep``, ``fjr compare``) or to stderr, never to ``MUJOCO_LOG.TXT`` in the current folder.
 """
 
 from __future__ import annotations
@@ -199,39 +205,90 @@ def _cmd_compare(a: argparse.Namespace) -> int:
     from fjr_mujoco.robot import available_models, resolve_model_path
     from fjr_mujoco.run import CONTROLLERS
 
-    models = tuple(a.models or available_models())
-    for m in models:
-        resolve_model_path(m)  # an unknown model is refused before anything runs
-    controllers = tuple(a.controllers or CONTROLLERS)
+    models = _once(a.models or available_models(), "model", key=lambda m: str(resolve_model_path(m)))
+    if not models:
+        raise ConfigError(_no_models_reason())
+    controllers = _once(a.controllers or CONTROLLERS, "controller")
     for c in controllers:
         if c not in CONTROLLERS:
             raise ConfigError(f"controller '{c}' is unknown; choose from {', '.join(CONTROLLERS)}")
     if a.spec is not None:
-        from fjr_mujoco.sweep import load_spec
-        load_spec(a.spec)
+        _load_study_spec(a.spec)
     if a.samples < 1:
         raise ConfigError(f"--samples must be >= 1, got {a.samples}")
     if not (np.isfinite(a.duration) and a.duration > 0):
-        raise ConfigError(f"--duration must be > 0 s, got {a.duration}")
+        raise ConfigError(f"--duration must be > 0 s and finite, got {a.duration}")
+    if not a.max_steps > 0:
+        raise ConfigError(f"--max-steps must be > 0, got {a.max_steps}")
+    if a.workers is not None and a.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {a.workers}")
     out = Path(a.out)
-    check_output_dir(out)
     cfg = CompareConfig(models=models, controllers=controllers, duration=a.duration, spec=a.spec, samples=a.samples,
                         seed=a.seed, max_steps=a.max_steps, workers=a.workers)
+    from fjr_mujoco.compare import OUTPUT_FILES
+    check_output_dir(out, files=OUTPUT_FILES)
     rows = run_compare(cfg, out)
     ok = sum(r["status"] == "ok" for r in rows)
     print(f"fjr compare: {len(rows)} pairs, {ok} ran to the end; wrote {out / 'table.md'}, {out / 'table.csv'}, "
-          f"{out / 'compare.png'}")
+          f"{out / 'timings.csv'}, {out / 'compare.png'}")
+    if all(r["status"] == "not run" for r in rows):
+        first = rows[0]
+        print(f"fjr: error: none of the {len(rows)} pair(s) could run (first: {first['model']} / "
+              f"{first['controller']}: {first['note']}); {out / 'table.md'} gives each reason", file=sys.stderr)
+        return EXIT_INPUT
     return EXIT_OK
 
 
+def _once(items, what: str, key=None) -> tuple:
+    """``items`` in order with repeats dropped (said once on stdout): a name given twice runs once."""
+    seen, out, twice = set(), [], []
+    for it in items:
+        k = it if key is None else key(it)
+        if k in seen:
+            twice.append(it)
+            continue
+        seen.add(k)
+        out.append(it)
+    if twice:
+        print(f"fjr: {what}(s) named more than once, run once: {', '.join(dict.fromkeys(map(str, twice)))}")
+    return tuple(out)
+
+
+def _no_models_reason() -> str:
+    import os
+
+    from fjr_mujoco.robot import MODELS_DIR
+    where = f"{MODELS_DIR}" + (" (FJR_MODELS_DIR)" if "FJR_MODELS_DIR" in os.environ else "")
+    if not MODELS_DIR.exists():
+        return f"the models folder {where} does not exist; set FJR_MODELS_DIR to a folder of models/<name>/scene.xml"
+    if not MODELS_DIR.is_dir():
+        return f"the models folder {where} is a file, not a folder; set FJR_MODELS_DIR to a folder of models"
+    return f"the models folder {where} holds no model (no <name>/scene.xml)"
+
+
+def _load_study_spec(path: str):
+    """A study's spec (:func:`fjr_mujoco.sweep.load_spec`), refused when it has no parameters: every sample would be
+    the same nominal run."""
+    from fjr_mujoco.sweep import load_spec
+    spec = load_spec(path)
+    if not spec.parameters:
+        raise ConfigError(f"spec {path} has no [parameters]: every sample would be the same nominal run; add "
+                          "parameters (see examples/specs/) or use 'fjr run' for the nominal run")
+    return spec
+
+
 def _cmd_sweep(a: argparse.Namespace) -> int:
-    from fjr_mujoco.sweep import SweepConfig, load_spec, run_sweep
+    from fjr_mujoco.sweep import SweepConfig, run_sweep
 
     if a.workers is not None and a.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {a.workers}")
+    from fjr_mujoco.sweep.runner import OUTPUT_FILES, check_seed
+    check_seed(a.seed)
+    check_output_dir(Path(a.out), files=OUTPUT_FILES)
+    spec = _load_study_spec(a.spec)
     # the run's settings (controller, bounds, gains, design box ...) are checked by the run builder
     # (fjr_mujoco.run.RunSpec), before anything is written
-    cfg = SweepConfig(model=a.model, spec=load_spec(a.spec), seed=a.seed, controller=a.controller,
+    cfg = SweepConfig(model=a.model, spec=spec, seed=a.seed, controller=a.controller,
                       duration=a.duration, initial=a.initial, transient=a.transient,
                       theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None, bounds=a.bounds,
                       gains=a.gains,
@@ -244,6 +301,10 @@ def _cmd_sweep(a: argparse.Namespace) -> int:
           f"(success rate {s['success_rate']:.3g}); median max|z1| = {err.get('p50', float('nan')):.4g} rad, "
           f"worst {err.get('max', float('nan')):.4g} rad")
     print(f"  wrote {Path(a.out) / 'table.csv'}, {Path(a.out) / 'summary.json'}, {Path(a.out) / 'figures'}")
+    if s["invalid"] == s["samples"]:
+        first = " ".join(str((s.get("invalid_examples") or ["?"])[0]).split())
+        print(f"fjr: error: every one of the {s['samples']} samples is invalid (first: {first})", file=sys.stderr)
+        return EXIT_INPUT
     return EXIT_OK
 
 
@@ -261,15 +322,11 @@ def run_spec_from_args(a: argparse.Namespace):
                    max_steps=a.max_steps)
 
 
-def check_output_dir(out: Path) -> None:
-    """Refuse, before any simulation, an output folder that cannot be created or written."""
-    import tempfile
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=out, prefix=".fjr-write-test-"):
-            pass
-    except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+def check_output_dir(out: Path, *, files: tuple[str, ...] = ()) -> None:
+    """Refuse, before any simulation, an output folder that cannot be created or written, or in which one of
+    ``files`` is a folder (:func:`fjr_mujoco.atomic.check_dir_target`; creates nothing)."""
+    from fjr_mujoco.atomic import check_dir_target
+    check_dir_target(out, what="--out", files=files)
 
 
 def _check_dt(a: argparse.Namespace, plan, result) -> dict[str, dict]:
@@ -290,11 +347,16 @@ def _check_dt(a: argparse.Namespace, plan, result) -> dict[str, dict]:
 
 
 def _cmd_run(a: argparse.Namespace) -> int:
-    from fjr_mujoco.plots import plot_tracking
-    from fjr_mujoco.result import metrics, write_json
     from fjr_mujoco.run import build_run, plan_run
 
     spec = run_spec_from_args(a)
+    out = Path(a.out)
+    check_output_dir(out, files=RUN_FILES)  # every output checked before any work
+    if a.video is not None:
+        from fjr_mujoco.atomic import check_file_target
+        check_file_target(a.video, what="--video")
+        if Path(a.video).resolve() in {(out / f).resolve() for f in RUN_FILES}:
+            raise ConfigError(f"--video {a.video} is one of the run's own outputs in --out {out}")
     plan = plan_run(spec)
     for note in plan.notes:
         print(f"fjr: {note}")
@@ -307,10 +369,8 @@ def _cmd_run(a: argparse.Namespace) -> int:
         if not (0 < f < 1) or abs(1 / f - round(1 / f)) > 1e-9 / f:
             raise ConfigError(f"--check-dt FACTOR must be 1/k for a whole k >= 2 (0.5, 0.25, ...: the check also "
                               f"reruns with the control period held, a whole number of the smaller steps), got {f:g}")
-    out = Path(a.out)
     if (out / "result.npz").exists():
         print(f"fjr: replacing the previous run in {out}")
-    check_output_dir(out)
     run = build_run(plan)
     bar = None
     if plan.steps > 50_000 and sys.stderr.isatty():  # long runs (tiny dt): show progress in simulated seconds
@@ -328,13 +388,51 @@ def _cmd_run(a: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
-    result.save(out / "result.npz")
+    written: list[Path] = []
+    try:
+        met = _write_run(a, plan, run, result, out, written)
+    except KeyboardInterrupt:
+        if result.interrupted:
+            raise
+        left = [str(out / f) for f in RUN_FILES if out / f not in written] + ([a.video] if a.video else [])
+        t_end = result.time[-1] if result.time.size else 0.0
+        print(f"fjr: interrupted while writing the outputs of a complete run (t = {t_end:.6g} s, not marked "
+              f"interrupted): written {', '.join(map(str, written)) or 'nothing'}; not written {', '.join(left)}",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    try:
+        return _report_run(a, plan, run, result, out, met, written)
+    except KeyboardInterrupt:
+        if result.interrupted:
+            raise
+        print(f"fjr: interrupted after the outputs of a complete run were written to {out}"
+              + (f" (the video {a.video} was not written)" if a.video and len(written) == len(RUN_FILES) else ""),
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+#: Files ``fjr run`` writes in its --out folder
+RUN_FILES = ("result.npz", "metrics.json", "tracking.png")
+
+
+def _write_run(a: argparse.Namespace, plan, run, result, out: Path, written: list[Path]) -> dict:
+    """Write ``fjr run``'s result, metrics and figure (appending each path to ``written``); returns the metrics."""
+    from fjr_mujoco.plots import plot_tracking
+    from fjr_mujoco.result import metrics, write_json
+
+    written.append(result.save(out / "result.npz"))
     met = metrics(result, t_transient=plan.transient)
-    met["controller"] = run.controller.describe().get("name", spec.controller)
+    met["controller"] = run.controller.describe().get("name", plan.spec.controller)
     if a.check_dt is not None and not result.interrupted:
         met.update(_check_dt(a, plan, result))
-    write_json(out / "metrics.json", met)
-    plot_tracking(result, out / "tracking.png")
+    written.append(write_json(out / "metrics.json", met))
+    written.append(plot_tracking(result, out / "tracking.png"))
+    return met
+
+
+def _report_run(a: argparse.Namespace, plan, run, result, out: Path, met: dict, written: list[Path]) -> int:
+    """``fjr run``'s summary lines, the video, and its exit code."""
+    spec, robot = plan.spec, plan.robot
     dt = plan.dt
     done = int(round(result.time[-1] / dt)) + 1 if result.time.size else 0
     stopped = result.diverged or result.interrupted
@@ -365,6 +463,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
     if a.video is not None:  # also for a diverged run: renders what was kept
         from fjr_mujoco.render import render
         video = render(result, robot, a.video, fps=a.fps, width=a.width, height=a.height, camera=a.camera)
+        written.append(video)
         print(f"  wrote {video}")
     if result.diverged:
         dv = result.divergence
@@ -393,11 +492,32 @@ def model_description(readme: Path) -> str:
 
 
 def _cmd_models(a: argparse.Namespace) -> int:
-    from fjr_mujoco.robot import MODELS_DIR, available_models, load_robot
+    from fjr_mujoco.robot import MODELS_DIR, load_robot
+    if not MODELS_DIR.is_dir():
+        raise ConfigError(_no_models_reason())
     print(f"models in {MODELS_DIR} (name, flexible joints, description from its README.md):")
-    for nm in available_models():
-        robot = load_robot(nm)
-        print(f"  {nm:<16} n = {robot.n}  {model_description(MODELS_DIR / nm / 'README.md')}")
+    broken = []
+    folders = sorted(p for p in MODELS_DIR.iterdir() if p.is_dir() and not p.name.startswith((".", "_")))
+    for folder in folders:
+        nm = folder.name
+        if not (folder / "scene.xml").is_file():
+            why = "no scene.xml"
+        else:
+            try:
+                robot = load_robot(folder / "scene.xml")
+            except FjrError as exc:
+                why = " ".join(str(exc).split())
+            else:
+                print(f"  {nm:<16} n = {robot.n}  {model_description(folder / 'README.md')}")
+                continue
+        broken.append((nm, why))
+        print(f"  {nm:<16} NOT LOADABLE: {why}")
+    if not folders:
+        raise ConfigError(_no_models_reason())
+    if broken:
+        print(f"fjr: error: {len(broken)} of the {len(folders)} folders in {MODELS_DIR} are not loadable models: "
+              + "; ".join(f"{nm} ({why[:120]})" for nm, why in broken), file=sys.stderr)
+        return EXIT_INPUT
     return EXIT_OK
 
 
@@ -430,6 +550,9 @@ def _add_flexify_parser(sub) -> None:
                         "ROS_PACKAGE_PATH, AMENT_PREFIX_PATH, installed Python distributions' share folders)")
     f.add_argument("--timestep", type=float, default=None,
                    help="output time step [s] (default: 0.1 / the fastest spring mode, printed)")
+    f.add_argument("--force", action="store_true",
+                   help="replace an existing OUT, scene.xml or mesh folder that fjr flexify did not write (without "
+                        "it such a file is refused; the input is never overwritten)")
     f.add_argument("--home", default=None, metavar="Q1,...",
                    help="link angles [rad] of the keyframe 'home', one per flexible joint (default: the input's "
                         "'home', else the joint-range midpoints)")
@@ -479,6 +602,10 @@ def _cmd_flexify(a: argparse.Namespace) -> int:
         out = Path(a.paths[0])
     if not src.is_file():
         raise ConfigError(f"flexify: input file '{src}' does not exist")
+    from fjr_mujoco.flexify import check_outputs, written_by_flexify
+    check_outputs(src, out, scene=True, force=a.force)  # before any work: nothing lost, nothing raw
+    replaced = [p for p in (out, out.parent / "scene.xml") if p.is_file()]
+    ours = [written_by_flexify(p) for p in replaced]
     params = {}
     for opt, key in (("stiffness", "stiffness"), ("rotor-inertia", "rotor_inertia"),
                      ("motor-damping", "motor_damping")):
@@ -505,11 +632,13 @@ def _cmd_flexify(a: argparse.Namespace) -> int:
             src, out, stiffness=params["stiffness"], rotor_inertia=params["rotor_inertia"],
             motor_damping=params["motor_damping"], joints=_name_list(a.joints) or cfg.get("joints"),
             exclude=_name_list(a.exclude) or cfg.get("exclude", ()), timestep=timestep, home=home,
-            header=header.replace("--", "-"), package_path=a.package_path, scene=True)
+            header=header.replace("--", "-"), package_path=a.package_path, scene=True, force=a.force)
     except ValueError as exc:
         raise ConfigError(" ".join(str(exc).split())) from None
     robot = load_robot(rep.scene)  # the output follows the convention (raises otherwise)
-    print(f"fjr flexify: wrote {rep.path} and {rep.scene}")
+    print(f"fjr flexify: wrote {rep.path} and {rep.scene}"
+          + (f" (replacing the previous {', '.join(p.name for p in replaced)}"
+             + (", --force" if any(not was_ours for was_ours in ours) else "") + ")" if replaced else ""))
     print(f"  flexible joints ({len(rep.joints)}): {', '.join(rep.joints)}")
     if rep.rigid:
         print("  left rigid (welded at qpos0): " + "; ".join(f"{j} ({why})" for j, why in rep.rigid))
@@ -525,19 +654,50 @@ def _cmd_flexify(a: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+#: MuJoCo's warnings of a command with an output folder go to this file in it (appended, one line each)
+MUJOCO_WARNINGS_LOG = "mujoco_warnings.log"
+
+
+def _mujoco_warning_handler(a: argparse.Namespace):
+    """A ``mju_user_warning`` handler: MuJoCo's default appends every warning to ``MUJOCO_LOG.TXT`` in the current
+    folder, wherever the user runs from. This one appends them to ``mujoco_warnings.log`` in the command's output
+    folder (created when the first warning comes; sweep workers, forked, inherit it) or prints them to stderr."""
+    log = Path(a.out) / MUJOCO_WARNINGS_LOG if a.command in ("run", "sweep", "compare") else None
+
+    def handler(msg: str) -> None:
+        line = " ".join(str(msg).split())
+        if log is not None:
+            try:
+                log.parent.mkdir(parents=True, exist_ok=True)
+                with open(log, "a", encoding="utf-8") as f:  # a log grows line by line: appended, not atomic
+                    f.write(line + "\n")
+                return
+            except OSError:
+                pass
+        print(f"fjr: MuJoCo warning: {line}", file=sys.stderr)
+
+    return handler
+
+
 def main(argv: list[str] | None = None) -> int:
+    import mujoco
+
     parser = build_parser()
     a = parser.parse_args(argv)
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(_mujoco_warning_handler(a))
     try:
         commands = {"run": _cmd_run, "models": _cmd_models, "sweep": _cmd_sweep, "compare": _cmd_compare,
                     "flexify": _cmd_flexify}
         return commands[a.command](a)
     except FjrError as exc:
-        print(f"fjr: error: {exc}", file=sys.stderr)
+        print(f"fjr: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
         print("fjr: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 if __name__ == "__main__":

@@ -57,7 +57,9 @@ def test_a_pair_that_fails_says_why(compared):
 def test_unaffordable_pair_is_listed_not_run(tmp_path, capsys):
     rc = main(["compare", "--models", "single_link", "--controllers", "dsc", "--duration", "1", "--max-steps", "10",
                "--out", str(tmp_path)])
-    assert rc == 0
+    # no pair could run: the table is still written, saying why, but the command fails with one line (exit 2)
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "none of the 1 pair(s) could run" in err
     md = (tmp_path / "table.md").read_text()
     assert "not run: needs dt = 0.001 s: 1e+03 steps for 1 s (over the budget of 10 steps)" in md
 

@@ -105,7 +105,7 @@ def test_out_folder_that_cannot_be_made_is_refused_before_the_run(tmp_path, caps
     rc = main(["run", "single_link", "--duration", "50", "--out", str(blocker / "run")])
     err = capsys.readouterr().err
     assert rc == 2 and "Traceback" not in err and err.count("\n") == 1
-    assert f"--out {blocker / 'run'}: cannot write there" in err
+    assert f"--out {blocker / 'run'}: cannot be written: '{blocker}' is a file, not a folder" in err
 
 
 def test_unreachable_scheduler_is_one_line_naming_the_address(tmp_path, capsys, monkeypatch):
