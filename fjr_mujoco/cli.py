@@ -184,8 +184,9 @@ def _add_compare_parser(sub) -> None:
     c = sub.add_parser("compare", help="controllers x models x {nominal, perturbed}: a table, a CSV and a figure",
                        description=(
         "Run every controller on every model with its defaults (each at the time step it needs), optionally under a "
-        "perturbation sweep, and write DIR/table.md, DIR/table.csv, DIR/compare.png and every run under DIR/runs/. "
-        "A pair that cannot run is listed with the reason."))
+        "perturbation sweep, and write DIR/table.md, DIR/table.csv (byte-reproducible), DIR/timings.csv (the "
+        "wall-clock compute times), DIR/compare.png and every run under DIR/runs/. A pair that cannot run is listed "
+        "with the reason; when none can, the command fails (exit 2)."))
     c.add_argument("--models", nargs="+", default=None, metavar="MODEL",
                    help="models (names or MJCF paths; default: every shipped model)")
     c.add_argument("--controllers", nargs="+", default=None, metavar="NAME",
@@ -529,7 +530,9 @@ def _add_flexify_parser(sub) -> None:
         "--robot NAME, IN defaults to that robot's URDF and the drive values come from examples/robots.toml. The "
         "drive values are required: --stiffness and --rotor-inertia, a --drives FILE.toml, or --robot; each is "
         "one value for every flexible joint or a comma list, one per flexible joint in model order. Grippers, "
-        "fingers and non-hinge joints are left rigid (welded) unless --joints names them."))
+        "fingers and non-hinge joints are left rigid (welded) unless --joints names them. Every output is checked "
+        "before any work; the input is never overwritten, and an existing file fjr flexify did not write is replaced "
+        "only with --force."))
     f.add_argument("paths", nargs="+", metavar="[IN] OUT",
                    help="rigid MJCF or URDF file (optional with --robot) and the flexible-joint MJCF to write")
     f.add_argument("--robot", default=None, metavar="NAME",
