@@ -176,15 +176,20 @@ def build_flexible(
         raise ModelError(f"flexify: the output '{out_path}' must not be named scene.xml (the scene is written "
                          "beside it under that name)")
     mesh_dir = check_outputs(in_path, out_path, scene=scene, force=force)
-    made_mesh_dir = not (mesh_dir.exists() or mesh_dir.is_symlink())
-    try:
+    made = [p for p in (mesh_dir, *mesh_dir.parents) if not (p.exists() or p.is_symlink())]  # folders a failure
+    try:  # removes again (the mesh folder and the missing parents of OUT that this call would create)
         return _build(in_path, out_path, stiffness=stiffness, rotor_inertia=rotor_inertia, motor_damping=motor_damping,
                       joints=joints, exclude=exclude, weld_rigid=weld_rigid, timestep=timestep, home=home,
                       header=header, package_path=package_path, contacts=contacts, scene=scene)
     except BaseException:
-        if made_mesh_dir and mesh_dir.is_dir():  # a failed call leaves no copied meshes behind
+        if made and mesh_dir.is_dir():  # a failed call leaves no copied meshes behind
             import shutil
             shutil.rmtree(mesh_dir, ignore_errors=True)
+        for p in made[1:]:  # then the parents it created, if they stayed empty
+            try:
+                p.rmdir()
+            except OSError:
+                break
         raise
 
 
