@@ -20,7 +20,7 @@ recorded states of the nominal run, Python path, median of repeated passes). Eve
 The compute time is a wall-clock measurement, so it lives apart: in ``timings.csv`` (model, controller,
 compute_us) and each pair's ``runs/<model>/<controller>/timing.json``, never in ``table.csv`` or ``status.json``,
 which are byte-identical between runs of the same command (an interrupted and rerun compare included), as a sweep's
-``table.csv`` is. ``table.md``, the table for reading, shows the compute column from ``timings.csv``.
+``table.csv`` is; ``table.md``, the table for reading, leaves it out too, so both are byte-reproducible.
 """
 
 from __future__ import annotations
@@ -220,8 +220,8 @@ def rows_markdown(rows: list[dict], cfg: CompareConfig) -> str:
              "it under the perturbed plants; the adaptive ones (no) never see M, C, h.", "",
              "| model | controller | model-based | dt [s] | max abs z1 [rad] | RMS z1 [rad] | peak abs u [N m] | "
              "RMS u [N m] | "
-             "energy [N^2 m^2 s] | compute [us/step] | perturbed: success | perturbed: median max abs z1 [rad] | "
-             "status |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "energy [N^2 m^2 s] | perturbed: success | perturbed: median max abs z1 [rad] | "
+             "status |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         status = "ok" if r["status"] == "ok" else f"{r['status']}: {r['note']}"
         if r["status"] != "ok":  # a diverged run's numbers are those of its blow-up, not of tracking: not shown
@@ -231,7 +231,7 @@ def rows_markdown(rows: list[dict], cfg: CompareConfig) -> str:
         based = "yes" if r["model_based"] else "no"
         lines.append(f"| {r['model']} | {r['controller']} | {based} | {_fmt(r['dt'])} | {_fmt(r['max_abs_error'])} | "
                      f"{_fmt(r['rms_error'])} | {_fmt(r['peak_torque'])} | {_fmt(r['rms_torque'])} | "
-                     f"{_fmt(r['control_energy'])} | {_fmt(r['compute_us'], '.1f')} | {succ} | "
+                     f"{_fmt(r['control_energy'])} | {succ} | "
                      f"{_fmt(r['perturbed_max_abs_error_p50'])} | {status} |")
     return "\n".join(lines) + "\n"
 
