@@ -372,3 +372,23 @@ def test_mujoco_warnings_go_to_the_output_folder_not_the_current_one(tmp_path, m
         mujoco.set_mju_user_warning(previous)
     assert "QVEL" in (out / MUJOCO_WARNINGS_LOG).read_text()
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_unwritable_compile_cache_runs_compiled_and_says_so_once(tmp_path, capsys, monkeypatch):
+    """FJR_CACHE_DIR under a regular file (unwritable even for root): `fjr run` still runs on the compiled loop,
+    from a temporary folder, with one note naming the folder and the way out, and exit 0; the file is untouched.
+    (A damaged cached module is rebuilt with a note: tests/test_cache.py.)"""
+    from fjr_mujoco.compiled import codegen
+    blocker = tmp_path / "not_a_folder"
+    blocker.write_text("mine")
+    monkeypatch.setenv("FJR_CACHE_DIR", str(blocker / "cache"))
+    monkeypatch.setattr(codegen, "_FALLBACK", None)
+    monkeypatch.setattr(codegen, "_CALLBACKS", {})  # as a new process: nothing compiled or imported yet
+    for name in [m for m in sys.modules if m.startswith("fjr_cb_")]:
+        monkeypatch.delitem(sys.modules, name)
+    code, out, err = fjr(capsys, "run", "single_link", "--duration", "0.05", "--out", str(tmp_path / "run"))
+    assert code == 0, err
+    notes = [line for line in err.splitlines() if "not writable" in line]
+    assert len(notes) == 1 and str(blocker / "cache") in notes[0] and "--backend python" in notes[0]
+    assert "Traceback" not in err and "compiled loop" in out
+    assert blocker.read_text() == "mine"
