@@ -362,15 +362,16 @@ CONTROLLERS: dict[str, ControllerEntry] = {
     "backstepping": ControllerEntry("adaptive backstepping, Theorem 1 (eq. 32)", _bs_gains, _backstepping),
     "dsc_nonadaptive": ControllerEntry("the paper's DSC with theta-hat frozen at theta-hat(0)", _dsc_frozen_gains,
                                        _dsc_frozen, uses_gain_rule=True),
-    "pd_gravity": _baseline("pd_gravity", "motor-side PD with gravity compensation (Tomei 1991)"),
-    "torque_pd": _baseline("torque_pd", "motor PD with joint-torque feedback and gravity compensation "
-                                        "(Albu-Schaeffer, Ott, Hirzinger 2007)"),
-    "composite": _baseline("composite", "singular-perturbation composite control (Spong 1987)"),
-    "feedback_linearization": _baseline("feedback_linearization", "exact feedback linearisation (Spong 1987; "
-                                                                  "De Luca and Lucibello 1998)"),
-    "command_filtered": _baseline("command_filtered", "command-filtered backstepping, known model (Farrell, "
-                                                      "Polycarpou, Sharma, Dong 2009)"),
 }
+
+
+def _register_baselines() -> None:
+    """Every model-based baseline of :data:`fjr_mujoco.controllers.BASELINES` (its class's ``description`` and
+    ``source``); a new baseline is registered by its entry there (docs/contributing.md)."""
+    from fjr_mujoco.controllers import BASELINES
+    for name, (cls, _gains) in BASELINES.items():
+        if name not in CONTROLLERS:
+            CONTROLLERS[name] = _baseline(name, f"{cls.description} ({cls.source})")
 
 
 def register_controller(name: str, entry: ControllerEntry) -> None:
@@ -632,6 +633,8 @@ def build_run(plan: RunPlan | RunSpec, *, plant=None, disturbance=None, nonideal
                disturbance=disturbance if disturbance is not None else plan.disturbance,
                control_every=control_every)
 
+
+_register_baselines()
 
 __all__ = ["CONTROLLERS", "ControllerEntry", "ReferenceSpec", "Run", "RunPlan", "RunSpec", "apply_overrides",
            "build_run", "plan_run", "reference_centre", "register_controller"]

@@ -18,13 +18,15 @@ from fjr_mujoco.controllers.nominal import NominalModel
 from fjr_mujoco.controllers.pd_gravity import PDGravityController, PDGravityGains
 from fjr_mujoco.controllers.torque_pd import TorquePDController, TorquePDGains
 
-#: Baseline name -> (controller class, gains class); ``cls.from_robot(robot, gains_cls.for_robot(robot))``.
+#: Baseline name -> (controller class, gains class); ``cls.from_robot(robot, gains_cls.for_robot(robot))``. The
+#: model-based ones (all but dsc_nonadaptive) are registered with the run builder in this order
+#: (:data:`fjr_mujoco.run.CONTROLLERS`), from their class's ``description`` and ``source``.
 BASELINES = {
+    "dsc_nonadaptive": (DSCNonadaptiveController, DSCNonadaptiveGains),
     "pd_gravity": (PDGravityController, PDGravityGains),
+    "torque_pd": (TorquePDController, TorquePDGains),
     "composite": (CompositeController, CompositeGains),
     "feedback_linearization": (FeedbackLinearizationController, FeedbackLinearizationGains),
-    "torque_pd": (TorquePDController, TorquePDGains),
-    "dsc_nonadaptive": (DSCNonadaptiveController, DSCNonadaptiveGains),
     "command_filtered": (CommandFilteredController, CommandFilteredGains),
 }
 

@@ -95,6 +95,8 @@ class CommandFilteredController(Controller):
     rates, (n,) each) and the compensators xi1, xi2, xi3 (n,)."""
 
     name = "command_filtered"
+    description = "command-filtered backstepping, known model"
+    source = "Farrell, Polycarpou, Sharma and Dong 2009"
 
     def __init__(self, nominal: NominalModel, gains: CommandFilteredGains, *, compensator: str = "cascade"):
         super().__init__(nominal.n)
@@ -192,7 +194,7 @@ class CommandFilteredController(Controller):
         return {"xc": self.xc.copy(), "dxc": self.dxc.copy(), "xi": self.xi.copy()}
 
     def describe(self) -> dict:
-        return {"name": self.name, "source": "Farrell, Polycarpou, Sharma and Dong 2009",
+        return {"name": self.name, "source": self.source,
                 "variant": "known nominal model (not adaptive)",
                 "compensator": self.compensator,
                 "coupling_weight": "printed (w = 1)" if self.gains.w == 1.0 else

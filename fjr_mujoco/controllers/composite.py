@@ -65,6 +65,8 @@ class CompositeController(Controller):
     """u = (M + J)(qd'' - kd e' - kp e) + C q1' + h + (D1 + Bm) q1' + kv (q1' - q2'). No internal states."""
 
     name = "composite"
+    description = "singular-perturbation composite control"
+    source = "Spong 1987"
 
     def __init__(self, nominal: NominalModel, gains: CompositeGains):
         super().__init__(nominal.n)
@@ -95,4 +97,4 @@ class CompositeController(Controller):
         pass
 
     def describe(self) -> dict:
-        return {"name": self.name, "source": "Spong 1987", "gains": asdict(self.gains), **self.nominal.describe()}
+        return {"name": self.name, "source": self.source, "gains": asdict(self.gains), **self.nominal.describe()}

@@ -69,6 +69,8 @@ class FeedbackLinearizationController(Controller):
     """Static feedback linearisation of the reduced model on the nominal model. No internal states."""
 
     name = "feedback_linearization"
+    description = "exact feedback linearisation"
+    source = "Spong 1987; De Luca and Lucibello 1998"
     reference_order = 4
 
     def __init__(self, nominal: NominalModel, gains: FeedbackLinearizationGains, *,
@@ -142,7 +144,7 @@ class FeedbackLinearizationController(Controller):
         pass
 
     def describe(self) -> dict:
-        return {"name": self.name, "source": "Spong 1987; De Luca and Lucibello 1998", "gains": asdict(self.gains),
+        return {"name": self.name, "source": self.source, "gains": asdict(self.gains),
                 "second_order": f"central difference of Pinocchio's analytical RNEA derivatives along the Taylor "
                                 f"path, step {self.second_order_step:g} rad",
                 **self.nominal.describe()}

@@ -73,6 +73,8 @@ class PDGravityController(Controller):
     """u = Kp (qd + K^-1 h(qd) - q2) - Kd q2' + h(qd). No internal states."""
 
     name = "pd_gravity"
+    description = "motor-side PD with gravity compensation"
+    source = "Tomei 1991"
 
     def __init__(self, nominal: NominalModel, gains: PDGravityGains, *, margin: dict | None = None):
         super().__init__(nominal.n)
@@ -104,5 +106,5 @@ class PDGravityController(Controller):
         pass
 
     def describe(self) -> dict:
-        return {"name": self.name, "source": "Tomei 1991", "gains": asdict(self.gains),
+        return {"name": self.name, "source": self.source, "gains": asdict(self.gains),
                 **self.nominal.describe(), "tomei_margin": self.margin}

@@ -63,6 +63,8 @@ class TorquePDController(Controller):
     """Joint-torque-feedback PD of the DLR light-weight robot on the nominal model. No internal states."""
 
     name = "torque_pd"
+    description = "motor PD with joint-torque feedback and gravity compensation"
+    source = "Albu-Schaeffer, Ott and Hirzinger 2007"
 
     def __init__(self, nominal: NominalModel, gains: TorquePDGains):
         super().__init__(nominal.n)
@@ -113,6 +115,6 @@ class TorquePDController(Controller):
         return float(dq1 @ (nm.D1 * dq1) + dq2 @ ((self.kd + nm.Bm / (1 + self.kt)) * dq2))
 
     def describe(self) -> dict:
-        return {"name": self.name, "source": "Albu-Schaeffer, Ott and Hirzinger 2007",
+        return {"name": self.name, "source": self.source,
                 "joint_torque": "tau_J = K_nominal (q2 - q1) from the encoders (deflection-based sensing)",
                 "gains": asdict(self.gains), **self.nominal.describe()}

@@ -60,9 +60,9 @@ from fjr_mujoco.compiled.codegen import cached_module
 from fjr_mujoco.compiled.kernel import Kernel
 from fjr_mujoco.errors import ConfigError
 
-#: see compiled.dynamics.JIT; no on-disk cache (module docstring); inlined by numba into the control callback (a call
-#: that
-#: passes arrays costs about 40 ns: the slices and array structs of the glue are then the callback's own locals)
+#: see compiled.dynamics.JIT; no on-disk cache (module docstring); inlined by numba into the control callback (a
+#: call that passes arrays costs about 40 ns: the slices and array structs of the glue are then the callback's own
+#: locals)
 LAW_JIT = dict(error_model="numpy", boundscheck=False, inline="always")
 VECS = 16  # the law scratch: n-vectors (the matrices a law reads are the generated functions' outputs)
 
@@ -503,14 +503,9 @@ def command_filtered_kernel(c) -> Kernel:
 
 
 def builders() -> dict:
-    """Controller class -> kernel builder, for :func:`fjr_mujoco.compiled.kernel.register_kernel`."""
-    from fjr_mujoco.controllers import (
-        CommandFilteredController,
-        CompositeController,
-        FeedbackLinearizationController,
-        PDGravityController,
-        TorquePDController,
-    )
-    return {PDGravityController: pd_gravity_kernel, TorquePDController: torque_pd_kernel,
-            CompositeController: composite_kernel, FeedbackLinearizationController: feedback_linearization_kernel,
-            CommandFilteredController: command_filtered_kernel}
+    """Controller class -> kernel builder, for :func:`fjr_mujoco.compiled.kernel.register_kernel`: the function
+    ``<name>_kernel`` of this module for every baseline ``name`` of :data:`fjr_mujoco.controllers.BASELINES` that
+    has one (docs/contributing.md)."""
+    from fjr_mujoco.controllers import BASELINES
+    here = globals()
+    return {cls: here[f"{name}_kernel"] for name, (cls, _gains) in BASELINES.items() if f"{name}_kernel" in here}
