@@ -36,7 +36,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from fjr_mujoco import compiled
+from fjr_mujoco import compiled, controllers
 from fjr_mujoco.compiled.dynamics import HEAD, JOINT, MASS, model_params
 from fjr_mujoco.compiled.laws import baselines as fast_baselines
 from fjr_mujoco.compiled.sx_numba import model_symbols
@@ -48,7 +48,8 @@ from fjr_mujoco.reference import PointToPoint, Sinusoid
 from fjr_mujoco.robot import available_models
 from fjr_mujoco.run import ReferenceSpec, RunSpec, build_run, plan_run
 
-BASELINES = ("pd_gravity", "torque_pd", "composite", "feedback_linearization", "command_filtered")
+#: every model-based baseline (a new one declared in fjr_mujoco.controllers.BASELINES is tested here unasked)
+BASELINES = tuple(name for name in controllers.BASELINES if name != "dsc_nonadaptive")
 STATES = ("q1", "dq1", "q2", "dq2")
 STATE_TOL, RTOL, SIG_TOL = 1e-10, 1e-11, 1e-9  # module docstring
 PANDA_STEPS = 4000
