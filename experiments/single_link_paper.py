@@ -11,8 +11,8 @@ model) and case b (produced by perturbing case a), and writes to OUT (default ou
 
 Every run at the paper's dt = 1 ms is rerun at 0.5 ms (fjr_mujoco.convergence.check_dt) and reported as
 converged / changed / diverged; the continuous-time loop (fjr_mujoco.ode_reference, solve_ivp) is the reference
-that a divergence is compared with. Wall time on 2 shared cores: about 3-5 min with the defaults
-(--sweep-duration 2, --basin-duration 10); the report states the measured time.
+that a divergence is compared with. Every run is on the compiled loop. Wall time on 2 shared cores: about 2.5 min
+with the defaults (--sweep-duration 2, --basin-duration 10); the report states the measured time.
 
 Usage: python experiments/single_link_paper.py [--out DIR] [--duration S] [--sweep-duration S]
        [--basin-duration S] [--quick] [--video FILE.mp4 [--fps F]]
