@@ -199,11 +199,12 @@ def run_sample(cfg: SweepConfig, index: int) -> dict:
 def run_samples(cfg: SweepConfig, indices: list[int]) -> list[dict]:
     """Simulate several samples together: those whose run compiles (:func:`fjr_mujoco.compiled.compiled_kernel`,
     not the non-ideal wrapper, which runs compiled one at a time) and share a control period are stepped as one
-    ``mujoco.batch`` (:func:`fjr_mujoco.compiled.simulate_batch`, one
+    ``mujoco.batch`` (:func:`fjr_mujoco.compiled.batch.simulate_batch`, one
     thread: parallelism comes from the executor's workers), the others one at a time. Each record equals
     :func:`run_sample`'s (the batch is bit-identical to lone compiled runs), except its wall time, which is the
     batch's divided by its members."""
     from fjr_mujoco import compiled
+    from fjr_mujoco.compiled import batch
     from fjr_mujoco.errors import GainError
 
     recs: dict[int, dict] = {}
@@ -233,7 +234,7 @@ def run_samples(cfg: SweepConfig, indices: list[int]) -> list[dict]:
         members = [runs[i][1] for i in idx]
         plan = members[0].plan
         try:
-            results = compiled.simulate_batch([m.robot for m in members], [m.controller for m in members],
+            results = batch.simulate_batch([m.robot for m in members], [m.controller for m in members],
                                               plan.reference,
                                      duration=plan.spec.duration, initial=plan.initial, control_every=key,
                                      record_every=plan.record_every, disturbances=[m.disturbance for m in members],
