@@ -13,6 +13,7 @@ last write. MuJoCo's own warnings go to ``mujoco_warnings.log`` in the command's
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 
@@ -714,6 +715,7 @@ def main(argv: list[str] | None = None) -> int:
     a = parser.parse_args(argv)
     previous = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(_mujoco_warning_handler(a))
+    compile_log = _show_compile_notes()
     try:
         commands = {"run": _cmd_run, "models": _cmd_models, "sweep": _cmd_sweep, "compare": _cmd_compare,
                     "flexify": _cmd_flexify, "cache": _cmd_cache}
@@ -726,6 +728,18 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     finally:
         mujoco.set_mju_user_warning(previous)
+        logging.getLogger("fjr_mujoco.compile").removeHandler(compile_log)
+
+
+def _show_compile_notes() -> logging.Handler:
+    """What the compiled loop compiles, and how long it takes, as notes on stdout for the command's duration
+    (a first run in an empty compile cache compiles for 10-40 s: the user is told)."""
+    handler = logging.StreamHandler(sys.stdout)
+    handler.setFormatter(logging.Formatter("fjr: note: %(message)s"))
+    log = logging.getLogger("fjr_mujoco.compile")
+    log.setLevel(logging.INFO)
+    log.addHandler(handler)
+    return handler
 
 
 if __name__ == "__main__":

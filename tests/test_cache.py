@@ -3,6 +3,7 @@ verified when loaded, rebuilt when damaged, never fatal when unwritable; ``fjr c
 
 from __future__ import annotations
 
+import json
 import shutil
 import sys
 from pathlib import Path
@@ -102,3 +103,26 @@ def test_cli_cache_info_and_clear(cache, capsys):
     (cache / "mine.txt").parent.mkdir(parents=True, exist_ok=True)
     (cache / "mine.txt").write_text("kept")  # only the subfolders the package writes are removed
     assert main(["cache", "clear"]) == 0 and (cache / "mine.txt").read_text() == "kept"
+
+
+CFUNC = "from numba import cfunc\n\n\n@cfunc('float64(float64)', cache=True)\ndef twice(x):\n    return 2.0 * x\n"
+
+
+def test_a_cold_compile_says_what_and_how_long_then_is_silent(cache, caplog):
+    """The first import of a generated module that numba has not compiled says what is compiled and how long it
+    took (an INFO note of fjr_mujoco.compile, which `fjr` prints), keeps the time for the next estimate, and a
+    warm load says nothing."""
+    caplog.set_level("INFO", logger="fjr_mujoco.compile")
+    for name in [m for m in sys.modules if m.startswith("fjr_test_cf")]:
+        del sys.modules[name]
+    mod = codegen.cached_module(CFUNC, "fjr_test_cf", "laws", announce="a test law")
+    assert mod.twice.ctypes(1.5) == 3.0
+    notes = [r.getMessage() for r in caplog.records if r.name == "fjr_mujoco.compile"]
+    assert len(notes) == 2 and notes[0].startswith("compiling a test law") and "typically" in notes[0]
+    assert notes[1].startswith("compiled a test law in ")
+    assert "fjr_test_cf" in json.loads((cache / "compile_times.json").read_text())
+    caplog.clear()
+    for name in [m for m in sys.modules if m.startswith("fjr_test_cf")]:
+        del sys.modules[name]
+    codegen.cached_module(CFUNC, "fjr_test_cf", "laws", announce="a test law")
+    assert [r for r in caplog.records if r.name == "fjr_mujoco.compile"] == []

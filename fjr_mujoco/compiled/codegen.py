@@ -16,10 +16,13 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import inspect
+import json
+import logging
 import os
 import shutil
 import sys
 import tempfile
+import time
 from collections.abc import Callable
 from functools import cache
 from pathlib import Path
@@ -35,6 +38,8 @@ from fjr_mujoco.compiled.layout import DataLayout, LayoutError, data_layout
 #: The subfolders of the cache folder that hold generated modules (numba's own cache sits in their __pycache__).
 SUBFOLDERS = ("callbacks", "laws")
 _HEADER = "# fjr-cache body-sha256="
+#: What is compiled and how long it took, at INFO level: silent in library use, shown by ``fjr`` (cli.main).
+COMPILE_LOG = logging.getLogger("fjr_mujoco.compile")
 _PACKAGE = Path(__file__).parent
 
 
@@ -101,11 +106,27 @@ def _import(name: str, path: Path):
     return module
 
 
-def cached_module(text: str, prefix: str, subfolder: str, key: tuple[str, ...] = ()):
+_TIMES = "compile_times.json"  # in the cache folder: seconds the last compile of each module kind took
+
+
+def _compile_times(root: Path) -> dict:
+    try:
+        return json.loads((root / _TIMES).read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def cached_module(text: str, prefix: str, subfolder: str, key: tuple[str, ...] = (), *,
+                  announce: str | None = None):
     """Import the generated module source ``text`` from the cache folder's ``subfolder``, written there once
     (atomically, with its header) under ``prefix`` and a hash of the text, ``key`` (anything else its compiled
     form depends on) and :func:`source_digest`, and registered in ``sys.modules`` under that name: numba's on-disk
-    cache, and generated modules importing each other, find it by name. A damaged file is rewritten (one note)."""
+    cache, and generated modules importing each other, find it by name. A damaged file is rewritten (one note).
+
+    ``announce``: what the module is, for a user. Where numba has no compiled code of it yet (its import compiles
+    it: the control callback is compiled eagerly), :data:`COMPILE_LOG` says what is compiled and about how long
+    it takes (the last compile of the same kind in this cache folder, else the typical range), then the time it
+    took, which is kept for the next estimate."""
     h = hashlib.sha256()
     for part in (text, *key, source_digest()):
         h.update(part.encode() + b"\0")
@@ -124,13 +145,28 @@ def cached_module(text: str, prefix: str, subfolder: str, key: tuple[str, ...] =
         for stale in (folder / "__pycache__").glob(f"{name}.*"):
             stale.unlink(missing_ok=True)
         write_text(path, content)
+    cold = announce is not None and not any((folder / "__pycache__").glob(f"{name}.*.nbi"))
+    if cold:
+        times = _compile_times(cache_dir())
+        last = times.get(prefix)
+        COMPILE_LOG.info(f"compiling {announce} (once per code version in {cache_dir()}; "
+                         + (f"about {last:.0f} s, as last time)" if last else "typically 10-40 s)"))
+        t0 = time.perf_counter()
     try:
-        return _import(name, path)
+        module = _import(name, path)
     except SyntaxError as exc:  # a damaged file that still matched its header cannot happen; say so if it does
         raise LayoutError(f"compile cache: {path} does not import ({exc}); run 'fjr cache clear'") from exc
+    if cold:
+        took = time.perf_counter() - t0
+        COMPILE_LOG.info(f"compiled {announce} in {took:.1f} s")
+        try:
+            write_text(cache_dir() / _TIMES, json.dumps(times | {prefix: round(took, 1)}, indent=1, sort_keys=True))
+        except OSError:  # an unwritable cache keeps no estimate
+            pass
+    return module
 
 
-def _make_callback(law: Callable, layout: DataLayout):
+def _make_callback(law: Callable, layout: DataLayout, announce: str | None = None):
     """A cfunc void(mjModel*, mjData*) running ``law`` on the sim buffer found through userdata.
 
     The cfunc is :mod:`fjr_mujoco.compiled.callback_template` with the law and the layout's offsets filled in,
@@ -156,7 +192,8 @@ def _make_callback(law: Callable, layout: DataLayout):
         lines.append(line)
     text = "\n".join(lines) + "\n"
     key = (Path(inspect.getsourcefile(law.py_func)).read_text(),)
-    return cached_module(text, f"fjr_cb_{name}", "callbacks", key).callback
+    return cached_module(text, f"fjr_cb_{name}", "callbacks", key, announce=announce or f"the control law {name}"
+                         ).callback
 
 
 _CALLBACKS: dict[tuple[str, DataLayout], object] = {}
@@ -167,7 +204,7 @@ def compiled_callback(kernel: Kernel, layout: DataLayout | None = None):
     layout = layout or data_layout()
     key = (kernel.key, layout)
     if key not in _CALLBACKS:
-        _CALLBACKS[key] = _make_callback(kernel.law, layout)
+        _CALLBACKS[key] = _make_callback(kernel.law, layout, f"the control law '{kernel.key}'")
     return _CALLBACKS[key]
 
 
