@@ -6,6 +6,7 @@ import pytest
 from fjr_mujoco.errors import ConfigError
 from fjr_mujoco.stats import median, p90, paired_bootstrap, wilson_interval
 
+
 # Hand computation, z = 1.959964 (two-sided 95 %), z^2 = 3.841459:
 #   centre = (p + z^2/(2n)) / (1 + z^2/n),  half = z sqrt(p(1-p)/n + z^2/(4n^2)) / (1 + z^2/n)
 #   4/4:   p = 1, so lo = (1 + z^2/8 - z sqrt(z^2/64)) / (1 + z^2/4) = n / (n + z^2) = 4 / 7.841459 = 0.510109, hi = 1
