@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fjr_mujoco import tune_cli
 from fjr_mujoco.errors import ConfigError, FjrError
 
 EXIT_OK, EXIT_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
@@ -96,6 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "3.4e-7 s for [-1, 1])")
     r.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
                    help="override a gain, e.g. --gain c1=2 --gain delta1=0.01")
+    tune_cli.add_gains_file_argument(r)
     r.add_argument("--transient", type=float, default=None,
                    help="metrics window starts here [s] (default min(5, duration / 4))")
     r.add_argument("--out", default="runs/latest",
@@ -132,6 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_compare_parser(sub)
     _add_flexify_parser(sub)
     _add_cache_parser(sub)
+    tune_cli.add_tune_parser(sub)
     return p
 
 
@@ -277,7 +280,8 @@ def run_spec_from_args(a: argparse.Namespace):
     from fjr_mujoco.run import RunSpec
     return RunSpec(model=a.model, controller=a.controller, case=a.case, duration=a.duration, dt=a.dt,
                    control_every=a.control_every, initial=a.initial, gains=a.gains,
-                   gain=tuple(sorted(_gain_pairs(a.gain).items())), bounds=a.bounds,
+                   gain=tuple(sorted((tune_cli.gains_file_overrides(a) | _gain_pairs(a.gain)).items())),
+                   bounds=a.bounds,
                    design_box=tuple(a.design_box) if a.design_box else None, filter_init=a.filter_init,
                    theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None, law=a.law, cancel_a2=a.cancel_a2,
                    dsc_law=a.dsc_law, x3_law=a.x3_law, link_weight=a.link_weight,
@@ -555,7 +559,7 @@ def main(argv: list[str] | None = None) -> int:
     a = parser.parse_args(argv)
     try:
         commands = {"run": _cmd_run, "models": _cmd_models, "sweep": _cmd_sweep, "compare": _cmd_compare,
-                    "flexify": _cmd_flexify, "cache": _cmd_cache}
+                    "flexify": _cmd_flexify, "cache": _cmd_cache, "tune": tune_cli.cmd_tune}
         return commands[a.command](a)
     except FjrError as exc:
         print(f"fjr: error: {exc}", file=sys.stderr)
