@@ -102,7 +102,7 @@ def test_resume_after_a_killed_trial_loses_nothing_and_matches_the_uninterrupted
     b = tmp_path / "b.db"
     assert run_worker(cfg, str(b), stop_after=4) == 4
     study, _ = _trials(b, cfg)
-    from fjr_mujoco.tune import _sampler_class, make_sampler, search_space  # noqa: F401
+    from fjr_mujoco.tune import make_sampler
     space = search_space(plan_run(SPEC).gains)
     study.sampler = make_sampler(cfg, space)
     killed = study.ask()
