@@ -1,4 +1,5 @@
-"""Command line: ``fjr run``, ``fjr models``, ``fjr sweep``, ``fjr compare``, ``fjr flexify``, ``fjr cache``.
+"""Command line: ``fjr run``, ``fjr models``, ``fjr sweep``, ``fjr compare``, ``fjr flexify``, ``fjr tune``,
+``fjr cache``.
 
 Exit codes: 0 success, 2 bad input (one-line message, no traceback; also a study in which nothing could run:
 every sweep sample invalid, no compare pair run), 3 the simulation diverged (the partial result is kept), 130
