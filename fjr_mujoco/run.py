@@ -153,9 +153,9 @@ class RunSpec:
         if self.controller not in CONTROLLERS:
             raise ConfigError(f"controller '{self.controller}' is unknown; choose one of {', '.join(CONTROLLERS)}")
         if not (math.isfinite(self.duration) and self.duration > 0):
-            raise ConfigError(f"duration must be > 0 s, got {self.duration}")
+            raise ConfigError(f"duration must be > 0 s and finite, got {self.duration}")
         if self.dt is not None and not (math.isfinite(self.dt) and self.dt > 0):
-            raise ConfigError(f"dt must be > 0 s, got {self.dt}")
+            raise ConfigError(f"dt must be > 0 s and finite, got {self.dt}")
         if self.control_every is not None and (int(self.control_every) != self.control_every
                                                or self.control_every < 1):
             raise ConfigError(f"control_every (--control-every) must be a whole number >= 1 of physics steps, got "
@@ -189,7 +189,7 @@ class RunSpec:
         if self.gains is not None and self.gains not in GAIN_CHOICES:
             raise ConfigError(f"gains '{self.gains}' is unknown; choose one of {', '.join(GAIN_CHOICES)}")
         if self.transient is not None and not (math.isfinite(self.transient) and self.transient >= 0):
-            raise ConfigError(f"transient (--transient) must be >= 0 s, got {self.transient}")
+            raise ConfigError(f"transient (--transient) must be >= 0 s and finite, got {self.transient}")
         if self.design_box is not None:
             lo, hi = self.design_box
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
@@ -225,8 +225,8 @@ class RunSpec:
         if self.link_weight not in ("per-joint", "scalar"):
             raise ConfigError(f"link weight '{self.link_weight}' (--link-weight) is unknown; choose per-joint or "
                               "scalar")
-        if self.max_steps <= 0:
-            raise ConfigError(f"max_steps must be > 0, got {self.max_steps}")
+        if not self.max_steps > 0:  # inf: no limit
+            raise ConfigError(f"max_steps (--max-steps) must be > 0 (inf: no limit), got {self.max_steps}")
 
     def with_gains(self, overrides: Mapping[str, float]) -> RunSpec:
         """This spec with more gain overrides (later values win)."""
@@ -400,15 +400,16 @@ CONTROLLERS: dict[str, ControllerEntry] = {
     "backstepping": ControllerEntry("adaptive backstepping, Theorem 1 (eq. 32)", _bs_gains, _backstepping),
     "dsc_nonadaptive": ControllerEntry("the paper's DSC with theta-hat frozen at theta-hat(0)", _dsc_frozen_gains,
                                        _dsc_frozen, uses_gain_rule=True),
-    "pd_gravity": _baseline("pd_gravity", "motor-side PD with gravity compensation (Tomei 1991)"),
-    "torque_pd": _baseline("torque_pd", "motor PD with joint-torque feedback and gravity compensation "
-                                        "(Albu-Schaeffer, Ott, Hirzinger 2007)"),
-    "composite": _baseline("composite", "singular-perturbation composite control (Spong 1987)"),
-    "feedback_linearization": _baseline("feedback_linearization", "exact feedback linearisation (Spong 1987; "
-                                                                  "De Luca and Lucibello 1998)"),
-    "command_filtered": _baseline("command_filtered", "command-filtered backstepping, known model (Farrell, "
-                                                      "Polycarpou, Sharma, Dong 2009)"),
 }
+
+
+def _register_baselines() -> None:
+    """Every model-based baseline of :data:`fjr_mujoco.controllers.BASELINES` (its class's ``description`` and
+    ``source``); a new baseline is registered by its entry there (docs/contributing.md)."""
+    from fjr_mujoco.controllers import BASELINES
+    for name, (cls, _gains) in BASELINES.items():
+        if name not in CONTROLLERS:
+            CONTROLLERS[name] = _baseline(name, f"{cls.description} ({cls.source})")
 
 
 def register_controller(name: str, entry: ControllerEntry) -> None:
@@ -432,7 +433,7 @@ def affordable_dt(robot) -> float:
 
     The variants' rule (:func:`fjr_mujoco.tuning.suggest`) sets the link-loop bandwidth from the step (w_l ~ 1/dt),
     so dt is what trades error for speed; dt omega_max ~ 0.01 is where the measured trade-off
-    (docs/law_tradeoff.md) reaches max |z1| <= 1e-2 rad on every shipped arm: two_link_planar 5e-4 s,
+    (docs/results/law_tradeoff.md) reaches max |z1| <= 1e-2 rad on every shipped arm: two_link_planar 5e-4 s,
     three_link 1e-4 s, panda_flex 1e-5 s (two_link_paper keeps its 1e-3 s).
     """
     target = 0.01 / robot.fastest_mode()
@@ -577,7 +578,7 @@ def plan_run(spec: RunSpec) -> RunPlan:
     dsc_options = None
     bs_options = None
     if dsc_family and dsc_law != "printed":
-        # a derived variant of Theorem 2 (docs/derivations.md): its gains come from the rule that starts from
+        # a derived variant of Theorem 2 (docs/theory/derivations.md): its gains come from the rule that starts from
         # the affordable step, never the paper's
         if s.gains is not None:
             raise ConfigError(f"dsc law '{dsc_law}' takes its gains from its own rule (tuning.suggest_law); gains "
@@ -589,7 +590,7 @@ def plan_run(spec: RunSpec) -> RunPlan:
             dt = affordable_dt(robot)
             notes.append(f"dt = {dt:g} s for the {dsc_law} law: min(the model's {robot.model.opt.timestep:g} s, "
                          f"0.01 / omega_max = {0.01 / robot.fastest_mode():.3g} s on the 1-2-5 scale); set dt "
-                         "to trade error for speed (docs/law_tradeoff.md)")
+                         "to trade error for speed (docs/results/law_tradeoff.md)")
         rule_dt = period if period is not None else control_every * dt  # the rule designs for the control period
         suggestion = suggest_law(robot, design, law=dsc_law, dt=rule_dt, per_joint=s.link_weight == "per-joint")
         bounds = suggestion.bounds
@@ -598,8 +599,8 @@ def plan_run(spec: RunSpec) -> RunPlan:
         dsc_options = replace(suggestion.options, filter_init=s.filter_init, theta_bounds=s.theta_bounds)
         gains_choice = "suggested"
     elif bs and (x3_law != "printed" or s.gains == "suggested"):
-        # a derived variant of Theorem 1 (docs/derivations.md, "Theorem 1 variants"), or the printed x3* (19) with
-        # explicitly suggested gains: the gains of tuning.suggest_backstepping at the run's step
+        # a derived variant of Theorem 1 (docs/theory/derivations.md, "Theorem 1 variants"), or the printed x3* (19)
+        # with explicitly suggested gains: the gains of tuning.suggest_backstepping at the run's step
         if s.gains == "printed":
             raise ConfigError(f"x3 law '{x3_law}' takes its gains from its own rule (tuning.suggest_backstepping); "
                               "gains 'printed' go with the printed law (--x3-law printed)")
@@ -733,6 +734,8 @@ def build_run(plan: RunPlan | RunSpec, *, plant=None, disturbance=None, nonideal
                disturbance=disturbance if disturbance is not None else plan.disturbance,
                control_every=control_every)
 
+
+_register_baselines()
 
 __all__ = ["CONTROLLERS", "DEFAULT_ARM_RATE", "ControllerEntry", "ReferenceSpec", "Run", "RunPlan", "RunSpec",
            "apply_overrides", "apply_torque_limit", "build_run", "control_timing",

@@ -5,7 +5,7 @@ M. W. Spong, "Modeling and control of elastic joint robots", ASME J. Dyn. Sys. M
 elastic joints", ICRA 1998 (for the reduced model the static feedback below already linearises; their
 dynamic algorithm is needed for the complete model, not implemented here).
 
-Derivation (docs/baselines.md has it in full). With tau(q, v, a) = M(q) a + C(q, v) v + h(q) (the RNEA) and
+Derivation (docs/theory/baselines.md has it in full). With tau(q, v, a) = M(q) a + C(q, v) v + h(q) (the RNEA) and
 the spring torque tau_s = K (q2 - q1), the link equation is tau(q1, q1', q1'') + D1 q1' = tau_s. The link
 angle y = q1 has relative degree 4: differentiating along the motion,
 
@@ -69,6 +69,8 @@ class FeedbackLinearizationController(Controller):
     """Static feedback linearisation of the reduced model on the nominal model. No internal states."""
 
     name = "feedback_linearization"
+    description = "exact feedback linearisation"
+    source = "Spong 1987; De Luca and Lucibello 1998"
     reference_order = 4
 
     def __init__(self, nominal: NominalModel, gains: FeedbackLinearizationGains, *,
@@ -142,7 +144,7 @@ class FeedbackLinearizationController(Controller):
         pass
 
     def describe(self) -> dict:
-        return {"name": self.name, "source": "Spong 1987; De Luca and Lucibello 1998", "gains": asdict(self.gains),
+        return {"name": self.name, "source": self.source, "gains": asdict(self.gains),
                 "second_order": f"central difference of Pinocchio's analytical RNEA derivatives along the Taylor "
                                 f"path, step {self.second_order_step:g} rad",
                 **self.nominal.describe()}
