@@ -103,3 +103,14 @@ THREE_SPATIAL = f"""
 
 INLINE = {"two_link_world_rotors": TWO_LINK_WORLD_ROTORS, "two_link_heavy_rotors": TWO_LINK_HEAVY_ROTORS,
           "three_spatial": THREE_SPATIAL}
+
+
+#: RunSpec settings of the claims measured before the arms had a control rate and the models a torque rating (the
+#: controller at every physics step, no torque limit); each test that uses them states its claim at those settings.
+#: The arms at their real rate and rating: tests/test_real_drives.py and docs/results/real_drives.md.
+IDEAL_DRIVE = {"control_rate": float("inf"), "torque_limit": "none"}
+
+
+def unrated(robot):
+    """The robot with its motors' rating lifted (MuJoCo then clamps nothing): the setting of the claims above."""
+    return robot.with_torque_limit(float("inf"))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _models import unrated  # noqa: E402  (claims at the ideal drive: tests/_models.py)
 
 from fjr_mujoco.bounds import BoundingFunctions, PolynomialBounds, paper_single_link_bounds, polynomial_bounds
 from fjr_mujoco.controllers.backstepping import (
@@ -146,7 +147,7 @@ def test_corrected_law_diverges_on_two_link_arm():
     from fjr_mujoco.design import design_bounds
     from fjr_mujoco.robot import load_robot
     from fjr_mujoco.simulate import simulate
-    robot = load_robot("two_link_planar")
+    robot = unrated(load_robot("two_link_planar"))
     ref = Sinusoid(2, phase=np.arange(2) * np.pi / 4)
     c = BacksteppingController(2, design_bounds(robot).bounding_functions(),
                                BacksteppingBounds(b2=float(max(robot.rotor_inertia))), reference=ref)

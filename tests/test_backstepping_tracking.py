@@ -11,6 +11,7 @@ from functools import cache
 
 import numpy as np
 import pytest
+from _models import unrated  # noqa: E402  (claims at the ideal drive: tests/_models.py)
 
 from fjr_mujoco.controllers.backstepping import BacksteppingController, BacksteppingGains, paper_case_constants
 from fjr_mujoco.paper import paper_bounds, paper_case
@@ -99,7 +100,7 @@ def test_two_link_backstepping_bounded_with_separated_gains():
     from fjr_mujoco.robot import load_robot
     from fjr_mujoco.tuning import suggest_gains
 
-    robot = load_robot("two_link_planar")
+    robot = unrated(load_robot("two_link_planar"))
     design = design_bounds(robot, n_samples=1000)
     link = suggest_gains(design).gains
     g = BacksteppingGains(c2=link.c2, theta_hat0=link.theta_hat0, delta1=link.delta1, c3=1000.0, c4=12000.0,

@@ -19,6 +19,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from _models import IDEAL_DRIVE, unrated  # noqa: E402  (claims at the ideal drive: tests/_models.py)
 
 from fjr_mujoco import tuning
 from fjr_mujoco.bounds import PolynomialBounds, polynomial_bounds
@@ -42,6 +43,7 @@ from fjr_mujoco.simulate import simulate
 ARGS = ("x1", "x2", "x3", "x4", "r0", "r1", "r2", "r3")
 DT = 5e-4  # the run builder's step for two_link_planar (affordable_dt) [s]
 TOL, RTOL = 1e-10, 1e-11  # compiled vs Python, as tests/test_fastpath.py (its module docstring says why)
+TORQUES = ("u", "u_applied")  # commanded and applied (MuJoCo-clipped) torque: the gain-scaled tolerance
 
 
 def _bounds():
@@ -187,18 +189,18 @@ def test_rule_and_builder_refuse_with_the_option_named(arm):
         tuning.suggest_backstepping(robot, d, dt=DT, stage3=0.0)
     from fjr_mujoco.run import RunSpec, plan_run
     with pytest.raises(ConfigError, match=r"x3 law 'fast' \(--x3-law\) is unknown"):
-        RunSpec(model="two_link_planar", controller="backstepping", x3_law="fast")
+        RunSpec(**IDEAL_DRIVE, model="two_link_planar", controller="backstepping", x3_law="fast")
     with pytest.raises(ConfigError, match=r"x3 law \(--x3-law\) applies to the backstepping controller"):
-        RunSpec(model="two_link_planar", controller="dsc", x3_law="feedforward")
+        RunSpec(**IDEAL_DRIVE, model="two_link_planar", controller="dsc", x3_law="feedforward")
     with pytest.raises(ConfigError, match="takes its gains from its own rule"):
-        plan_run(RunSpec(model="two_link_planar", controller="backstepping", x3_law="feedforward_scaled",
+        plan_run(RunSpec(**IDEAL_DRIVE, model="two_link_planar", controller="backstepping", x3_law="feedforward_scaled",
                          gains="printed", duration=0.1))
 
 
 # ---- along trajectories -------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def arm():
-    robot = load_robot("two_link_planar")
+    robot = unrated(load_robot("two_link_planar"))
     return robot, design_bounds(robot, q_range=(-1.0, 1.0))
 
 
@@ -305,11 +307,11 @@ def _assert_same(a, b, gain: float):
     """Every signal within TOL absolute + RTOL relative, except the torque: u = -(c4 + ...) z4 turns the last-bit
     differences of x4* (built from terms ~1e4 x larger than itself, measured 1.6e-12 on |x4*| <= 0.57 on the single
     link) into gain x that, so u gets atol = TOL x gain [N m s/rad x rad/s]: a rate difference of TOL through the
-    rotor gain (measured 2.6e-9 N m at c4 = 1600, against 1.6e-7)."""
+    rotor gain (measured 2.6e-9 N m at c4 = 1600, against 1.6e-7); the applied torque u_applied likewise."""
     assert a.signals.keys() == b.signals.keys()
     np.testing.assert_array_equal(a.time, b.time)
     for k in a.signals:
-        np.testing.assert_allclose(a[k], b[k], rtol=RTOL, atol=TOL * gain if k == "u" else TOL, err_msg=k)
+        np.testing.assert_allclose(a[k], b[k], rtol=RTOL, atol=TOL * gain if k in TORQUES else TOL, err_msg=k)
     assert a.diverged == b.diverged
 
 
@@ -331,7 +333,7 @@ def test_compiled_variants_match_python_two_link(arm, x3_law):
 def test_compiled_variant_matches_python_n1_n3(name, law):
     """feedforward_scaled compiled for n = 1 (printed u-law) and n = 3 (knownB, B from the model), 300 steps at the
     rule's dt, tolerances as above."""
-    robot = load_robot(name)
+    robot = unrated(load_robot(name))
     dt = 5e-4 if robot.n == 1 else 1e-4
     s = tuning.suggest_backstepping(robot, design_bounds(robot, q_range=(-1.0, 1.0), n_samples=500), dt=dt)
     opts = replace(s.options, rotor_inertia=tuple(float(b) for b in robot.rotor_inertia))
@@ -358,15 +360,16 @@ def test_compiled_catches_a_mutated_variant(arm):
 # ---- the run builder: defaults on arms, tracking -------------------------------------------------------------------
 def test_run_builder_defaults(arm):
     from fjr_mujoco.run import RunSpec, plan_run
-    p = plan_run(RunSpec(model="two_link_planar", controller="backstepping", duration=0.1))
+    p = plan_run(RunSpec(**IDEAL_DRIVE, model="two_link_planar", controller="backstepping", duration=0.1))
     assert p.bs_options.x3_law == tuning.ARM_LAW and isinstance(p.bs_options.link_weight, tuple)
     assert p.dt == DT and p.initial == "reference"
     assert p.gains.c4 == pytest.approx(p.design.b1 / DT) and p.gains.nu == 1e8
     assert any("a derived variant of Theorem 1" in n for n in p.notes)
-    printed = plan_run(RunSpec(model="two_link_planar", controller="backstepping", x3_law="printed", duration=0.1))
+    printed = plan_run(RunSpec(**IDEAL_DRIVE, model="two_link_planar", controller="backstepping", x3_law="printed",
+                               duration=0.1))
     assert printed.bs_options is None and printed.gains == BacksteppingGains()
     assert any("--x3-law feedforward_scaled" in n for n in printed.notes)
-    single = plan_run(RunSpec(model="single_link", controller="backstepping", duration=0.1))
+    single = plan_run(RunSpec(**IDEAL_DRIVE, model="single_link", controller="backstepping", duration=0.1))
     assert single.bs_options is None and single.gains == BacksteppingGains()  # the paper's setting, unchanged
 
 
@@ -377,7 +380,7 @@ def test_default_backstepping_tracks_the_arms(model, window):
     (two_link_planar
     5e-4 s, three_link 1e-4 s: dt >= 1e-4 s as the target asks)."""
     from fjr_mujoco.run import RunSpec, build_run, plan_run
-    p = plan_run(RunSpec(model=model, controller="backstepping", duration=2.0))
+    p = plan_run(RunSpec(**IDEAL_DRIVE, model=model, controller="backstepping", duration=2.0))
     assert p.dt >= 1e-4
     r = build_run(p).simulate()
     assert not r.diverged

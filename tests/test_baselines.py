@@ -9,6 +9,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from _models import unrated  # noqa: E402  (claims at the ideal drive: tests/_models.py)
 
 from fjr_mujoco.controllers import (
     BASELINES,
@@ -55,7 +56,7 @@ def test_pd_gravity_regulates_every_model(name):
     (1e-3 of the step). A wrong pre-deflection would leave a static error K^-1 h-sized (0.01-0.1 rad, see the
     mutation test below), orders above this tolerance. dt: the model's own, or 0.2/omega_max where that is
     smaller (check_timestep's limit; panda_flex: 2.5e-5 s, its model value)."""
-    robot = load_robot(name)
+    robot = unrated(load_robot(name))
     dt = min(robot.model.opt.timestep, 0.2 / robot.fastest_mode())
     robot = robot.with_timestep(dt)
     check_timestep(robot)
@@ -75,7 +76,7 @@ def test_pd_gravity_without_predeflection_leaves_a_static_error():
             u = self.kp * (ref.qd - meas.q2) - self.kd * meas.dq2 + g
             return ControlOutput(u, {})
 
-    robot = load_robot("three_link")
+    robot = unrated(load_robot("three_link"))
     c = NoPredeflection.from_robot(robot)
     res, qs = _set_point_run(robot, c, 0.1, 3.0, record_every=10)
     assert np.abs(res.signals["q1"][-1] - qs).max() > 1e-2
@@ -93,7 +94,7 @@ def _max_error_after(res, t0):
 
 @pytest.fixture(scope="module")
 def planar():
-    return load_robot("two_link_planar")
+    return unrated(load_robot("two_link_planar"))
 
 
 def test_feedback_linearization_exact_model_and_perturbed(planar):
@@ -137,7 +138,7 @@ def test_feedback_linearization_derivatives_match_finite_differences():
     central differences of the plain RNEA with h = 1e-3 s (truncation ~h^4 |tau^(6)| ~ 1e-12, roundoff
     ~1e-16 |tau| / h^2 ~ 1e-9 N m/s^2): agreement to 1e-6 relative. The same check with the path's jerk
     dropped from N2 (a wrong input) misses by orders of magnitude more."""
-    robot = load_robot("three_link")
+    robot = unrated(load_robot("three_link"))
     c = FeedbackLinearizationController.from_robot(robot)
     dyn = c.nominal.dyn
     rng = np.random.default_rng(3)
@@ -242,7 +243,7 @@ def test_torque_pd_regulates_and_is_passive():
     torque_pd.py never increases (per-step rise <= 1e-9 V(0): roundoff on ~50 J), and the balance
     V(t) + int_0^t dissipation = V(0) holds to 1e-3 of the energy dissipated (semi-implicit Euler: first
     order in dt, measured 0.027 J of 31 J). The set point is reached (< 1e-5 rad after 3 s, measured 8e-8)."""
-    robot = load_robot("three_link").with_timestep(1.25e-4)
+    robot = unrated(load_robot("three_link")).with_timestep(1.25e-4)
     c = TorquePDController.from_robot(robot)
     qd = np.full(3, 0.3)
     res, V, W = _energy_run(robot, c, qd, 3.0)
@@ -260,7 +261,7 @@ def test_torque_pd_mutated_feedback_breaks_the_balance():
             out = super().compute(t, meas, ref)
             return ControlOutput(out.u + 2 * self.kt * out.signals["tau_J"], out.signals)
 
-    robot = load_robot("three_link").with_timestep(1.25e-4)
+    robot = unrated(load_robot("three_link")).with_timestep(1.25e-4)
     c = WrongSign.from_robot(robot)
     res, V, W = _energy_run(robot, c, np.full(3, 0.3), 0.5)
     n = len(V)

@@ -13,6 +13,7 @@ import sys
 
 import numpy as np
 import pytest
+from _models import IDEAL_DRIVE  # noqa: E402  (claims at the ideal drive: tests/_models.py)
 
 casadi = pytest.importorskip("casadi")
 
@@ -89,7 +90,7 @@ def test_panda_backstepping_compiled_matches_python():
     from fjr_mujoco.run import RunSpec, build_run, plan_run
     runs = {}
     for backend in ("python", "compiled"):
-        plan = plan_run(RunSpec(model="panda_flex", controller="backstepping", duration=2000 * 1e-5,
+        plan = plan_run(RunSpec(**IDEAL_DRIVE, model="panda_flex", controller="backstepping", duration=2000 * 1e-5,
                                 backend=backend, record_rate=float("inf")))
         assert plan.dt == 1e-5 and plan.bs_options.x3_law == "feedforward_scaled"
         runs[backend] = build_run(plan).simulate()
@@ -98,5 +99,5 @@ def test_panda_backstepping_compiled_matches_python():
     c4 = plan.gains.c4
     np.testing.assert_array_equal(a.time, b.time)
     for k in a.signals:
-        np.testing.assert_allclose(a[k], b[k], rtol=RTOL, atol=TOL * c4 if k == "u" else TOL, err_msg=k)
+        np.testing.assert_allclose(a[k], b[k], rtol=RTOL, atol=TOL * c4 if k in ("u", "u_applied") else TOL, err_msg=k)
     np.testing.assert_array_equal(a["theta_hat"], b["theta_hat"])

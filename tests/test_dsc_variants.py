@@ -14,6 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from _models import unrated  # noqa: E402  (claims at the ideal drive: tests/_models.py)
 
 from fjr_mujoco import tuning
 from fjr_mujoco.controllers import DSCController, DSCGains
@@ -32,7 +33,7 @@ DT = 1e-4  # the issue's affordable step for two_link_planar [s]
 
 @pytest.fixture(scope="module")
 def arm():
-    robot = load_robot("two_link_planar")
+    robot = unrated(load_robot("two_link_planar"))
     d = design_bounds(robot)
     return robot, d, tuning.feedforward_design(robot, d)
 
@@ -143,7 +144,7 @@ def arm_runs(request, arm):
     if request.param == "two_link_planar":
         robot, d, dff = arm
     else:
-        robot = load_robot(request.param)
+        robot = unrated(load_robot(request.param))
         d = design_bounds(robot, q_range=(-1.0, 1.0))
         dff = tuning.feedforward_design(robot, d)
     return robot, d, dff, _runs(robot, d, dff)
@@ -276,7 +277,7 @@ def test_suggest_law_assembles_design_and_weight(arm):
 def test_feedforward_scaled_tracks_three_link_at_1e4():
     """three_link (design box [-1, 1]^3 rad, the workspace of the 0.5 rad sinusoid), dt = 1e-4 s: max |z1| over
     [1, 2] s <= 0.01 rad (issue 14's target; measured over [1, 20] s: 6.8e-3 rad, c1 = 221)."""
-    robot = load_robot("three_link")
+    robot = unrated(load_robot("three_link"))
     s = tuning.suggest_law(robot, design_bounds(robot, q_range=(-1.0, 1.0)), dt=DT)
     ref = Sinusoid(3, amplitude=0.5, omega=1.0, phase=np.arange(3) * np.pi / 4)
     r = simulate(robot.with_timestep(DT), DSCController(3, s.bounds, s.gains, s.options), ref, duration=2.0,

@@ -35,6 +35,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from _models import IDEAL_DRIVE  # noqa: E402  (claims at the ideal drive: tests/_models.py)
 
 from fjr_mujoco import compiled, controllers
 from fjr_mujoco.compiled.dynamics import HEAD, JOINT, MASS, model_params
@@ -131,7 +132,7 @@ def test_point_to_point_and_control_every(controller):
 ])
 def test_same_divergence(model, controller, gain, signal):
     """A run that diverges stops at the same step, on the same signal and joint, in both backends."""
-    a, b = _pair(RunSpec(model=model, controller=controller, duration=2.0, gain=gain))
+    a, b = _pair(RunSpec(**IDEAL_DRIVE, model=model, controller=controller, duration=2.0, gain=gain))
     assert a.diverged and a.divergence.signal == signal
     assert_same(a, b)
 

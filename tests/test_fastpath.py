@@ -20,6 +20,7 @@ import dataclasses
 import mujoco
 import numpy as np
 import pytest
+from _models import IDEAL_DRIVE, unrated  # noqa: E402  (claims at the ideal drive: tests/_models.py)
 
 from fjr_mujoco import compiled
 from fjr_mujoco.bounds import BoundingFunctions, PolynomialBounds
@@ -192,7 +193,7 @@ ARMS = [name for name in available_models() if name != "single_link"]
 def test_dsc_arms_match_python(name):
     """Every shipped arm, its own dt, designed bounds (a few hundred samples: only a bounds object is needed),
     3000 steps (or to the divergence: the printed gains diverge on most arms, which is compared too)."""
-    robot = load_robot(name)
+    robot = unrated(load_robot(name))
     design = design_bounds(robot, n_samples=200)
     n = robot.n
     ref = Sinusoid(n, amplitude=0.3, omega=1.0, phase=np.arange(n) * np.pi / 4)
@@ -209,7 +210,7 @@ def test_arm_default_law_matches_python(name, controller):
     and step: fjr_mujoco.run) and the frozen-theta-hat baseline, compiled against Python, 2000 steps each: the
     same elementwise arithmetic in the same order, so the same tolerance as the printed law."""
     from fjr_mujoco.run import RunSpec, build_run, plan_run
-    plan = plan_run(RunSpec(model=name, controller=controller, duration=1.0))
+    plan = plan_run(RunSpec(**IDEAL_DRIVE, model=name, controller=controller, duration=1.0))
     assert plan.dsc_options.law == "feedforward_scaled"
     run = build_run(plan)
     a, b = both(run.robot, lambda: build_run(plan).controller, run.reference, duration=2000 * plan.dt,
@@ -440,7 +441,7 @@ def test_backstepping_arms_match_python(name):
     n <= 3; the same expressions summed in other orders) the blow-up carries the rounding difference up with the
     torque: 1.0e-11 relative on a 1.4e9 N m torque at the last row (this machine), which is held to 1e-10
     relative, the states (below 1e3) still to TOL."""
-    robot = load_robot(name)
+    robot = unrated(load_robot(name))
     n = robot.n
     ref = Sinusoid(n, amplitude=0.3, phase=np.arange(n) * np.pi / 4)
     duration = 2000 * float(robot.model.opt.timestep)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _models import unrated  # noqa: E402  (claims at the ideal drive: tests/_models.py)
 
 from fjr_mujoco.controllers import DSCController, DSCGains
 from fjr_mujoco.design import design_bounds
@@ -21,7 +22,7 @@ AMPLITUDE = 0.5  # reference amplitude [rad]
 
 
 def _setup(name):
-    robot = load_robot(name)
+    robot = unrated(load_robot(name))
     design = design_bounds(robot, n_samples=1000)
     return robot, design
 
@@ -74,7 +75,7 @@ def test_consistent_initial_state_on_the_stiff_panda():
     """panda_flex with the rule's gains (k_u ~ 7.6e6 N m s/rad): the residual at q1 = qd(0) is ~1e4 rad, where
     Powell's method stalls; the Newton-Krylov fallback must find the state. Checked as above: u(0) equals the
     spring torque to 1e-8 K (the solver's acceptance test is |residual| <= 1e-8 rad)."""
-    robot = load_robot("panda_flex")
+    robot = unrated(load_robot("panda_flex"))
     design = design_bounds(robot, n_samples=1000)
     c = DSCController(robot.n, design.bounding_functions(), suggest_gains(design).gains)
     home = np.array([0.0, 0.0, 0.0, -np.pi / 2, 0.0, np.pi / 2, np.pi / 4])
@@ -127,7 +128,7 @@ THREE_LINK_Q_RANGE = (-1.0, 1.0)  # workspace design box [rad]: twice the refere
 
 @pytest.fixture(scope="module")
 def three_link_ws():
-    robot = load_robot("three_link")
+    robot = unrated(load_robot("three_link"))
     return robot, design_bounds(robot, n_samples=1000, q_range=THREE_LINK_Q_RANGE)
 
 

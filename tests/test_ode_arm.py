@@ -13,6 +13,7 @@ high in the ODE the errors grow (7.1e-5, 1.05e-4, 1.28e-4); with tau3 50 % high 
 
 import numpy as np
 import pytest
+from _models import IDEAL_DRIVE  # noqa: E402  (claims at the ideal drive: tests/_models.py)
 
 from fjr_mujoco.ode_arm import from_plan, integrate
 from fjr_mujoco.run import RunSpec, build_run, plan_run
@@ -25,7 +26,8 @@ MAX_EXTRAPOLATED = 0.15  # Richardson-extrapolated error / error at the finest s
 
 @pytest.fixture(scope="module")
 def runs():
-    plan = plan_run(RunSpec(model="two_link_paper", duration=HORIZON, backend="python", record_rate=1000.0))
+    plan = plan_run(RunSpec(**IDEAL_DRIVE, model="two_link_paper", duration=HORIZON, backend="python",
+                            record_rate=1000.0))
     assert plan.dsc_options.law == "feedforward_scaled" and plan.initial == "reference"
     out = {dt: build_run(plan.at_dt(dt)).simulate() for dt in DTS}
     times = out[DTS[0]].time

@@ -57,8 +57,10 @@ def test_divergence_reports_time_signal_and_cause(single_link):
     dv = r.divergence
     assert r.diverged and dv.signal == "u" and dv.joint == "joint1" and dv.reason and dv.value is not None
     assert "adaptation: theta-hat grew" in dv.likely_cause
-    # every recorded value is finite: the run stopped before the non-finite/runaway row entered the record
-    assert all(np.all(np.isfinite(v)) for v in r.signals.values())
+    # every recorded value is finite: the run stopped before the non-finite/runaway row entered the record; the
+    # applied torque of the stop row is NaN by definition (no step is taken there: nothing was applied)
+    assert all(np.all(np.isfinite(v)) for k, v in r.signals.items() if k != "u_applied")
+    assert np.all(np.isfinite(r["u_applied"][:-1])) and np.all(np.isnan(r["u_applied"][-1]))
     assert r.time[-1] == pytest.approx(dv.time, abs=2e-3)
 
 

@@ -238,7 +238,7 @@ def test_batched_sweep_gives_the_same_records(tmp_path, monkeypatch):
     bit-identical to lone compiled runs, tests/test_batch.py): drive and link parameters and a cosine disturbance
     perturbed, so every member compiles and the batch is used (counted); and through run_sweep, table.csv is
     byte-identical with and without --batch. Sensor noise has no compiled form: such samples run one at a time."""
-    import fjr_mujoco.compiled as batch_mod  # the runner calls compiled.simulate_batch (the package's name)
+    import fjr_mujoco.compiled.batch as batch_mod  # the runner calls batch.simulate_batch, looked up when called
     from fjr_mujoco.sweep import nominal_plan, run_sample, run_samples
     spec = parse_spec({"parameters": {
         "joint1.stiffness": {"dist": "uniform_rel", "range": 0.2}, "joint1.link_mass_scale": {"dist": "uniform",

@@ -194,6 +194,8 @@ def outcome(robot: RobotModel, sb: SimBuffer, warnings: dict[str, int], limits, 
         keep = j + 1 if divergence.pop("finite_row") else j
     elif qacc:
         divergence = qacc_divergence(sb.last_t + float(robot.model.opt.timestep))
+        if keep and time[keep - 1] == sb.last_t and "u_applied" in base:  # the failed step applied nothing that
+            base["u_applied"][keep - 1] = np.nan  # MuJoCo kept (it reset the data): as the Python loop records it
     # a run that stopped early is copied out (the result must not keep the whole preallocated record alive); one
     # that used its record (all rows but the spare stop row) keeps views of it
     cut = (lambda v: v[:keep].copy()) if keep < sb.rec.shape[0] - 1 else (lambda v: v[:keep])

@@ -56,6 +56,19 @@ from fjr_mujoco.robot import USERDATA_WORDS
 TIME, NUM, CTRL, QFRC, UD, SENS, WORDS, WARN, NW = 0, 0, 0, 0, 0, 0, 1, 0, 0  # @LAYOUT
 
 
+MAXVAL = 1e10  # mujoco.mjMAXVAL: a control beyond it (or NaN) is "bad", and MuJoCo zeroes every control
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
+def bad_ctrl(u, n):
+    """MuJoCo's check of the controls before actuation (mj_fwdActuation: mju_isBad on each ctrl, then every ctrl set
+    to 0 with mjWARN_BADCTRL): whether any |u_i| > mjMAXVAL or is NaN."""
+    for i in range(n):
+        if not abs(u[i]) <= MAXVAL:
+            return True
+    return False
+
+
 @njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
 def applied(b, c0, n, i, x):
     """MuJoCo's actuator_force of a plain gain-1 motor commanded x: ctrl clipped to ctrlrange, then the force to
@@ -127,8 +140,9 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
         for i in range(n):
             rec[j, 1 + 7 * n + i] = u[i]
         c0 = int(b[H_CLAMP])
+        zeroed = bad_ctrl(u, n)  # MuJoCo applies nothing then
         for i in range(n):  # the applied torque (none at the row a run stops at: the Python loop takes no step)
-            rec[j, 1 + 8 * n + i] = applied(b, c0, n, i, u[i]) if ok else math.nan
+            rec[j, 1 + 8 * n + i] = (0.0 if zeroed else applied(b, c0, n, i, u[i])) if ok else math.nan
         for i in range(nsig):
             rec[j, 1 + 9 * n + i] = sig[i]
         b[H_J] = j + 1
@@ -149,8 +163,9 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
     if period:
         b[H_PERIODS] += 1
     clamped = False
+    zeroed = bad_ctrl(u, n)
     for i in range(n):  # peak applied torque over every step, control periods in which MuJoCo clamps
-        x = applied(b, c0, n, i, u[i])
+        x = 0.0 if zeroed else applied(b, c0, n, i, u[i])
         if abs(x) > b[pa0 + i]:
             b[pa0 + i] = abs(x)
         if period and x != u[i]:
