@@ -356,12 +356,12 @@ def test_mujoco_warnings_go_to_the_output_folder_not_the_current_one(tmp_path, m
 
     import mujoco
 
-    from fjr_mujoco.cli import MUJOCO_WARNINGS_LOG, _mujoco_warning_handler
+    from fjr_mujoco.cli import MUJOCO_WARNINGS_LOG, mujoco_warning_handler
 
     monkeypatch.chdir(tmp_path)
     out = tmp_path / "out"
     previous = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(_mujoco_warning_handler(argparse.Namespace(command="run", out=str(out))))
+    mujoco.set_mju_user_warning(mujoco_warning_handler(argparse.Namespace(command="run", out=str(out))))
     try:
         m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><body><joint/><geom size=".1"/></body>'
                                            '</worldbody></mujoco>')

@@ -184,7 +184,7 @@ def test_cli_run_refuses_a_mismatched_gains_file(tmp_path, capsys):
 
 
 def test_cli_set_refuses_unknown_fields():
-    from fjr_mujoco.tune_cli import spec_overrides
+    from fjr_mujoco.cli.tune import spec_overrides
     assert spec_overrides(["dt=5e-4", "design_box=[-1, 1]", "dsc_law=printed"]) == {
         "dt": 5e-4, "design_box": (-1, 1), "dsc_law": "printed"}
     with pytest.raises(ConfigError, match="--set torque: not a RunSpec field; choose one of case, dt"):

@@ -1,7 +1,7 @@
 """``fjr tune`` and ``fjr run --gains-file``: the command-line side of :mod:`fjr_mujoco.tune`.
 
-Hooked into :mod:`fjr_mujoco.cli` by :func:`add_tune_parser` (the subcommand), :func:`add_gains_file_argument`
-(the option of ``fjr run``), :func:`gains_file_overrides` (the file's gains, under ``--gain``) and :func:`cmd_tune`.
+Hooked into :mod:`fjr_mujoco.cli` by :func:`add_parser` (the subcommand), :func:`add_gains_file_argument`
+(the option of ``fjr run``), :func:`gains_file_overrides` (the file's gains, under ``--gain``) and :func:`cmd`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from fjr_mujoco.errors import ConfigError
 _SPEC_FIXED = ("model", "controller", "duration", "gain", "transient")  # given by their own options
 
 
-def add_tune_parser(sub) -> None:
+def add_parser(sub) -> None:
     from fjr_mujoco.tune import DEFAULT_DURATION, DEFAULT_SPREAD, OBJECTIVE, SAMPLERS
     t = sub.add_parser("tune", help="tune a controller's gains on the nominal model (equal budget for all)",
                        description=(
@@ -92,7 +92,7 @@ def fixed_gains(items: list[str]) -> dict[str, float]:
     return out
 
 
-def cmd_tune(a: argparse.Namespace, argv: list[str] | None = None) -> int:
+def cmd(a: argparse.Namespace, argv: list[str] | None = None) -> int:
     from fjr_mujoco.run import RunSpec
     from fjr_mujoco.tune import TuneConfig, tune, write_gains_file
 

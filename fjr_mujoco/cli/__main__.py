@@ -1,0 +1,7 @@
+"""``python -m fjr_mujoco.cli``: the ``fjr`` command."""
+
+import sys
+
+from fjr_mujoco.cli import main
+
+sys.exit(main())
