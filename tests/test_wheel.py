@@ -32,6 +32,10 @@ def installed(tmp_path_factory):
     (wheel,) = (tmp / "dist").glob("fjr_mujoco-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     assert "fjr_mujoco/models/single_link/scene.xml" in names and "fjr_mujoco/examples/robots.toml" in names
+    # every module of the checkout's package is in the wheel (a subpackage missing from pyproject's list would
+    # otherwise be found through an editable install of the checkout and hide the packaging bug)
+    checkout = {p.relative_to(ROOT).as_posix() for p in (ROOT / "fjr_mujoco").rglob("*.py")}
+    assert checkout - set(names) == set()
     site = tmp / "site"
     inst = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site),
                            str(wheel)], capture_output=True, text=True)
@@ -45,7 +49,9 @@ def fjr(installed, *args):
     site, work = installed
     env = {**os.environ, "PYTHONPATH": str(site), "MUJOCO_GL": "egl"}
     env.pop("FJR_MODELS_DIR", None)
-    code = ("import sys, fjr_mujoco; from fjr_mujoco.cli import main; "
+    code = ("import sys; sys.meta_path[:] = [f for f in sys.meta_path "  # no editable install of the checkout
+            "if not getattr(f, '__module__', '').startswith('__editable__')]; "
+            "import fjr_mujoco; from fjr_mujoco.cli import main; "
             "print('package:', fjr_mujoco.__file__); sys.exit(main(sys.argv[1:]))")
     return subprocess.run([sys.executable, "-c", code, *args], cwd=work, env=env, capture_output=True, text=True,
                           timeout=300)
