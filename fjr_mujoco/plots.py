@@ -48,7 +48,9 @@ def run_title(r: Result) -> str:
         rate = 1.0 / float(period)
         parts.append(f"control {rate / 1e3:.3g} kHz" if rate >= 1e3 else f"control {rate:.3g} Hz")
     limit = m.get("torque_limit")
-    parts.append("torque unlimited" if limit in (None, "none") else f"torque limit {limit}")
+    if isinstance(limit, (list, tuple)) and all(v is None for v in limit):
+        limit = None  # every motor unlimited
+    parts.append("torque unlimited" if limit in (None, "none") else f"torque limit {limit} N m")
     if m.get("backend"):
         parts.append(f"{m['backend']} loop")
     return ", ".join(parts)
