@@ -137,7 +137,9 @@ def test_random_inputs_are_refused_or_run_finite(single_link, gains, k_scale):
         assert str(exc)  # a message, naming the parameter
         return
     r = simulate(robot, DSCController(1, paper_bounds("a"), g), Sinusoid(1), duration=0.3)
-    assert all(np.all(np.isfinite(v)) for v in r.signals.values())
+    assert all(np.all(np.isfinite(v)) for k, v in r.signals.items() if k != "u_applied")
+    # the applied torque too, but for a diverged run's stop row: NaN by definition (no step is taken there)
+    assert np.all(np.isfinite(r["u_applied"][:-1] if r.diverged else r["u_applied"]))
     m = metrics(r, t_transient=0.0)
     assert m["diverged"] or np.isfinite(m["max_abs_error"])
 
