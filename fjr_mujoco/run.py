@@ -36,6 +36,13 @@ DEFAULT_TRANSIENT = 5.0  # [s] metrics window start of runs longer than 4 * DEFA
 GAIN_CHOICES = ("printed", "suggested")
 CASE_BOUNDS = ("printed", "assumption3")  # with --case: the paper's printed phi, or phi satisfying Assumption 3
 MODEL_BOUNDS = ("design", "paper")  # without --case: designed from the model, or the paper's single-link phi
+#: The DSC variants' real-drive elements (RunSpec.drive_terms; docs/theory/derivations.md, "Real-drive elements"):
+#: "none" the variant as derived for the ideal drive; "spring_bias" the spring-torque feed-forward K^ (x3 - x1) in
+#: u (reads K), the per-joint deflection estimate b-hat in x3* and, with a rated drive, no adaptation in a period
+#: whose command reaches the rating; "spring_bias_gravity" adds the nominal gravity feed-forward K^-1 h(qd) in x3*
+#: (model-based: reads h; Python loop only).
+DRIVE_TERMS = ("none", "spring_bias", "spring_bias_gravity")
+DEFAULT_BIAS_RATE = 3.0  # [rad/s] kappa_b of the deflection estimate: gamma_b = kappa_b / (c1 + 1) (derivations.md)
 BOX_MARGIN = 0.5  # [rad] the derived DSC laws' default design box: the reference's range widened by this
 DEFAULT_ARM_RATE = 1000.0  # [Hz] control rate of a multi-joint arm whose model publishes none (a common servo rate)
 
@@ -148,6 +155,9 @@ class RunSpec:
     backend: str = "auto"
     allow_large_dt: bool = False
     max_steps: float = 2e7
+    drive_terms: str | None = None
+    bias_rate: float = DEFAULT_BIAS_RATE
+    link_bandwidth: float | None = None
 
     def __post_init__(self):
         if self.controller not in CONTROLLERS:
@@ -225,6 +235,14 @@ class RunSpec:
         if self.link_weight not in ("per-joint", "scalar"):
             raise ConfigError(f"link weight '{self.link_weight}' (--link-weight) is unknown; choose per-joint or "
                               "scalar")
+        if self.drive_terms is not None and self.drive_terms not in DRIVE_TERMS:
+            raise ConfigError(f"drive terms '{self.drive_terms}' (--drive-terms) are unknown; choose one of "
+                              f"{', '.join(DRIVE_TERMS)}")
+        if not (math.isfinite(self.bias_rate) and self.bias_rate > 0):
+            raise ConfigError(f"bias_rate (--bias-rate) must be > 0 rad/s and finite, got {self.bias_rate}")
+        if self.link_bandwidth is not None and not (math.isfinite(self.link_bandwidth) and self.link_bandwidth > 0):
+            raise ConfigError(f"link_bandwidth (--link-bandwidth) must be > 0 rad/s and finite, got "
+                              f"{self.link_bandwidth}")
         if not self.max_steps > 0:  # inf: no limit
             raise ConfigError(f"max_steps (--max-steps) must be > 0 (inf: no limit), got {self.max_steps}")
 
@@ -341,7 +359,15 @@ def _dsc_gains(parts: dict):
 
 def _dsc(plan: RunPlan):
     from fjr_mujoco.controllers import DSCController
-    return DSCController(plan.robot.n, plan.bounds, plan.gains, plan.dsc_options)
+    return DSCController(plan.robot.n, plan.bounds, plan.gains, plan.dsc_options, nominal=_nominal(plan))
+
+
+def _nominal(plan: RunPlan):
+    """The nominal model, for the DSC options that read it (gravity_feedforward), else None."""
+    if plan.dsc_options is None or not plan.dsc_options.gravity_feedforward:
+        return None
+    from fjr_mujoco.controllers.nominal import NominalModel
+    return NominalModel(plan.robot)
 
 
 def _bs_gains(parts: dict):
@@ -377,7 +403,7 @@ def _dsc_frozen_gains(parts: dict):
 
 def _dsc_frozen(plan: RunPlan):
     from fjr_mujoco.controllers import DSCNonadaptiveController
-    return DSCNonadaptiveController(plan.robot.n, plan.bounds, plan.gains, plan.dsc_options)
+    return DSCNonadaptiveController(plan.robot.n, plan.bounds, plan.gains, plan.dsc_options, nominal=_nominal(plan))
 
 
 def _baseline(name: str, description: str) -> ControllerEntry:
@@ -506,6 +532,37 @@ def reference_centre(robot) -> tuple[np.ndarray, str]:
     return robot.home_or_midpoints()
 
 
+def _drive_terms(s: RunSpec, robot, derived_dsc: bool, options, gains, control_every: int, notes: list[str]):
+    """The DSC options with the real-drive elements of ``s.drive_terms`` (None: "spring_bias" for a derived DSC
+    variant on a real drive, a control period longer than the physics step or a rated motor, else "none")."""
+    if not derived_dsc:
+        if s.drive_terms not in (None, "none"):
+            raise ConfigError(f"drive terms '{s.drive_terms}' (--drive-terms) apply to the derived DSC variants "
+                              f"(--dsc-law {ARM_LAW} and the others), not to controller '{s.controller}' with "
+                              f"this law")
+        return options
+    rated = bool(np.any(np.isfinite(robot.torque_limit)))
+    real = control_every > 1 or rated
+    drive = s.drive_terms or ("spring_bias" if real else "none")
+    if drive == "none":
+        if s.drive_terms is None:
+            notes.append("drive terms: none (an ideal drive: control every physics step, no rating; --drive-terms "
+                         "spring_bias for the real-drive elements)")
+        return options
+    from dataclasses import replace as _replace
+    gamma_b = s.bias_rate / (gains.c1 + 1)
+    out = _replace(options, spring_feedforward=tuple(float(k) for k in robot.stiffness), bias_gain=gamma_b,
+                   saturation_freeze=tuple(float(x) for x in robot.torque_limit) if rated else None,
+                   gravity_feedforward=drive == "spring_bias_gravity")
+    why = "" if s.drive_terms else " (the default on a real drive; --drive-terms none for the variant alone)"
+    notes.append(f"drive terms: {drive}{why}: u += K^ (x3 - x1) with the model's K; x3* += b-hat, b-hat' = "
+                 f"-gamma_b z2, gamma_b = {s.bias_rate:g} / (c1 + 1) = {gamma_b:.4g}"
+                 + ("; theta-hat and b-hat held in a period whose command reaches the rating" if rated else "")
+                 + ("; x3* += K^-1 h(qd) of the nominal model (model-based)" if drive == "spring_bias_gravity"
+                    else "") + f". Law reads: {out.reads()}")
+    return out
+
+
 @lru_cache(maxsize=16)
 def plan_run(spec: RunSpec) -> RunPlan:
     """Decide everything about ``spec`` on the nominal model; raises ConfigError/GainError/ModelError on bad input.
@@ -592,7 +649,14 @@ def plan_run(spec: RunSpec) -> RunPlan:
                          f"0.01 / omega_max = {0.01 / robot.fastest_mode():.3g} s on the 1-2-5 scale); set dt "
                          "to trade error for speed (docs/results/law_tradeoff.md)")
         rule_dt = period if period is not None else control_every * dt  # the rule designs for the control period
-        suggestion = suggest_law(robot, design, law=dsc_law, dt=rule_dt, per_joint=s.link_weight == "per-joint")
+        if s.link_bandwidth is not None:
+            suggestion = suggest_law(robot, design, law=dsc_law, bandwidth=s.link_bandwidth,
+                                     per_joint=s.link_weight == "per-joint")
+            if suggestion.dt < rule_dt * (1 - 1e-9):
+                notes.append(f"link bandwidth {s.link_bandwidth:g} rad/s (--link-bandwidth): the rule asks for a "
+                             f"control period <= {suggestion.dt:.3g} s; this run's is {rule_dt:g} s (kept)")
+        else:
+            suggestion = suggest_law(robot, design, law=dsc_law, dt=rule_dt, per_joint=s.link_weight == "per-joint")
         bounds = suggestion.bounds
         notes.append(f"law: {dsc_law}, a derived variant of Theorem 2 (not the printed eq. 41; --dsc-law printed "
                      f"for the paper's): {suggestion.summary()}")
@@ -658,6 +722,8 @@ def plan_run(spec: RunSpec) -> RunPlan:
     parts = {"robot": robot, "design": design, "suggestion": suggestion}
     gains = apply_overrides(entry.default_gains(parts), dict(s.gain), s.controller)
     robot = apply_torque_limit(robot, s.torque_limit, notes)
+    dsc_options = _drive_terms(s, robot, dsc_family and dsc_law != "printed", dsc_options, gains, control_every,
+                               notes)
     if dt is not None:
         robot = robot.with_timestep(dt)
     if not s.allow_large_dt:

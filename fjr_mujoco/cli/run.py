@@ -54,6 +54,17 @@ def add_parser(sub) -> None:
                         "(derived variants, docs/theory/derivations.md, gains from their rule at the run's dt); "
                         "default: "
                         "printed on one joint or with --case, feedforward_scaled on arms")
+    r.add_argument("--drive-terms", default=None, metavar="none|spring_bias|spring_bias_gravity",
+                   help="the DSC variants' real-drive elements (docs/theory/derivations.md, 'Real-drive elements'): "
+                        "spring_bias = spring-torque feed-forward (reads K), a learnt per-joint deflection in x3*, "
+                        "no adaptation while the command is at the rating; spring_bias_gravity adds the nominal "
+                        "gravity K^-1 h(qd) (model-based, --backend python); none = the variant alone; default: "
+                        "spring_bias on a real drive (control period > physics step or a rated motor), else none")
+    r.add_argument("--bias-rate", type=float, default=None, metavar="RAD_S",
+                   help="kappa_b of the deflection estimate, gamma_b = kappa_b / (c1 + 1) [rad/s] (default 3)")
+    r.add_argument("--link-bandwidth", type=float, default=None, metavar="RAD_S",
+                   help="the DSC variants' link bandwidth w_l [rad/s] for their gain rule, instead of the fastest "
+                        "the control period allows")
     r.add_argument("--x3-law", default=None,
                    help="backstepping first virtual control: printed (eq. 19), feedforward, scaled or "
                         "feedforward_scaled (the DSC variants' derivation for Theorem 1, docs/theory/derivations.md; "
@@ -120,7 +131,8 @@ def run_spec_from_args(a: argparse.Namespace):
                    dsc_law=a.dsc_law, x3_law=a.x3_law, link_weight=a.link_weight,
                    transient=a.transient, record_every=a.record_every, record_rate=a.record_rate, backend=a.backend,
                    allow_large_dt=a.allow_large_dt,
-                   max_steps=a.max_steps)
+                   max_steps=a.max_steps, drive_terms=a.drive_terms, link_bandwidth=a.link_bandwidth,
+                   **({} if a.bias_rate is None else {"bias_rate": a.bias_rate}))
 
 
 def _check_dt(a: argparse.Namespace, plan, result) -> dict[str, dict]:

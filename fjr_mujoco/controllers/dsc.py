@@ -97,6 +97,36 @@ class DSCOptions(FirstVirtualControl):
     law: str = "printed"
     link_weight: float | tuple[float, ...] | None = None
     x4bar_feedforward: float | None = None
+    spring_feedforward: tuple[float, ...] | None = None
+    gravity_feedforward: bool = False
+    bias_gain: float | tuple[float, ...] = 0.0
+    bias_leakage: float = 0.0
+    bias_bound: float | None = None
+    saturation_freeze: tuple[float, ...] | None = None
+
+    @property
+    def adds_drive_terms(self) -> bool:
+        """Any of the real-drive elements (docs/theory/derivations.md, "Real-drive elements") is on."""
+        return (self.spring_feedforward is not None or self.gravity_feedforward or self.adapts_bias
+                or self.saturation_freeze is not None)
+
+    @property
+    def adapts_bias(self) -> bool:
+        """The per-joint deflection estimate b-hat is on (bias_gain > 0)."""
+        return isinstance(self.bias_gain, tuple) or self.bias_gain > 0
+
+    def reads(self) -> str:
+        """What the law reads of the model at run time, beyond the bounds and the Assumption 2 constants."""
+        parts = []
+        if self.spring_feedforward is not None:
+            parts.append("K (spring torque feed-forward)")
+        if self.gravity_feedforward:
+            parts.append("h(q), K (nominal gravity feed-forward)")
+        if self.x4bar_feedforward is not None:
+            parts.append("b2")
+        if self.saturation_freeze is not None:
+            parts.append("the torque rating")
+        return ", ".join(parts) if parts else "none"
 
     def __post_init__(self):
         if self.filter_init not in FILTER_INITS:
@@ -107,6 +137,36 @@ class DSCOptions(FirstVirtualControl):
         if b2 is not None and not (isinstance(b2, (int, float)) and not isinstance(b2, bool) and np.isfinite(b2)
                                    and b2 > 0):
             raise GainError(f"DSCOptions: x4bar_feedforward must be None or b2 > 0 [kg m^2], got {b2!r}")
+        for name in ("spring_feedforward", "saturation_freeze"):
+            v = getattr(self, name)
+            if v is not None:
+                vals = tuple(v) if isinstance(v, (tuple, list)) else (v,)
+                ok = (lambda x: _positive(x) or x == np.inf) if name == "saturation_freeze" else _positive
+                if not vals or not all(ok(x) for x in vals):
+                    raise GainError(f"DSCOptions: {name} must be None or a tuple of per-joint values > 0, got {v!r}")
+                object.__setattr__(self, name, tuple(float(x) for x in vals))
+        if not isinstance(self.gravity_feedforward, bool):
+            raise GainError(f"DSCOptions: gravity_feedforward must be True or False, got {self.gravity_feedforward!r}")
+        bg = self.bias_gain
+        if isinstance(bg, (tuple, list)):
+            if not bg or not all(_positive(x) for x in bg):
+                raise GainError(f"DSCOptions: bias_gain must be a number >= 0 or a tuple of per-joint values > 0 "
+                                f"[rad/(rad/s) per s], got {bg!r}")
+            object.__setattr__(self, "bias_gain", tuple(float(x) for x in bg))
+        elif not (isinstance(bg, (int, float)) and not isinstance(bg, bool) and np.isfinite(bg) and bg >= 0):
+            raise GainError(f"DSCOptions: bias_gain must be a finite number >= 0 or a tuple of per-joint values, "
+                            f"got {bg!r}")
+        v = self.bias_leakage
+        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v >= 0):
+            raise GainError(f"DSCOptions: bias_leakage must be a finite number >= 0 [1/s], got {v!r}")
+        if self.bias_bound is not None and not _positive(self.bias_bound):
+            raise GainError(f"DSCOptions: bias_bound must be None or > 0 [rad], got {self.bias_bound!r}")
+        if not self.adapts_bias and (self.bias_leakage != 0 or self.bias_bound is not None):
+            raise GainError("DSCOptions: bias_leakage and bias_bound apply only with bias_gain > 0")
+
+
+def _positive(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and bool(np.isfinite(x)) and x > 0
 
 
 class DSCController(Controller):
@@ -115,7 +175,7 @@ class DSCController(Controller):
     name = "dsc"
 
     def __init__(self, n: int, bounds: BoundingFunctions, gains: DSCGains | None = None,
-                 options: DSCOptions | None = None):
+                 options: DSCOptions | None = None, *, nominal=None):
         super().__init__(n)
         self.gains = gains if gains is not None else DSCGains()
         self.options = options if options is not None else DSCOptions()
@@ -131,10 +191,24 @@ class DSCController(Controller):
                 raise GainError(f"DSCOptions: link_weight has {len(w)} entries, the robot {self.n} joints")
             w = np.asarray(w, float)
         self._link_weight = w
+        o = self.options
+        for name in ("spring_feedforward", "saturation_freeze", "bias_gain"):
+            v = getattr(o, name)
+            if isinstance(v, tuple) and len(v) not in (1, self.n):
+                raise GainError(f"DSCOptions: {name} has {len(v)} entries, the robot {self.n} joints")
+        self._k_spring = None if o.spring_feedforward is None else np.broadcast_to(o.spring_feedforward,
+                                                                                    (self.n,)).copy()
+        self._u_rated = None if o.saturation_freeze is None else np.broadcast_to(o.saturation_freeze, (self.n,)).copy()
+        if o.gravity_feedforward and nominal is None:
+            raise GainError("DSCOptions: gravity_feedforward needs the nominal model (DSCController(..., nominal=))")
+        self.nominal = nominal if o.gravity_feedforward else None
+        self._gamma_b = np.broadcast_to(np.asarray(o.bias_gain, float), (self.n,)).copy() if o.adapts_bias else None
         self.x3bar = np.zeros(self.n)
         self.x4bar = np.zeros(self.n)
         self.theta_hat = g.theta_hat0
+        self.bias_hat = np.zeros(self.n)
         self._pending: tuple[np.ndarray, np.ndarray, float] | None = None
+        self._pending_drive: tuple[np.ndarray, bool] | None = None
 
     # -- the law ---------------------------------------------------------------------------------
     def _first_stage(self, meas: Measurement, ref: RefSample, theta_hat: float):
@@ -148,6 +222,10 @@ class DSCController(Controller):
             x3s = self._link_weight * x3s
         if self._feedforward:
             x3s = x3s + meas.q1
+        if self.nominal is not None:  # DSCOptions.gravity_feedforward: the deflection that holds h(qd)
+            x3s = x3s + self.nominal.dyn.h(ref.qd) / self.nominal.K
+        if self._gamma_b is not None:  # DSCOptions.bias_gain: the learnt per-joint deflection
+            x3s = x3s + self.bias_hat
         return z1, z2, omega1, x3s
 
     def _x4_star(self, meas: Measurement, x3s: np.ndarray, x3bar: np.ndarray):
@@ -158,7 +236,9 @@ class DSCController(Controller):
 
     def reset(self, t: float, meas: Measurement, ref: RefSample) -> None:
         self.theta_hat = float(self.gains.theta_hat0)
+        self.bias_hat = np.zeros(self.n)
         self._pending = None
+        self._pending_drive = None
         if self.options.filter_init == "printed":
             self.x3bar = np.full(self.n, 1.5)
             self.x4bar = np.full(self.n, 3.5)
@@ -180,13 +260,22 @@ class DSCController(Controller):
         u = -(self._k_u + omega2 * th) * z4
         if self.options.x4bar_feedforward is not None:  # the named reading "x4bar' in u" (DSCOptions)
             u = u - self.options.x4bar_feedforward * rho2 / g.tau4
+        if self._k_spring is not None:  # DSCOptions.spring_feedforward: the spring torque K^ (x3 - x1)
+            u = u + self._k_spring * (meas.q2 - meas.q1)
         lam = g.gamma * (omega1 * float(z2 @ z2) + omega2 * float(z4 @ z4))
         self._pending = (x3s, x4s, lam)
-        return ControlOutput(u, {
+        saturated = self._u_rated is not None and bool(np.any(np.abs(u) >= self._u_rated))
+        self._pending_drive = (z2, saturated)
+        signals = {
             "z1": z1, "z2": z2, "z3": z3, "z4": z4, "x3_star": x3s, "x4_star": x4s,
             "x3_bar": self.x3bar.copy(), "x4_bar": self.x4bar.copy(), "rho1": rho1, "rho2": rho2,
             "omega1": omega1, "omega2": omega2, "theta_hat": th,
-        })
+        }
+        if self._gamma_b is not None:
+            signals["bias_hat"] = self.bias_hat.copy()
+        if self._u_rated is not None:
+            signals["adaptation_frozen"] = float(saturated)
+        return ControlOutput(u, signals)
 
     def advance(self, dt: float) -> None:
         """Exact integration over dt with x3*, x4* and Lambda held (zero-order hold).
@@ -200,17 +289,36 @@ class DSCController(Controller):
         x3s, x4s, lam = self._pending
         self.x3bar = x3s + (self.x3bar - x3s) * np.exp(-dt / g.tau3)
         self.x4bar = x4s + (self.x4bar - x4s) * np.exp(-dt / g.tau4)
+        o = self.options
+        z2, frozen = self._pending_drive
+        self._pending = None
+        self._pending_drive = None
+        if frozen:  # DSCOptions.saturation_freeze: no adaptation in a period whose command reached the rating
+            return
         decay = np.exp(-g.sigma * dt)
         self.theta_hat = float(self.theta_hat * decay + lam * (1 - decay) / g.sigma)
-        if self.options.theta_bounds is not None:
-            lo, hi = self.options.theta_bounds
+        if o.theta_bounds is not None:
+            lo, hi = o.theta_bounds
             self.theta_hat = min(max(self.theta_hat, lo), hi)
-        self._pending = None
+        if self._gamma_b is not None:  # b' = -gamma_b z2 - sigma_b b, exact with z2 held
+            if o.bias_leakage > 0:
+                db = np.exp(-o.bias_leakage * dt)
+                self.bias_hat = self.bias_hat * db - self._gamma_b * z2 * ((1 - db) / o.bias_leakage)
+            else:
+                self.bias_hat = self.bias_hat - self._gamma_b * z2 * dt
+            if o.bias_bound is not None:
+                self.bias_hat = np.clip(self.bias_hat, -o.bias_bound, o.bias_bound)
 
     @property
     def state(self) -> dict[str, np.ndarray]:
-        return {"x3_bar": self.x3bar.copy(), "x4_bar": self.x4bar.copy(), "theta_hat": np.array(self.theta_hat)}
+        out = {"x3_bar": self.x3bar.copy(), "x4_bar": self.x4bar.copy(), "theta_hat": np.array(self.theta_hat)}
+        if self._gamma_b is not None:
+            out["bias_hat"] = self.bias_hat.copy()
+        return out
 
     def describe(self) -> dict:
-        return {"name": self.name, "gains": asdict(self.gains), "options": asdict(self.options),
-                "bounds": self.bounds.description}
+        out = {"name": self.name, "gains": asdict(self.gains), "options": asdict(self.options),
+               "bounds": self.bounds.description, "law_reads": self.options.reads()}
+        if self.nominal is not None:
+            out["nominal_model"] = self.nominal.source
+        return out

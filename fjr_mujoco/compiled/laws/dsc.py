@@ -13,7 +13,8 @@ from fjr_mujoco.errors import ConfigError
 
 DSC_SIGNALS_N = ("z1", "z2", "z3", "z4", "x3_star", "x4_star", "x3_bar", "x4_bar", "rho1", "rho2")
 DSC_SIGNALS_1 = ("omega1", "omega2", "theta_hat")
-KNOWN_OPTIONS = ("filter_init", "theta_bounds", "law", "link_weight", "x4bar_feedforward")
+KNOWN_OPTIONS = ("filter_init", "theta_bounds", "law", "link_weight", "x4bar_feedforward", "spring_feedforward",
+                 "gravity_feedforward", "bias_gain", "bias_leakage", "bias_bound", "saturation_freeze")
 
 
 @njit(cache=True, inline="always")
@@ -47,9 +48,12 @@ def dsc_law(t, meas, ref, p, st, u, sig, dt):
     temporary arrays. p: c1, c2, c3, delta1, k_omega1, k_u, tau3, tau4, eps1, eps2, gamma, sigma, bounded, lo,
     hi, phi0[5], phi1[5], phi2[5], the three factors of dsc_at_period, then the law variant (dsc.py
     DSCOptions.law): scaled, feedforward, frozen theta-hat (dsc_nonadaptive) flags, the link weight W (n)
-    and b2 of DSCOptions.x4bar_feedforward (0: off);
-    st: x3bar (n), x4bar (n), theta_hat;
-    sig: z1, z2, z3, z4, x3*, x4*, x3bar, x4bar, rho1, rho2 (n each), omega1, omega2, theta_hat."""
+    and b2 of DSCOptions.x4bar_feedforward (0: off), then the real-drive elements (DSCOptions): K^ of
+    spring_feedforward (n), the rating of saturation_freeze (n), gamma_b of bias_gain (n), the flags spring, freeze,
+    bias, the leakage sigma_b, the bound flag and bias_bound, and the bias's zero-order-hold factors (dsc_at_period);
+    st: x3bar (n), x4bar (n), theta_hat, bias_hat (n);
+    sig: z1, z2, z3, z4, x3*, x4*, x3bar, x4bar, rho1, rho2 (n each), omega1, omega2, theta_hat, then bias_hat (n)
+    with the bias on and adaptation_frozen with saturation_freeze."""
     n = meas.shape[1]
     q1, dq1, q2, dq2 = meas[0], meas[1], meas[2], meas[3]
     c1, c2, c3, delta1, k_omega1, k_u, tau3, _tau4, eps1, eps2, gamma, sigma = (
@@ -68,6 +72,9 @@ def dsc_law(t, meas, ref, p, st, u, sig, dt):
     a3, a4, decay = p[30], p[31], p[32]  # exp(-dt/tau3), exp(-dt/tau4), exp(-sigma dt): dsc_at_period
     scaled, feedforward, frozen = p[33] != 0.0, p[34] != 0.0, p[35] != 0.0
     b2ff = p[36 + n]  # DSCOptions.x4bar_feedforward (b2), 0: the printed (54)
+    o = 37 + n  # the real-drive elements (docstring)
+    spring, freeze, bias = p[o + 3 * n] != 0.0, p[o + 3 * n + 1] != 0.0, p[o + 3 * n + 2] != 0.0
+    saturated = False
     for i in range(n):
         x3bar, x4bar = st[i], st[n + i]
         z1 = q1[i] - ref[0, i]
@@ -77,6 +84,8 @@ def dsc_law(t, meas, ref, p, st, u, sig, dt):
             x3s = p[36 + i] * x3s
         if feedforward:
             x3s = x3s + q1[i]
+        if bias:  # DSCOptions.bias_gain: the learnt per-joint deflection
+            x3s = x3s + st[2 * n + 1 + i]
         rho1 = x3bar - x3s
         z3 = q2[i] - x3bar
         x4s = -(1.5 + c3) * z3 - rho1 / tau3
@@ -85,6 +94,10 @@ def dsc_law(t, meas, ref, p, st, u, sig, dt):
         u[i] = -gu * z4
         if b2ff != 0.0:  # DSCOptions.x4bar_feedforward: u += b2 x4bar' = -b2 rho2 / tau4
             u[i] = u[i] - b2ff * rho2 / _tau4
+        if spring:  # DSCOptions.spring_feedforward: u += K^ (x3 - x1)
+            u[i] = u[i] + p[o + i] * (q2[i] - q1[i])
+        if freeze and abs(u[i]) >= p[o + n + i]:  # DSCOptions.saturation_freeze
+            saturated = True
         z2z2 += z2 * z2
         z4z4 += z4 * z4
         sig[i] = z1
@@ -103,17 +116,47 @@ def dsc_law(t, meas, ref, p, st, u, sig, dt):
     sig[10 * n] = omega1
     sig[10 * n + 1] = omega2
     sig[10 * n + 2] = th
+    k = 10 * n + 3
+    if bias:
+        for i in range(n):
+            sig[k + i] = st[2 * n + 1 + i]
+        k += n
+    if freeze:
+        sig[k] = 1.0 if saturated else 0.0
+    if saturated:  # DSCOptions.saturation_freeze: no adaptation in this period (theta-hat and b-hat held)
+        return
     if not frozen:  # dsc_nonadaptive keeps theta-hat at theta-hat(0)
         th = th * decay + lam * (1 - decay) / sigma
         if p[12] != 0.0:
             th = min(max(th, p[13]), p[14])
     st[2 * n] = th
+    if bias:  # b' = -gamma_b z2 - sigma_b b, exact with z2 held (DSCController.advance)
+        leak, bounded, bound = p[o + 3 * n + 3], p[o + 3 * n + 4] != 0.0, p[o + 3 * n + 5]
+        db, bc = p[o + 3 * n + 6], p[o + 3 * n + 7]
+        for i in range(n):
+            b = st[2 * n + 1 + i]
+            if leak > 0.0:
+                b = b * db - p[o + 2 * n + i] * sig[n + i] * bc
+            else:
+                b = b - p[o + 2 * n + i] * sig[n + i] * bc
+            if bounded:
+                b = min(max(b, -bound), bound)
+            st[2 * n + 1 + i] = b
 
 def dsc_at_period(p: np.ndarray, dt: float) -> np.ndarray:
     """The DSC parameters with the zero-order-hold factors of the control period dt [s] appended, computed with
     numpy's exp exactly as DSCController.advance computes them every period."""
     tau3, tau4, sigma = p[6], p[7], p[11]
-    return np.concatenate([p[:30], [np.exp(-dt / tau3), np.exp(-dt / tau4), np.exp(-sigma * dt)], p[30:]])
+    n = int(round((p.size - 30 - 3 - 1 - 8) / 4))  # flags 3, W n, b2 1, drive 3n + 6 + the 2 bias factors
+    leak = p[30 + 3 + n + 1 + 3 * n + 3]
+    if leak > 0:
+        db = np.exp(-leak * dt)
+        bc = (1 - db) / leak
+    else:
+        db, bc = 1.0, dt
+    out = np.concatenate([p[:30], [np.exp(-dt / tau3), np.exp(-dt / tau4), np.exp(-sigma * dt)], p[30:]])
+    out[-2:] = (db, bc)
+    return out
 
 
 def dsc_kernel(c) -> Kernel:
@@ -121,6 +164,9 @@ def dsc_kernel(c) -> Kernel:
     if type(c.options) is not DSCOptions:
         raise ConfigError(f"dsc: options of type {type(c.options).__name__} have no compiled form")
     check_options(c.options, KNOWN_OPTIONS, "dsc")
+    if c.options.gravity_feedforward:
+        raise ConfigError("dsc: the nominal gravity feed-forward (DSCOptions.gravity_feedforward) has no compiled "
+                          "form; run it with --backend python")
     g, b = c.gains, c.bounds
     tb = c.options.theta_bounds
     n = c.n
@@ -133,8 +179,18 @@ def dsc_kernel(c) -> Kernel:
                   *poly_coeffs(b.phi0, "phi0", "dsc"), *poly_coeffs(b.phi1, "phi1", "dsc"),
                   *poly_coeffs(b.phi2, "phi2", "dsc"),
                   float(opt.scaled), float(opt.feedforward), float(frozen), *weight,
-                  opt.x4bar_feedforward or 0.0])
-    return Kernel("dsc", dsc_law, p, 2 * n + 1,
-                  lambda ctl: np.concatenate([ctl.x3bar, ctl.x4bar, [ctl.theta_hat]]),
-                  tuple((nm, (n,)) for nm in DSC_SIGNALS_N) + tuple((nm, ()) for nm in DSC_SIGNALS_1),
-                  at_period=dsc_at_period)
+                  opt.x4bar_feedforward or 0.0,
+                  *(c._k_spring if c._k_spring is not None else np.zeros(n)),
+                  *(c._u_rated if c._u_rated is not None else np.zeros(n)),
+                  *(c._gamma_b if c._gamma_b is not None else np.zeros(n)),
+                  float(c._k_spring is not None), float(c._u_rated is not None), float(c._gamma_b is not None),
+                  opt.bias_leakage, float(opt.bias_bound is not None), opt.bias_bound or 0.0,
+                  0.0, 0.0])  # the bias's zero-order-hold factors, written by dsc_at_period
+    signals = tuple((nm, (n,)) for nm in DSC_SIGNALS_N) + tuple((nm, ()) for nm in DSC_SIGNALS_1)
+    if c._gamma_b is not None:
+        signals += (("bias_hat", (n,)),)
+    if c._u_rated is not None:
+        signals += (("adaptation_frozen", ()),)
+    return Kernel("dsc", dsc_law, p, 3 * n + 1,
+                  lambda ctl: np.concatenate([ctl.x3bar, ctl.x4bar, [ctl.theta_hat], ctl.bias_hat]),
+                  signals, at_period=dsc_at_period)
