@@ -1,0 +1,200 @@
+"""The DSC variants' real-drive elements (issue 22 part 4; docs/theory/derivations.md, "Real-drive elements"):
+the spring-torque feed-forward, the per-joint deflection estimate b-hat, adaptation held while the command is at
+the rating, and the nominal gravity feed-forward. Each element is checked as an identity of the law, along a
+closed-loop trajectory, in both loops, and shown to fail on a mutated law.
+
+All runs are at a 1 kHz control rate (the arms' default, a 1 ms period) on two_link_planar (dt 1e-4 s, 10 physics
+steps a period) unless said otherwise; durations are short (0.3-2 s).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from fjr_mujoco.controllers import DSCController, DSCOptions
+from fjr_mujoco.controllers.base import Measurement
+from fjr_mujoco.controllers.nominal import NominalModel
+from fjr_mujoco.errors import ConfigError, GainError
+from fjr_mujoco.run import RunSpec, build_run, plan_run
+from fjr_mujoco.simulate import simulate
+from fjr_mujoco.stepping import Disturbance, TorqueTerms
+
+MODEL = "two_link_planar"
+
+
+def _plan(**kw):
+    kw.setdefault("duration", 0.3)
+    return plan_run(RunSpec(model=MODEL, controller="dsc", **kw))
+
+
+def _state(n, seed=0):
+    rng = np.random.default_rng(seed)
+    return Measurement(*(rng.uniform(-0.5, 0.5, n) for _ in range(4)))
+
+
+def test_default_on_a_real_drive_and_off_on_the_ideal_one():
+    """The run builder's default: spring_bias on the arms' real drive (1 kHz, rated), with the model's K and
+    rating in the options and gamma_b = kappa_b / (c1 + 1); none on the ideal drive (every step, no rating), where
+    the earlier results were measured; the element set is stated in the notes with what the law reads."""
+    plan = _plan()
+    o = plan.dsc_options
+    assert o.spring_feedforward == tuple(plan.robot.stiffness)
+    assert o.saturation_freeze == tuple(plan.robot.torque_limit)
+    assert o.bias_gain == pytest.approx(3.0 / (plan.gains.c1 + 1), rel=1e-15)
+    assert any("drive terms: spring_bias" in n and "Law reads: K" in n for n in plan.notes)
+    ideal = _plan(control_rate=math.inf, torque_limit="none")
+    assert not ideal.dsc_options.adds_drive_terms
+    off = _plan(drive_terms="none")
+    assert not off.dsc_options.adds_drive_terms and off.dsc_options.law == o.law
+
+
+@pytest.mark.parametrize("bad, msg", [
+    (dict(drive_terms="magic"), "drive terms 'magic'"),
+    (dict(bias_rate=-1.0), "bias_rate"),
+    (dict(link_bandwidth=0.0), "link_bandwidth"),
+])
+def test_bad_drive_settings_are_refused(bad, msg):
+    with pytest.raises(ConfigError, match=msg):
+        RunSpec(model=MODEL, **bad)
+
+
+def test_drive_terms_refused_where_they_do_not_apply():
+    with pytest.raises(ConfigError, match="apply to the derived DSC variants"):
+        plan_run(RunSpec(model=MODEL, controller="pd_gravity", drive_terms="spring_bias", duration=0.1))
+    for bad in (dict(spring_feedforward=(-1.0,)), dict(bias_gain=-0.1), dict(bias_leakage=1.0),
+                dict(saturation_freeze=(0.0,)), dict(gravity_feedforward=1)):
+        with pytest.raises(GainError):
+            DSCOptions(**bad)
+
+
+def test_spring_feedforward_is_the_spring_torque_in_u():
+    """Identity of the law: at any state, u with the element minus u without it is K^ (x3 - x1), to rounding
+    (1e-12 relative: one addition of numbers of the size of u). A law that adds K^ (x1 - x3) (the sign of the
+    paper's spring term) fails by 2 |K^ (x3 - x1)|."""
+    plan = _plan()
+    n = plan.robot.n
+    K = tuple(plan.robot.stiffness)
+    base = replace(plan.dsc_options, spring_feedforward=None, bias_gain=0.0, saturation_freeze=None)
+
+    def du(options, cls=DSCController):
+        outs = []
+        for o in (base, options):
+            c = cls(n, plan.bounds, plan.gains, o)
+            m = _state(n)
+            ref = plan.reference(0.1)
+            c.reset(0.0, m, ref)
+            outs.append(c.compute(0.0, m, ref).u)
+        return outs[1] - outs[0], m
+
+    d, m = du(replace(base, spring_feedforward=K))
+    want = np.asarray(K) * (m.q2 - m.q1)
+    np.testing.assert_allclose(d, want, rtol=1e-12, atol=1e-12 * np.max(np.abs(want)))
+
+    class Flipped(DSCController):  # the mutated law
+        def compute(self, t, meas, ref):
+            out = super().compute(t, meas, ref)
+            if self._k_spring is None:
+                return out
+            return out._replace(u=out.u - 2 * self._k_spring * (meas.q2 - meas.q1))
+
+    d_bad, _ = du(replace(base, spring_feedforward=K), Flipped)
+    assert np.max(np.abs(d_bad - want)) > 1.0 * np.max(np.abs(want))
+
+
+def _disturbed_runs(bias: bool, mutate: bool = False, duration: float = 2.0):
+    """two_link_planar, 1 kHz, rated, a constant 0.3 N m load torque on each link (a payload's gravity the
+    bounds do not know), from the reference; the bias element on or off (or with the wrong sign)."""
+    plan = _plan(duration=duration, backend="python")
+    o = plan.dsc_options if bias else replace(plan.dsc_options, bias_gain=0.0)
+    c = DSCController(plan.robot.n, plan.bounds, plan.gains, o)
+    if mutate:
+        c._gamma_b = -c._gamma_b  # b-hat' = +gamma_b z2: the wrong sign
+    z = np.zeros(plan.robot.n)
+    load = TorqueTerms(a=z, c=np.full(plan.robot.n, 0.3), s=z, w=z, ph=z)
+    dist = Disturbance(f1=load, description="constant link load 0.3 N m")
+    r = simulate(plan.robot, c, plan.reference, duration=duration, control_every=plan.control_every,
+                 disturbance=dist, backend="python")
+    late = r.time >= 1.0
+    z1 = np.asarray(r["z1"])[late]
+    return r, float(np.max(np.abs(z1))) if z1.size else math.inf
+
+
+def test_deflection_estimate_removes_a_constant_load():
+    """Along a closed-loop trajectory at a 1 ms period: under a constant link load the estimate b-hat settles at
+    the deflection the load needs, and max |z1| over t in [1, 2] s falls at least 2 times against the law without
+    it (measured: 6.0e-3 against 1.9e-2 rad, a factor 3.2; 2 leaves margin for a CPU's rounding and is far from
+    1, what an element that does nothing gives). With the wrong sign of the update (b-hat' = +gamma_b z2) the
+    error is larger than without the element, or the run diverges. (With a 1 N m load neither law holds the link
+    at this rate and rating: 1.5 rad, measured.)"""
+    r_on, e_on = _disturbed_runs(True)
+    r_off, e_off = _disturbed_runs(False)
+    assert r_on.divergence is None and r_off.divergence is None
+    assert e_on < e_off / 2
+    r_bad, e_bad = _disturbed_runs(True, mutate=True)
+    assert r_bad.divergence is not None or e_bad > e_off
+
+
+def test_adaptation_is_held_while_the_command_is_at_the_rating():
+    """From rest (a start-up that reaches the rating), theta-hat and b-hat do not change over a period whose
+    command reached the rating (the row is flagged adaptation_frozen) and do change over most other periods; a
+    law that keeps adapting (the freeze off) changes them in the flagged periods."""
+    plan = plan_run(RunSpec(model="three_link", controller="dsc", duration=0.3, initial="rest", record_rate=1000.0,
+                            backend="python"))  # three_link from rest: 29 % of the periods at the rating, measured
+    r = build_run(plan).simulate()
+    frozen = np.asarray(r["adaptation_frozen"]) > 0.5
+    assert 0 < frozen.sum() < frozen.size - 1
+    th, b = np.asarray(r["theta_hat"]), np.asarray(r["bias_hat"])
+    held = frozen[:-1]
+    assert np.all(th[1:][held] == th[:-1][held]) and np.all(b[1:][held] == b[:-1][held])
+    moved = np.any(b[1:] != b[:-1], axis=1)
+    assert moved[~held].mean() > 0.9
+    free = build_run(replace(plan, dsc_options=replace(plan.dsc_options, saturation_freeze=None))).simulate()
+    bf = np.asarray(free["bias_hat"])
+    first = np.flatnonzero(held)[0]
+    assert np.any(bf[first + 1] != bf[first])
+
+
+def test_both_loops_agree_with_every_element_on():
+    """The compiled law is the Python law element by element in the same order of operations: same record to
+    rounding (1e-9 of each signal's scale; measured bit-identical on this machine) over 0.3 s from rest (so that
+    the freeze is exercised), with leakage and a bound on b-hat as well."""
+    plan = _plan(duration=0.3, initial="rest")
+    o = replace(plan.dsc_options, bias_leakage=0.5, bias_bound=5e-4)
+    res = []
+    for backend in ("python", "compiled"):
+        c = DSCController(plan.robot.n, plan.bounds, plan.gains, o)
+        res.append(simulate(plan.robot, c, plan.reference, duration=0.3, control_every=plan.control_every,
+                            initial="rest", backend=backend))
+    a, b = res
+    for k in ("q1", "u", "bias_hat", "theta_hat", "adaptation_frozen", "x3_star"):
+        x, y = np.asarray(a[k]), np.asarray(b[k])
+        np.testing.assert_allclose(y, x, rtol=0, atol=1e-9 * max(np.max(np.abs(x)), 1e-300), err_msg=k)
+    assert np.asarray(a["adaptation_frozen"]).any()
+    assert np.max(np.abs(np.asarray(a["bias_hat"]))) == pytest.approx(5e-4, abs=1e-18)  # the bound is reached
+
+
+def test_gravity_feedforward_is_the_nominal_deflection_in_x3_star():
+    """Identity of the law: with gravity_feedforward, x3* grows by K^-1 h(qd) of the nominal model; the compiled
+    loop refuses it with the reason (Python loop only)."""
+    plan = _plan()
+    nom = NominalModel(plan.robot)
+    n = plan.robot.n
+    base = replace(plan.dsc_options, spring_feedforward=None, bias_gain=0.0, saturation_freeze=None)
+    m, ref = _state(n, 1), plan.reference(0.2)
+    xs = []
+    for o in (base, replace(base, gravity_feedforward=True)):
+        c = DSCController(n, plan.bounds, plan.gains, o, nominal=nom)
+        c.reset(0.0, m, ref)
+        xs.append(c.compute(0.0, m, ref).signals["x3_star"])
+    want = nom.dyn.h(ref.qd) / nom.K
+    np.testing.assert_allclose(xs[1] - xs[0], want, rtol=1e-12, atol=1e-15)
+    assert np.max(np.abs(want)) > 1e-3  # a vertical arm: the check is not vacuous
+    with pytest.raises(GainError, match="needs the nominal model"):
+        DSCController(n, plan.bounds, plan.gains, replace(base, gravity_feedforward=True))
+    c = DSCController(n, plan.bounds, plan.gains, replace(base, gravity_feedforward=True), nominal=nom)
+    with pytest.raises(ConfigError, match="no compiled form"):
+        simulate(plan.robot, c, plan.reference, duration=0.01, backend="compiled")
