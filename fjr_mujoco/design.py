@@ -232,6 +232,8 @@ class BoundDesign:
     of that ratio (how much of the bound is used on average).
     """
 
+    model_reads = "M(q), C(q, q') q', h(q), K, B, damping and friction over the design box"  # what the design reads
+
     source: str
     n: int
     m1: float

@@ -203,7 +203,9 @@ def metrics(result: Result, *, t_transient: float = 5.0) -> dict:
 
     max_abs_error: max over joints and over t >= t_transient of |q1 - qd| [rad]; rms_error: RMS over the same
     window and all joints [rad]; peak_torque: max |u| over the whole run [N m] (every physics step, from
-    meta['peak_abs_u'], when the record is thinned by record_every); rms_torque [N m];
+    meta['peak_abs_u'], when the record is thinned by record_every); rms_torque [N m] (commanded, over the record);
+    rms_torque_applied [N m]: RMS of the applied torque ``u_applied`` over the record (its finite rows: a diverged
+    run's stop row applies nothing; NaN for results recorded before ``u_applied`` existed);
     peak_torque_applied: max |u_applied| [N m], the torque MuJoCo applied (clamped to the motors' rating; every
     physics step, meta['peak_abs_u_applied']); saturation_fraction: the fraction of control periods in which
     MuJoCo clamped at least one motor (saturation_fraction_per_joint: per motor); torque_limit: the rating [N m]
@@ -223,6 +225,7 @@ def metrics(result: Result, *, t_transient: float = 5.0) -> dict:
         "max_abs_error_per_joint": np.max(np.abs(e[win]), axis=0).tolist() if has_win else None,
         "peak_torque": _peak_torque(result, u),
         "rms_torque": float(np.sqrt(np.mean(u**2))) if u.size else float("nan"),
+        "rms_torque_applied": _rms_applied(result),
         **_saturation(result),
         "theta_hat_final": float(result["theta_hat"][-1]) if "theta_hat" in result.signals and t.size else None,
         "theta_hat_max": float(np.max(result["theta_hat"])) if "theta_hat" in result.signals and t.size else None,
@@ -232,6 +235,14 @@ def metrics(result: Result, *, t_transient: float = 5.0) -> dict:
     if result.diverged:
         out["divergence"] = result.divergence.as_dict()
     return out
+
+
+def _rms_applied(result: Result) -> float:
+    if "u_applied" not in result.signals or not result.time.size:
+        return float("nan")
+    ua = np.atleast_2d(result["u_applied"].T).T
+    rows = ua[np.all(np.isfinite(ua), axis=1)]
+    return float(np.sqrt(np.mean(rows**2))) if rows.size else float("nan")
 
 
 def _saturation(result: Result) -> dict:

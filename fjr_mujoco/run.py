@@ -287,6 +287,21 @@ class RunPlan:
                        record_every=max(1, int(round(spacing / dt))),
                        notes=(*self.notes, f"rerun at dt = {dt:g} s ({what}) for the step check"))
 
+    def model_knowledge(self, controller) -> str:
+        """What the run's controller ``controller`` (built from this plan) and its gains read of the model, from
+        the classes' own declarations: "gain rule: ...; bounds: ...; law: ..." (``rule_reads`` of the gain rule
+        that made the default gains: a tuning suggestion or the baseline's ``XGains.for_robot``; ``model_reads``
+        of the bound design; :meth:`~fjr_mujoco.controllers.base.Controller.knowledge` of the law). Gains given
+        in the spec (``gain``: tuned or set) replace the rule's for those names, said by the caller."""
+        rule = getattr(type(self.suggestion), "rule_reads", None) if self.suggestion is not None else \
+            getattr(type(self.gains), "rule_reads", None)
+        out = [f"gain rule: {rule}" if rule else "gain rule: none (the paper's printed gains)"]
+        if self.bounds is not None:
+            out.append(f"bounds: {type(self.design).model_reads}" if self.design is not None
+                       else "bounds: none (the paper's phi)")
+        out.append(f"law: {controller.knowledge()}")
+        return "; ".join(out)
+
     def describe(self) -> dict:
         """JSON-able provenance: the spec and what was decided."""
         from dataclasses import asdict

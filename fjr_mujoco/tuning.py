@@ -96,6 +96,8 @@ from fjr_mujoco.errors import GainError
 
 @dataclass(frozen=True)
 class GainSuggestion:
+    rule_reads = ("m1, m2, k1, k2, b1, b2 and max lambda(M(q)^-1 K) of the bound design (its box)"
+                  )  # what suggest_gains reads of the model
     gains: DSCGains
     dt_max: float
     report: dict
@@ -283,6 +285,8 @@ class LawSuggestion:
     dt: the physics/control step the law needs [s]; bandwidth: the link loop's fastest pole [rad/s];
     predicted_error: quasi-static estimate of |z1| [rad] on the design box (see :func:`suggest`); report: all numbers.
     """
+
+    rule_reads = "M(q), K: lambda(M(q)^-1 K) over the design box (per joint with a per-joint weight), m2, k1, b1, b2"  # what the rule reads of the model
 
     law: str
     gains: DSCGains
@@ -523,6 +527,8 @@ class BacksteppingSuggestion:
     fastest pole G1 lambda_max(W M^-1 K) [rad/s]; predicted_error: the link stage's quasi-static |z1| estimate
     [rad] (the DSC rule's, the same first stage); report: every number.
     """
+
+    rule_reads = "M(q), K: lambda(M(q)^-1 K) over the design box (per joint with a per-joint weight), m2, k1, b1, b2"  # what the rule reads of the model
 
     x3_law: str
     gains: object  # BacksteppingGains

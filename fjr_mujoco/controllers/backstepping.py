@@ -332,6 +332,7 @@ class BacksteppingController(Controller):
     """
 
     name = "backstepping"
+    model_reads = "b2 (Assumption 2's rotor-inertia bound) and its bounds phi0, phi1, phi2"
     reference_order = 3
 
     def __init__(self, n: int, bounds: BoundingFunctions, constants: BacksteppingBounds,
@@ -385,6 +386,11 @@ class BacksteppingController(Controller):
     @property
     def state(self) -> dict[str, np.ndarray]:
         return {"theta_hat": np.array(self.theta_hat)}
+
+    def knowledge(self) -> str:
+        if self.law.law == "knownB":
+            return "B (the rotor inertias, known: law knownB) and its bounds phi0, phi1, phi2"
+        return self.model_reads
 
     def describe(self) -> dict:
         return {"name": self.name, "law": self.law.law, "backend": self.law.backend,

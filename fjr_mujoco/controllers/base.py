@@ -38,6 +38,10 @@ class Controller(ABC):
     """Abstract controller for n flexible joints."""
 
     name: str = "controller"
+    model_reads: str | None = None
+    """What the control law reads of the plant's model besides the measurements, the reference and its gains
+    (e.g. ``"h(q), K"``; ``"none"``), stated by every controller; :meth:`knowledge` may refine it per instance.
+    What its gain rule reads is stated where the rule lives (``rule_reads`` of a gains class or a suggestion)."""
     reference_order: int = 2
     """How many derivatives of q_d the law needs (2: q_d, q_d', q_d''; 3 adds ``RefSample.d3qd``; 4 adds
     ``d4qd``). The simulation loop hands ``reference.sample(t, reference_order)``."""
@@ -64,6 +68,10 @@ class Controller(ABC):
 
     def describe(self) -> dict:
         return {"name": self.name}
+
+    def knowledge(self) -> str:
+        """What this law reads of the model (:attr:`model_reads`; "undeclared" if the class does not say)."""
+        return self.model_reads if self.model_reads is not None else "undeclared"
 
 
 def validate_positive(obj, names: tuple[str, ...] | None = None) -> None:

@@ -60,6 +60,8 @@ COMPENSATORS = ("cascade", "filter_input")
 class CommandFilteredGains:
     """k1..k4 [1/s] (per joint or one number), filter natural frequency wn [rad/s] and damping zeta [-]."""
 
+    rule_reads = "M_ii(0), M(q) at home, K, J"  # what ``for_robot`` (the stated default gains) reads of the model
+
     k1: float | tuple[float, ...] = 1.0
     k2: float | tuple[float, ...] = 1.0
     k3: float | tuple[float, ...] = 1.0
@@ -97,6 +99,7 @@ class CommandFilteredController(Controller):
     name = "command_filtered"
     description = "command-filtered backstepping, known model"
     source = "Farrell, Polycarpou, Sharma and Dong 2009"
+    model_reads = "M(q), C(q, q') q', h(q), K, J, Bm, D1"
 
     def __init__(self, nominal: NominalModel, gains: CommandFilteredGains, *, compensator: str = "cascade"):
         super().__init__(nominal.n)

@@ -35,6 +35,8 @@ from fjr_mujoco.reference import RefSample
 class CompositeGains:
     """Slow loop: kp [1/s^2], kd [1/s] (per joint or one number); fast damping kv [N m s/rad] (per joint)."""
 
+    rule_reads = "M_ii(q) at home, K, J"  # what ``for_robot`` (the stated default gains) reads of the model
+
     kp: float | tuple[float, ...] = 1.0
     kd: float | tuple[float, ...] = 2.0
     kv: float | tuple[float, ...] = 1.0
@@ -67,6 +69,7 @@ class CompositeController(Controller):
     name = "composite"
     description = "singular-perturbation composite control"
     source = "Spong 1987"
+    model_reads = "M(q), C(q, q') q', h(q) (one RNEA), J, Bm, D1"
 
     def __init__(self, nominal: NominalModel, gains: CompositeGains):
         super().__init__(nominal.n)

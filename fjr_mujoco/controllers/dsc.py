@@ -113,6 +113,7 @@ class DSCController(Controller):
     """Adaptive DSC for n flexible joints. State: x3bar, x4bar (n,), theta_hat (scalar)."""
 
     name = "dsc"
+    model_reads = "none (its bounds phi0, phi1, phi2 only)"
 
     def __init__(self, n: int, bounds: BoundingFunctions, gains: DSCGains | None = None,
                  options: DSCOptions | None = None):
@@ -210,6 +211,10 @@ class DSCController(Controller):
     @property
     def state(self) -> dict[str, np.ndarray]:
         return {"x3_bar": self.x3bar.copy(), "x4_bar": self.x4bar.copy(), "theta_hat": np.array(self.theta_hat)}
+
+    def knowledge(self) -> str:
+        b2 = self.options.x4bar_feedforward
+        return self.model_reads + ("" if b2 is None else "; b2 (x4bar' feed-forward)")
 
     def describe(self) -> dict:
         return {"name": self.name, "gains": asdict(self.gains), "options": asdict(self.options),

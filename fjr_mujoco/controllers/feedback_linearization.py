@@ -48,6 +48,8 @@ from fjr_mujoco.reference import RefSample
 class FeedbackLinearizationGains:
     """bandwidth lambda [rad/s] of the linear error dynamics (four poles at -lambda), > 0."""
 
+    rule_reads = "M_ii(0), K, J"  # what ``for_robot`` (the stated default gains) reads of the model
+
     bandwidth: float = 1.0
 
     def __post_init__(self):
@@ -71,6 +73,7 @@ class FeedbackLinearizationController(Controller):
     name = "feedback_linearization"
     description = "exact feedback linearisation"
     source = "Spong 1987; De Luca and Lucibello 1998"
+    model_reads = "M(q), C(q, q') q', h(q) and their derivatives, K, J, Bm, D1"
     reference_order = 4
 
     def __init__(self, nominal: NominalModel, gains: FeedbackLinearizationGains, *,

@@ -33,6 +33,8 @@ from fjr_mujoco.reference import RefSample
 class PDGravityGains:
     """kp [N m/rad], kd [N m s/rad]: one number for every joint or one per joint, each > 0."""
 
+    rule_reads = "M_ii(q) at home, K, J, Bm, D1"  # what ``for_robot`` (the stated default gains) reads of the model
+
     kp: float | tuple[float, ...] = 10.0
     kd: float | tuple[float, ...] = 5.0
 
@@ -75,6 +77,7 @@ class PDGravityController(Controller):
     name = "pd_gravity"
     description = "motor-side PD with gravity compensation"
     source = "Tomei 1991"
+    model_reads = "h(q) at q_d (gravity), K"
 
     def __init__(self, nominal: NominalModel, gains: PDGravityGains, *, margin: dict | None = None):
         super().__init__(nominal.n)

@@ -37,6 +37,8 @@ from fjr_mujoco.reference import RefSample
 class TorquePDGains:
     """kp [N m/rad], kd [N m s/rad], kt = J/J_theta - 1 [-] (torque feedback gain): per joint or one number."""
 
+    rule_reads = "M_ii(q) at home, K, J, Bm, D1"  # what ``for_robot`` (the stated default gains) reads of the model
+
     kp: float | tuple[float, ...] = 10.0
     kd: float | tuple[float, ...] = 5.0
     kt: float | tuple[float, ...] = 2.0
@@ -65,6 +67,7 @@ class TorquePDController(Controller):
     name = "torque_pd"
     description = "motor PD with joint-torque feedback and gravity compensation"
     source = "Albu-Schaeffer, Ott and Hirzinger 2007"
+    model_reads = "h(q) at q_d (gravity), K (joint torque from the deflection)"
 
     def __init__(self, nominal: NominalModel, gains: TorquePDGains):
         super().__init__(nominal.n)

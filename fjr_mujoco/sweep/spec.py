@@ -17,11 +17,21 @@ Names (dotted TOML keys or quoted strings, nested tables are flattened):
 - ``nonideal.<f>``: a field of :class:`~fjr_mujoco.controllers.nonideal.NonIdeal` (noise, quantisation, delay,
   torque limit, control_every).
 
+- ``*.<p>`` (TOML: ``[parameters."*"]`` or ``"*".p = ...``): ``<joint>.<p>`` for EVERY flexible joint of the model,
+  each drawn independently (expanded by :func:`resolve`; a name given for one joint as well wins there), so one
+  spec applies to models with any number of joints.
+
 Distributions: a number (fixed), ``{dist="fixed", value=v}``, ``{dist="uniform_rel", range=r}``
 (nominal (1 +- r)), ``{dist="uniform", low=a, high=b}``, ``{dist="normal", mean=m, std=s}``,
 ``{dist="normal_rel", std=s}`` (nominal (1 + s N(0,1))), ``{dist="choice", values=[...]}``. ``nominal=...`` may be
 given to the relative ones; otherwise it is the model's value (perturb.nominal_value), the gain's default or the
-ideal non-ideality.
+ideal non-ideality. ``of = "<p>"`` (``uniform`` and ``normal`` only, model parameters only) scales the draw by the
+nominal of the model parameter ``<p>`` of the same joint (``payload.*``: of the last joint), so a value is relative
+to a model quantity other than its own: ``"*".stiffness_cubic = {dist = "uniform", low = 0, high = 100,
+of = "stiffness"}`` draws k3 in [0, 100 K] N m/rad^3, ``payload.mass = {dist = "uniform", low = 0, high = 0.5,
+of = "link_mass"}`` up to half the last link's mass. Where that nominal is not finite (``of = "torque_limit"`` on
+a motor without a rating) the parameter is fixed at 0 on that joint (the resolved spec, stored with a study, says
+so). :func:`resolve` turns ``of`` into plain numbers (``scaled_by`` in the resolved spec says by what).
 
 Reproducibility: sample ``index`` of a sweep with seed ``seed`` draws its parameters, in sorted name order, from
 ``np.random.default_rng([seed, index])``, and its sensor noise from ``np.random.default_rng([seed, index, 1])``;
@@ -48,12 +58,13 @@ except ModuleNotFoundError:  # Python 3.10
 DISTRIBUTIONS: dict[str, tuple[set[str], set[str]]] = {  # kind -> (required keys, optional keys)
     "fixed": ({"value"}, set()),
     "uniform_rel": ({"range"}, {"nominal"}),
-    "uniform": ({"low", "high"}, set()),
-    "normal": ({"mean", "std"}, set()),
+    "uniform": ({"low", "high"}, {"of"}),
+    "normal": ({"mean", "std"}, {"of"}),
     "normal_rel": ({"std"}, {"nominal"}),
     "choice": ({"values"}, set()),
 }
-NAMESPACES = ("<joint>", "payload", "gain", "nonideal")
+NAMESPACES = ("<joint>", "*", "payload", "gain", "nonideal")
+EVERY_JOINT = "*"  # ``*.<p>``: the parameter on every flexible joint
 
 
 @dataclass(frozen=True)
@@ -115,7 +126,11 @@ def _parse_dist(where: str, raw) -> Dist:
                           f"it takes {', '.join(sorted(req | opt))}")
     args: dict = {}
     for k in sorted(keys):
-        if k == "values":
+        if k == "of":
+            if not isinstance(raw[k], str):
+                raise ConfigError(f"{where}: 'of' must name a model parameter (e.g. \"stiffness\"), got {raw[k]!r}")
+            args[k] = raw[k]
+        elif k == "values":
             vals = raw[k]
             if not isinstance(vals, list) or not vals:
                 raise ConfigError(f"{where}: 'values' must be a non-empty list, got {vals!r}")
@@ -176,9 +191,20 @@ def resolve(spec: Spec, robot, gains=None, controller: str = "dsc") -> Spec:
     gains = {f.name: getattr(gains if gains is not None else DSCGains(), f.name)
              for f in fields(gains if gains is not None else DSCGains)}
     nonideal = {f.name: f.default for f in fields(NonIdeal)}
+    params: dict[str, Dist] = {}
+    for name, d in spec.parameters.items():  # "*.<p>" on every joint; a joint's own entry wins
+        joint, _, p = name.partition(".")
+        if joint == EVERY_JOINT:
+            for j in robot.joint_names:
+                if f"{j}.{p}" not in spec.parameters:
+                    params[f"{j}.{p}"] = d
+        else:
+            params[name] = d
     out = {}
-    for name, d in spec.parameters.items():
+    for name, d in sorted(params.items()):
         ns, _, key = name.partition(".")
+        if "of" in d.args:
+            d = _scaled(spec.source, robot, name, d)
         if ns == "gain":
             if key not in gains:
                 raise ConfigError(f"{spec.source}: parameter '{name}': unknown gain '{key}'; gains of {controller}: "
@@ -199,6 +225,25 @@ def resolve(spec: Spec, robot, gains=None, controller: str = "dsc") -> Spec:
             d = Dist(d.kind, {**d.args, "nominal": nominal})
         out[name] = d
     return replace(spec, parameters=out)
+
+
+def _scaled(source: str, robot, name: str, d: Dist) -> Dist:
+    """``d`` with its ``of`` scaling applied (see the module docstring): plain numbers, or fixed 0 where the
+    referenced nominal is not finite."""
+    from fjr_mujoco.perturb import PARAMETERS, is_model_parameter, nominal_value
+    of = d.args["of"]
+    if not is_model_parameter(name) or name.startswith(("gain.", "nonideal.")):
+        raise ConfigError(f"{source}: parameter '{name}': 'of' applies to model parameters only")
+    if of not in PARAMETERS:
+        raise ConfigError(f"{source}: parameter '{name}': 'of' = '{of}' is not a model parameter; choose one of "
+                          f"{', '.join(PARAMETERS)}")
+    joint = name.partition(".")[0] if not name.startswith("payload.") else robot.joint_names[-1]
+    scale = nominal_value(robot, f"{joint}.{of}")
+    if not math.isfinite(scale):
+        return Dist("fixed", {"value": 0.0, "scaled_by": f"{joint}.{of} = {scale}: not finite, fixed at 0"})
+    keys = ("low", "high") if d.kind == "uniform" else ("mean", "std")
+    args = {k: v * scale if k in keys else v for k, v in d.args.items() if k != "of"}
+    return Dist(d.kind, {**args, "scaled_by": f"{joint}.{of} = {scale!r}"})
 
 
 def sample(spec: Spec, seed: int, index: int) -> dict[str, float]:
