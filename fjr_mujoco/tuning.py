@@ -286,7 +286,8 @@ class LawSuggestion:
     predicted_error: quasi-static estimate of |z1| [rad] on the design box (see :func:`suggest`); report: all numbers.
     """
 
-    rule_reads = "M(q), K: lambda(M(q)^-1 K) over the design box (per joint with a per-joint weight), m2, k1, b1, b2"  # what the rule reads of the model
+    rule_reads = ("M(q), K: lambda(M(q)^-1 K) over the design box (per joint with a per-joint weight), m2, k1, b1, "
+                  "b2")  # what the rule reads of the model
 
     law: str
     gains: DSCGains
@@ -528,7 +529,8 @@ class BacksteppingSuggestion:
     [rad] (the DSC rule's, the same first stage); report: every number.
     """
 
-    rule_reads = "M(q), K: lambda(M(q)^-1 K) over the design box (per joint with a per-joint weight), m2, k1, b1, b2"  # what the rule reads of the model
+    rule_reads = ("M(q), K: lambda(M(q)^-1 K) over the design box (per joint with a per-joint weight), m2, k1, b1, "
+                  "b2")  # what the rule reads of the model
 
     x3_law: str
     gains: object  # BacksteppingGains
