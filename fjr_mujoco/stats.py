@@ -64,11 +64,17 @@ def _quantile(x, q: float) -> float:
         raise ConfigError("a statistic of an empty sample is undefined")
     if np.any(np.isnan(a)):
         raise ConfigError("the sample holds NaN; enter a diverged (or failed) sample as inf (the worst value)")
-    with np.errstate(invalid="ignore"):
-        v = float(np.quantile(a, q))
-    if math.isnan(v):  # linear interpolation between two infinite neighbours
-        v = math.inf
-    return v
+    # numpy's linear interpolation (method "linear") by hand: np.quantile computes a_lo + (a_hi - a_lo) * frac,
+    # which is NaN at an exact position next to an inf (inf * 0), e.g. the median of [1, 2, inf]
+    s = np.sort(a)
+    h = (s.size - 1) * q
+    lo = int(math.floor(h))
+    frac = h - lo
+    if frac == 0.0 or lo + 1 >= s.size:
+        return float(s[lo])
+    if math.isinf(s[lo + 1]):  # between a finite (or infinite) value and inf: inf
+        return math.inf
+    return float(s[lo] + (s[lo + 1] - s[lo]) * frac)
 
 
 def median(x) -> float:
