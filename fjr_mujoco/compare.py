@@ -1,26 +1,47 @@
-"""Controllers side by side (``fjr compare``): models x controllers x {nominal, perturbed}.
+"""Controllers side by side (``fjr compare``), like for like: models x controllers, nominal and paired samples.
 
-For every (model, controller) pair the run is built by :mod:`fjr_mujoco.run` with that controller's defaults
-(each at the time step it needs: the DSC gain rule lowers dt on the arms; the others run at the model's step
-unless ``dt`` is given), so the table compares what a user gets from ``fjr run MODEL --controller NAME``.
+Like for like by default (:class:`CompareConfig`):
 
-- nominal: one run on the nominal model, saved as ``runs/<model>/<controller>/nominal.npz`` with its
-  ``metrics.json``;
-- perturbed (with a perturbation spec): a sweep of ``samples`` samples of the spec (:mod:`fjr_mujoco.sweep`),
-  saved in ``runs/<model>/<controller>/sweep/``; the table gives its success rate and the median over the
-  samples that did not diverge of each metric.
+- every controller of a model runs at the same control rate and torque rating, the run builder's defaults for the
+  model (``fjr run MODEL``: the arms at their published rate or 1 kHz within their rating; the single link at every
+  physics step, which the paper's setting is) unless ``control_rate`` / ``torque_limit`` are given; the physics
+  step, the control period and the rating of each pair are columns of the table, and the header says where they
+  differ between the controllers of a model;
+- each controller's gains are its stated defaults (its gain rule, or the paper's printed values), or tuned gains
+  from a gains file (``fjr tune``; ``gains_files``), said in the ``gains`` column;
+- every controller runs on the SAME perturbation samples (paired): sample i of every pair draws its parameters
+  from ``default_rng([seed, i])`` of the same spec, resolved on the same nominal model, so it is the same perturbed
+  plant for every controller (the pairs' values are checked to agree before a paired difference is computed);
+- the default spec, ``examples/specs/compare_default.toml``, perturbs every joint (drive and link +-20 %,
+  hardening spring, rotor friction, payload; its header says what it draws), :data:`DEFAULT_SAMPLES` samples a
+  pair.
 
-A pair that cannot run is not left blank: the row says why (the time step it needs makes the run longer than
-``max_steps``; the controller refused the model; the run diverged, and when). Columns: max and RMS |z1| over
-t >= transient [rad], peak and RMS torque [N m], control energy (the integral of |u|^2 over the run, [N^2 m^2 s]),
-the time step [s], and the controller's compute time per control step [us] (its ``compute`` + ``advance`` on the
-recorded states of the nominal run, Python path, median of repeated passes). Every number in ``table.csv`` and
-``table.md`` is recomputed from the saved runs by :func:`table_rows`.
+Per pair (model, controller) the nominal run is saved as ``runs/<model>/<controller>/nominal.npz`` and the
+samples as a sweep in ``runs/<model>/<controller>/sweep/`` (:mod:`fjr_mujoco.sweep`, resumable). The samples run
+whatever the nominal run did, so that every controller has the same samples. Columns of ``table.csv``
+(:data:`COLUMNS`), every number recomputed from the saved runs by :func:`table_rows`:
+
+- ``knowledge``: what the controller's gain rule, bounds and law read of the model
+  (:meth:`fjr_mujoco.run.RunPlan.model_knowledge`, from the classes' declarations);
+- ``gains``: "stated defaults" or "tuned: FILE" (the gains file's gains replace the defaults);
+- nominal: status, max |z1| over t >= the transient [rad], peak applied torque [N m], control energy
+  [N^2 m^2 s];
+- samples: n, successes (not diverged, not refused), the success rate and its 95 % Wilson interval
+  (:func:`fjr_mujoco.stats.wilson_interval`); the median and 90th percentile of max |z1| after the transient over
+  ALL samples, a diverged or refused sample counted as inf (worst; :func:`fjr_mujoco.stats.median`, ``p90``);
+  the median over the successful samples of the RMS applied torque [N m] and of the fraction of control periods
+  at saturation.
+
+``pairs.csv`` (:data:`PAIR_COLUMNS`), for each chosen pair (A, B) of controllers on a model (default
+:data:`DEFAULT_PAIR`, the default adaptive controller against PD + gravity): on the samples both survived, the
+median of the paired differences max|z1|_A,i - max|z1|_B,i with its 95 % paired bootstrap interval
+(:func:`fjr_mujoco.stats.paired_bootstrap`, estimand ``statistic_of_differences``, BCa, 9999 resamples, seeded
+with the compare's seed), and how many samples each survived.
 
 The compute time is a wall-clock measurement, so it lives apart: in ``timings.csv`` (model, controller,
-compute_us) and each pair's ``runs/<model>/<controller>/timing.json``, never in ``table.csv`` or ``status.json``,
-which are byte-identical between runs of the same command (an interrupted and rerun compare included), as a sweep's
-``table.csv`` is; ``table.md``, the table for reading, leaves it out too, so both are byte-reproducible.
+compute_us) and each pair's ``runs/<model>/<controller>/timing.json``, never in ``table.csv``, ``pairs.csv`` or
+``status.json``, which are byte-identical between runs of the same command (an interrupted and rerun compare
+included); ``table.md``, the table for reading, leaves it out too, so it is byte-reproducible as well.
 """
 
 from __future__ import annotations
@@ -36,35 +57,81 @@ from pathlib import Path
 import numpy as np
 
 from fjr_mujoco.controllers.base import Measurement
-from fjr_mujoco.errors import FjrError
+from fjr_mujoco.errors import ConfigError, FjrError
 from fjr_mujoco.result import Result, metrics, write_json, write_text
 
-COLUMNS = ("model", "controller", "model_based", "status", "dt", "max_abs_error", "rms_error", "peak_torque",
-           "rms_torque", "control_energy", "perturbed_success_rate", "perturbed_samples",
-           "perturbed_max_abs_error_p50", "perturbed_max_abs_error_max", "perturbed_rms_error_p50",
-           "perturbed_peak_torque_p50", "note")
+COLUMNS = ("model", "controller", "model_based", "knowledge", "gains", "dt", "control_period", "torque_limit",
+           "status", "nominal_max_abs_error", "nominal_peak_torque_applied", "nominal_control_energy", "samples",
+           "successes", "success_rate", "success_lo", "success_hi", "max_abs_error_p50", "max_abs_error_p90",
+           "rms_torque_applied_p50", "saturation_fraction_p50", "note")
+PAIR_COLUMNS = ("model", "a", "b", "samples", "a_ok", "b_ok", "both_ok", "statistic", "difference", "low", "high",
+                "confidence", "method", "excludes_zero")
 #: Columns of ``timings.csv`` (wall-clock measurements, kept out of ``table.csv``)
 TIMING_COLUMNS = ("model", "controller", "compute_us")
 #: Files run_compare writes in its output folder (checked before any work)
-OUTPUT_FILES = ("table.csv", "table.md", "timings.csv", "compare.png", "compare.json")
+OUTPUT_FILES = ("table.csv", "table.md", "pairs.csv", "timings.csv", "compare.png", "compare.json")
+DEFAULT_SPEC = "default"  # CompareConfig.spec: examples/specs/compare_default.toml
+DEFAULT_SPEC_FILE = "specs/compare_default.toml"  # under the shipped examples (fjr_mujoco.resources)
+DEFAULT_SAMPLES = 50
+DEFAULT_PAIR = ("dsc", "pd_gravity")  # the default adaptive controller (fjr run's) against PD + gravity
+CONFIDENCE = 0.95
+N_RESAMPLES = 9999
+
+
+def default_spec_path() -> Path:
+    from fjr_mujoco.resources import shipped
+    return shipped("examples") / DEFAULT_SPEC_FILE
 
 
 @dataclass(frozen=True)
 class CompareConfig:
+    """A comparison (see the module docstring). spec: a perturbation spec file, :data:`DEFAULT_SPEC` (the shipped
+    ``compare_default.toml``) or None (nominal runs only). gains_files: (controller, path) pairs, a gains file of
+    ``fjr tune`` per controller (each for every model of the comparison). pairs: (A, B) controller pairs for the
+    paired differences; None: :data:`DEFAULT_PAIR` when both are compared."""
+
     models: tuple[str, ...]
     controllers: tuple[str, ...]
     duration: float = 10.0
-    spec: str | None = None  # perturbation spec file (TOML)
-    samples: int = 8
+    spec: str | None = DEFAULT_SPEC
+    samples: int = DEFAULT_SAMPLES
     seed: int = 0
     max_steps: float = 2e7
     workers: int | None = None
     control_rate: float | None = None  # [Hz] every run's (fjr_mujoco.run.RunSpec.control_rate; None: its default)
     torque_limit: str | tuple[float, ...] = "rated"  # fjr_mujoco.run.RunSpec.torque_limit
+    gains_files: tuple[tuple[str, str], ...] = ()
+    pairs: tuple[tuple[str, str], ...] | None = None
+    batch: int = 16  # samples per sweep task (fjr_mujoco.sweep.run_sweep; the records do not depend on it)
 
     def __post_init__(self):
         from fjr_mujoco.sweep.runner import check_seed
         check_seed(self.seed)
+        if self.samples < 1:
+            raise ConfigError(f"--samples must be >= 1, got {self.samples}")
+        files = dict(self.gains_files)
+        unknown = [c for c in files if c not in self.controllers]
+        if unknown:
+            raise ConfigError(f"--gains-file {unknown[0]}={files[unknown[0]]}: controller '{unknown[0]}' is not "
+                              f"compared (controllers: {', '.join(self.controllers)})")
+        for a, b in self.pairs or ():
+            for c in (a, b):
+                if c not in self.controllers:
+                    raise ConfigError(f"--pair {a},{b}: controller '{c}' is not compared (controllers: "
+                                      f"{', '.join(self.controllers)})")
+            if a == b:
+                raise ConfigError(f"--pair {a},{b}: a pair needs two different controllers")
+
+    @property
+    def spec_path(self) -> str | None:
+        return str(default_spec_path()) if self.spec == DEFAULT_SPEC else self.spec
+
+    @property
+    def chosen_pairs(self) -> tuple[tuple[str, str], ...]:
+        if self.pairs is not None:
+            return tuple(self.pairs)
+        a, b = DEFAULT_PAIR
+        return ((a, b),) if a in self.controllers and b in self.controllers else ()
 
 
 def control_energy(result: Result) -> float:
@@ -103,29 +170,47 @@ def _run_dir(out: Path, model: str, controller: str) -> Path:
     return out / "runs" / Path(model).stem / controller
 
 
+def pair_spec(cfg: CompareConfig, model: str, controller: str):
+    """The :class:`~fjr_mujoco.run.RunSpec` of one pair, the controller's gains file applied (read by
+    :func:`fjr_mujoco.tune.load_gains_file`, as ``fjr run --gains-file``; a gain the controller does not have is
+    refused naming the file and the gain)."""
+    from fjr_mujoco.run import RunSpec
+    spec = RunSpec(model=model, controller=controller, duration=cfg.duration, max_steps=math.inf,
+                   control_rate=cfg.control_rate, torque_limit=cfg.torque_limit)
+    path = dict(cfg.gains_files).get(controller)
+    if path is None:
+        return spec
+    from fjr_mujoco.tune import gains_file_spec
+    return gains_file_spec(spec, path)
+
+
 def run_pair(cfg: CompareConfig, model: str, controller: str, out: Path, *, progress: bool = False) -> dict:
     """Run one (model, controller) pair into ``out/runs/...``; returns its status record (also saved there)."""
-    from fjr_mujoco.run import RunSpec, build_run, plan_run
+    from fjr_mujoco.run import build_run, plan_run
     rdir = _run_dir(out, model, controller)
     rdir.mkdir(parents=True, exist_ok=True)
     for stale in ("nominal.npz", "timing.json"):  # a previous run's, which this one may not replace
         (rdir / stale).unlink(missing_ok=True)
-    rec: dict = {"model": model, "controller": controller}
+    path = dict(cfg.gains_files).get(controller)
+    rec: dict = {"model": model, "controller": controller,
+                 "gains": f"tuned: {path}" if path is not None else "stated defaults"}
     try:
-        plan = plan_run(RunSpec(model=model, controller=controller, duration=cfg.duration, max_steps=math.inf,
-                                control_rate=cfg.control_rate, torque_limit=cfg.torque_limit))
+        plan = plan_run(pair_spec(cfg, model, controller))
     except FjrError as exc:
+        if path is not None and str(exc).startswith(f"--gains-file {path}"):
+            raise  # a bad gains file is the user's input: refused, not listed
         rec.update(status="not run", note=f"refused: {' '.join(str(exc).split())}")
         write_json(rdir / "status.json", rec)
         return rec
-    rec["dt"] = plan.dt
-    rec["transient"] = plan.transient
+    rec.update(dt=plan.dt, control_period=plan.control_period, transient=plan.transient,
+               torque_limit=[float(v) if np.isfinite(v) else None for v in plan.robot.torque_limit])
     if plan.steps > cfg.max_steps:
         rec.update(status="not run", note=f"needs dt = {plan.dt:.3g} s: {plan.steps:.3g} steps for "
                                           f"{cfg.duration:g} s (over the budget of {cfg.max_steps:.3g} steps)")
         write_json(rdir / "status.json", rec)
         return rec
     run = build_run(plan)
+    rec["knowledge"] = plan.model_knowledge(run.controller)
     r = run.simulate(meta={"compare": {"model": model, "controller": controller}})
     r.save(rdir / "nominal.npz")
     write_json(rdir / "timing.json", {"compute_us": compute_cost_us(run, r)})  # wall clock: not in status.json
@@ -136,51 +221,114 @@ def run_pair(cfg: CompareConfig, model: str, controller: str, out: Path, *, prog
         raise KeyboardInterrupt
     else:
         rec.update(status="ok", note="")
-    if cfg.spec is not None and rec["status"] == "ok":
+    if cfg.spec_path is not None:  # every controller runs the samples, whatever its nominal run did: paired
         from fjr_mujoco.sweep import SweepConfig, load_spec, run_sweep
         s = plan.spec
-        sweep = SweepConfig(model=model, spec=load_spec(cfg.spec), seed=cfg.seed, controller=controller,
+        sweep = SweepConfig(model=model, spec=load_spec(cfg.spec_path), seed=cfg.seed, controller=controller,
                             duration=cfg.duration, initial=plan.initial, transient=plan.transient,
                             gains=s.gains, dsc_law=plan.dsc_options.law if plan.dsc_options else None,
-                            control_rate=cfg.control_rate, torque_limit=cfg.torque_limit)
+                            control_rate=cfg.control_rate, torque_limit=cfg.torque_limit, gain=s.gain)
         summary = run_sweep(sweep, cfg.samples, rdir / "sweep", workers=cfg.workers, progress=progress,
-                            figures=False)
+                            figures=False, batch=cfg.batch)
         rec["perturbed"] = {"success_rate": summary["success_rate"], "samples": summary["samples"]}
     write_json(rdir / "status.json", rec)
     return rec
 
 
-def table_rows(out: Path, pairs: list[tuple[str, str]]) -> list[dict]:
-    """One row per pair, every number recomputed from what is saved under ``out/runs`` (see the module docstring)."""
+def sample_records(out: Path, model: str, controller: str, samples: int) -> list[dict] | None:
+    """The first ``samples`` sample records of a pair's sweep, in index order (None if it ran none)."""
+    sdir = _run_dir(out, model, controller) / "sweep" / "samples"
+    if not sdir.is_dir():
+        return None
+    return [json.loads((sdir / f"{i:06d}.json").read_text()) for i in range(samples)
+            if (sdir / f"{i:06d}.json").is_file()]
+
+
+def _error_or_inf(rec: dict) -> float:
+    """max |z1| after the transient of one sample; a diverged or refused sample (or one without a window): inf."""
+    m = rec.get("metrics") or {}
+    v = m.get("max_abs_error")
+    return float(v) if rec["status"] == "ok" and v is not None and math.isfinite(v) else math.inf
+
+
+def perturbed_stats(recs: list[dict]) -> dict:
+    """The samples' columns of one pair (see the module docstring) from its sample records."""
+    from fjr_mujoco.stats import median, p90, wilson_interval
+    n = len(recs)
+    ok = [r for r in recs if r["status"] == "ok"]
+    lo, hi = wilson_interval(len(ok), n, CONFIDENCE)
+    err = [_error_or_inf(r) for r in recs]
+
+    def med_ok(key):
+        v = [r["metrics"][key] for r in ok if r["metrics"].get(key) is not None and math.isfinite(r["metrics"][key])]
+        return float(np.median(v)) if v else None
+
+    return {"samples": n, "successes": len(ok), "success_rate": len(ok) / n, "success_lo": lo, "success_hi": hi,
+            "max_abs_error_p50": median(err), "max_abs_error_p90": p90(err),
+            "rms_torque_applied_p50": med_ok("rms_torque_applied"),
+            "saturation_fraction_p50": med_ok("saturation_fraction")}
+
+
+def table_rows(out: Path, pairs: list[tuple[str, str]], samples: int | None = None) -> list[dict]:
+    """One row per (model, controller), every number recomputed from what is saved under ``out/runs`` (see the
+    module docstring)."""
+    from fjr_mujoco.run import CONTROLLERS
     rows = []
     for model, controller in pairs:
         rdir = _run_dir(out, model, controller)
         rec = json.loads((rdir / "status.json").read_text())
-        from fjr_mujoco.run import CONTROLLERS
-        row = {c: None for c in COLUMNS} | {"model": Path(model).stem, "controller": controller,
-                                              "model_based": CONTROLLERS[controller].model_based,
-                                              "status": rec["status"], "note": rec.get("note", ""),
-                                              "dt": rec.get("dt"), "compute_us": _compute_us(rdir)}
+        tl = rec.get("torque_limit")
+        row = {c: None for c in COLUMNS} | {
+            "model": Path(model).stem, "controller": controller,
+            "model_based": CONTROLLERS[controller].model_based, "knowledge": rec.get("knowledge"),
+            "gains": rec["gains"], "dt": rec.get("dt"), "control_period": rec.get("control_period"),
+            "torque_limit": None if tl is None else " ".join("none" if v is None else f"{v:g}" for v in tl),
+            "status": rec["status"], "note": rec.get("note", ""), "compute_us": _compute_us(rdir)}
         if (rdir / "nominal.npz").exists():
             r = Result.load(rdir / "nominal.npz")
             m = metrics(r, t_transient=rec["transient"])
-            row.update(max_abs_error=m["max_abs_error"], rms_error=m["rms_error"], peak_torque=m["peak_torque"],
-                       rms_torque=m["rms_torque"], control_energy=control_energy(r))
-        sdir = rdir / "sweep" / "samples"
-        if sdir.is_dir():
-            recs = [json.loads(p.read_text()) for p in sorted(sdir.glob("[0-9]*.json"))]
-            ok = [x["metrics"] for x in recs if x["status"] == "ok"]
-
-            def med(key, recs_ok=ok):
-                v = [x[key] for x in recs_ok if x.get(key) is not None and math.isfinite(x[key])]
-                return float(np.median(v)) if v else None
-
-            row.update(perturbed_samples=len(recs), perturbed_success_rate=len(ok) / len(recs) if recs else None,
-                       perturbed_max_abs_error_p50=med("max_abs_error"), perturbed_rms_error_p50=med("rms_error"),
-                       perturbed_peak_torque_p50=med("peak_torque"),
-                       perturbed_max_abs_error_max=max((x["max_abs_error"] for x in ok
-                                                        if x.get("max_abs_error") is not None), default=None))
+            row.update(nominal_max_abs_error=m["max_abs_error"], nominal_peak_torque_applied=m["peak_torque_applied"],
+                       nominal_control_energy=control_energy(r))
+        recs = sample_records(out, model, controller, samples if samples is not None else 10**9)
+        if recs:
+            row.update(perturbed_stats(recs))
         rows.append(row)
+    return rows
+
+
+def check_paired(a: list[dict], b: list[dict], where: str) -> None:
+    """Refuse two pairs' sample records that do not hold the same samples (indices and drawn values)."""
+    if [r["index"] for r in a] != [r["index"] for r in b]:
+        raise ConfigError(f"{where}: the two controllers' sweeps hold different sample indices")
+    for x, y in zip(a, b, strict=True):
+        if x["values"] != y["values"]:
+            raise ConfigError(f"{where}: sample {x['index']} drew different values for the two controllers (not "
+                              "paired)")
+
+
+def pair_rows(out: Path, cfg: CompareConfig) -> list[dict]:
+    """One row per model and chosen pair (A, B): the paired difference of max |z1| (see the module docstring)."""
+    from fjr_mujoco.stats import paired_bootstrap
+    rows = []
+    for model in cfg.models:
+        for a, b in cfg.chosen_pairs:
+            ra = sample_records(out, model, a, cfg.samples)
+            rb = sample_records(out, model, b, cfg.samples)
+            row = {c: None for c in PAIR_COLUMNS} | {"model": Path(model).stem, "a": a, "b": b,
+                                                     "statistic": "median of paired differences",
+                                                     "confidence": CONFIDENCE}
+            if ra and rb:
+                check_paired(ra, rb, f"{Path(model).stem}: {a} vs {b}")
+                both = [(x, y) for x, y in zip(ra, rb, strict=True) if x["status"] == "ok" and y["status"] == "ok"]
+                row.update(samples=len(ra), a_ok=sum(x["status"] == "ok" for x in ra),
+                           b_ok=sum(y["status"] == "ok" for y in rb), both_ok=len(both))
+                if len(both) >= 2:
+                    d = paired_bootstrap([_error_or_inf(x) for x, _ in both], [_error_or_inf(y) for _, y in both],
+                                         statistic="median", estimand="statistic_of_differences",
+                                         confidence=CONFIDENCE, n_resamples=N_RESAMPLES, seed=cfg.seed)
+                    row.update(difference=d.estimate, low=d.low, high=d.high, method=d.method,
+                               excludes_zero=d.excludes_zero)
+            rows.append(row)
     return rows
 
 
@@ -201,48 +349,82 @@ def timings_csv(rows: list[dict]) -> str:
 
 
 def _fmt(v, spec: str = ".3g") -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+    if v is None or (isinstance(v, float) and math.isnan(v)):
         return "-"
+    if isinstance(v, float) and math.isinf(v):
+        return "inf"
     return format(v, spec) if isinstance(v, float) else str(v)
 
 
-def rows_csv(rows: list[dict]) -> str:
+def rows_csv(rows: list[dict], columns: tuple[str, ...] = COLUMNS) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(COLUMNS)
+    w.writerow(columns)
     for r in rows:
-        w.writerow(["" if r[c] is None else (repr(r[c]) if isinstance(r[c], float) else r[c]) for c in COLUMNS])
+        w.writerow(["" if r[c] is None else (repr(r[c]) if isinstance(r[c], float) else r[c]) for c in columns])
     return buf.getvalue()
 
 
-def rows_markdown(rows: list[dict], cfg: CompareConfig) -> str:
-    lines = [f"Each run {cfg.duration:g} s, the controller's defaults (`fjr run MODEL --controller NAME`); metrics "
-             "over t >= min(5 s, duration / 4). Perturbed: "
-             + (f"{cfg.samples} samples of `{cfg.spec}` (seed {cfg.seed}); median over the samples that did not "
-                "diverge." if cfg.spec else "no perturbation spec given."), "",
-             "Model-based controllers (yes) use the nominal model (Pinocchio M, C, g; K, J, B from the MJCF) and keep "
-             "it under the perturbed plants; the adaptive ones (no) never see M, C, h.", "",
-             "| model | controller | model-based | dt [s] | max abs z1 [rad] | RMS z1 [rad] | peak abs u [N m] | "
-             "RMS u [N m] | "
-             "energy [N^2 m^2 s] | perturbed: success | perturbed: median max abs z1 [rad] | "
-             "status |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+def _differences(rows: list[dict]) -> list[str]:
+    """Sentences naming the settings that differ between the controllers of a model (dt, control period,
+    rating, gains)."""
+    out = []
+    for model in dict.fromkeys(r["model"] for r in rows):
+        sub = [r for r in rows if r["model"] == model and r["dt"] is not None]
+        for key, what in (("dt", "physics step"), ("control_period", "control period"),
+                          ("torque_limit", "torque rating"), ("gains", "gains")):
+            vals = {r["controller"]: r[key] for r in sub}
+            if len(set(map(str, vals.values()))) > 1:
+                out.append(f"{model}: the {what} differs between controllers: "
+                           + ", ".join(f"{c} {_fmt(v)}" for c, v in vals.items()) + ".")
+    return out
+
+
+def rows_markdown(rows: list[dict], cfg: CompareConfig, pairs: list[dict] | None = None) -> str:
+    spec = ("`examples/specs/compare_default.toml` (the default)" if cfg.spec == DEFAULT_SPEC else f"`{cfg.spec}`")
+    lines = [f"Each run {cfg.duration:g} s; metrics over t >= min(5 s, duration / 4). Control rate: "
+             + (f"{cfg.control_rate:g} Hz" if cfg.control_rate is not None else "the model's default (fjr run's)")
+             + "; torque limit: " + (cfg.torque_limit if isinstance(cfg.torque_limit, str)
+                                     else ",".join(f"{v:g}" for v in cfg.torque_limit) + " N m")
+             + ". Samples: " + (f"{cfg.samples} of {spec} (seed {cfg.seed}), the same samples for every controller "
+                                "(paired)." if cfg.spec_path else "none (nominal runs only)."), "",
+             "Success: the sample ran to the end without diverging (95 % Wilson interval). max abs z1: median and 90th "
+             "percentile over all samples, a diverged or refused sample counted as inf. RMS u applied and saturation "
+             "(fraction of control periods at the rating): medians over the successful samples. Knowledge: what the "
+             "gain rule, the bounds and the law read of the (nominal) model.", ""]
+    diff = _differences(rows)
+    lines += (["Settings that differ: " + " ".join(diff), ""] if diff else
+              ["Every controller of a model ran at the same physics step, control period, rating and gain source.",
+               ""])
+    lines += ["| model | controller | gains | dt [s] | control period [s] | rating [N m] | nominal | nominal max abs "
+              "z1 [rad] | success | 95 % interval | median max abs z1 [rad] | p90 max abs z1 [rad] | RMS u applied "
+              "[N m] | saturation | knowledge |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        status = "ok" if r["status"] == "ok" else f"{r['status']}: {r['note']}"
-        if r["status"] != "ok":  # a diverged run's numbers are those of its blow-up, not of tracking: not shown
-            r = {**r, **dict.fromkeys(("max_abs_error", "rms_error", "peak_torque", "rms_torque", "control_energy"))}
-        succ = "-" if r["perturbed_success_rate"] is None else \
-            f"{r['perturbed_success_rate']:.0%} of {r['perturbed_samples']}"
-        based = "yes" if r["model_based"] else "no"
-        lines.append(f"| {r['model']} | {r['controller']} | {based} | {_fmt(r['dt'])} | {_fmt(r['max_abs_error'])} | "
-                     f"{_fmt(r['rms_error'])} | {_fmt(r['peak_torque'])} | {_fmt(r['rms_torque'])} | "
-                     f"{_fmt(r['control_energy'])} | {succ} | "
-                     f"{_fmt(r['perturbed_max_abs_error_p50'])} | {status} |")
+        status = r["status"] if r["status"] == "ok" else f"{r['status']}: {r['note']}"
+        nom = r["nominal_max_abs_error"] if r["status"] == "ok" else None  # a blow-up's numbers are not tracking
+        succ = "-" if r["samples"] is None else f"{r['successes']} of {r['samples']}"
+        ci = "-" if r["samples"] is None else f"{r['success_lo']:.0%}-{r['success_hi']:.0%}"
+        lines.append(f"| {r['model']} | {r['controller']} | {r['gains']} | {_fmt(r['dt'])} | "
+                     f"{_fmt(r['control_period'])} | {_fmt(r['torque_limit'])} | {status} | {_fmt(nom)} | {succ} | "
+                     f"{ci} | {_fmt(r['max_abs_error_p50'])} | {_fmt(r['max_abs_error_p90'])} | "
+                     f"{_fmt(r['rms_torque_applied_p50'])} | {_fmt(r['saturation_fraction_p50'])} | "
+                     f"{r['knowledge'] or '-'} |")
+    if pairs:
+        lines += ["", "Paired differences of max abs z1 [rad] (A - B, on the samples both survived; median of the "
+                      f"paired differences, {CONFIDENCE:.0%} paired bootstrap interval, seed {cfg.seed}):", "",
+                  "| model | A | B | both survived | A survived | B survived | median of A - B [rad] | interval [rad] "
+                  "| method |", "|---|---|---|---|---|---|---|---|---|"]
+        for p in pairs:
+            iv = "-" if p["low"] is None else f"[{_fmt(p['low'])}, {_fmt(p['high'])}]"
+            lines.append(f"| {p['model']} | {p['a']} | {p['b']} | {_fmt(p['both_ok'])} of {_fmt(p['samples'])} | "
+                         f"{_fmt(p['a_ok'])} | {_fmt(p['b_ok'])} | {_fmt(p['difference'])} | {iv} | "
+                         f"{p['method'] or '-'} |")
     return "\n".join(lines) + "\n"
 
 
 def plot_compare(rows: list[dict], path: Path) -> Path:
-    """Small multiples, one panel per model: max |z1| per controller (log scale); a diverged or not-run pair is a
-    labelled marker at the bottom instead of a bar."""
+    """Small multiples, one panel per model: max |z1| per controller (log scale; bar: nominal, v: median over the
+    samples, ^: their 90th percentile); a diverged or not-run pair is a labelled marker at the bottom."""
     from fjr_mujoco.plots import _save, plt
     models = list(dict.fromkeys(r["model"] for r in rows))
     fig, axes = plt.subplots(1, len(models), figsize=(3.2 * len(models) + 1, 3.8), squeeze=False)
@@ -250,43 +432,52 @@ def plot_compare(rows: list[dict], path: Path) -> Path:
         sub = [r for r in rows if r["model"] == model]
         x = np.arange(len(sub))
         for i, r in enumerate(sub):
-            v = r["max_abs_error"]
+            v = r["nominal_max_abs_error"]
             if r["status"] == "ok" and v is not None and math.isfinite(v):
                 ax.bar(i, max(v, 1e-9), color="C0")
-                if r["perturbed_max_abs_error_p50"] is not None:
-                    ax.plot(i, max(r["perturbed_max_abs_error_p50"], 1e-9), "v", color="C3", ms=7)
             else:
                 ax.text(i, 0.02, "diverged" if r["status"] == "diverged" else "not run", rotation=90,
                         ha="center", va="bottom", transform=ax.get_xaxis_transform(), fontsize=8, color="C3")
+            for key, marker in (("max_abs_error_p50", "v"), ("max_abs_error_p90", "^")):
+                w = r[key]
+                if w is not None and math.isfinite(w):
+                    ax.plot(i, max(w, 1e-9), marker, color="C3", ms=6)
         ax.set_yscale("log")
         ax.set_xticks(x, [r["controller"] for r in sub], rotation=60, ha="right", fontsize=8)
         ax.set_title(model, fontsize=9)
         ax.grid(alpha=0.3, axis="y", which="both")
-    axes[0][0].set_ylabel("max |z1| after the transient [rad]\n(bar: nominal, v: perturbed median)")
+    axes[0][0].set_ylabel("max |z1| after the transient [rad]\n(bar: nominal; samples: v median, ^ p90)")
     fig.tight_layout()
     return _save(fig, path)
 
 
 def run_compare(cfg: CompareConfig, out: str | Path, *, progress: bool = False) -> list[dict]:
-    """Run every pair (resuming nothing: each pair is rerun; their sweeps resume) and write table.md, table.csv,
-    timings.csv, compare.png. The output folder is checked before any work."""
+    """Run every pair (resuming nothing: each nominal run is rerun; their sweeps resume) and write table.md,
+    table.csv, pairs.csv, timings.csv, compare.png, compare.json. The output folder is checked before any work."""
     from fjr_mujoco.atomic import check_dir_target
     out = Path(out)
     check_dir_target(out, what="compare output folder", files=OUTPUT_FILES)
     pairs = [(m, c) for m in cfg.models for c in cfg.controllers]
     for m, c in pairs:
         rec = run_pair(cfg, m, c, out, progress=progress)
-        print(f"fjr compare: {Path(m).stem} / {c}: {rec['status']}" + (f" ({rec['note']})" if rec.get("note") else ""),
-              flush=True)
-    rows = table_rows(out, pairs)
+        print(f"fjr compare: {Path(m).stem} / {c}: {rec['status']}" + (f" ({rec['note']})" if rec.get("note") else "")
+              + (f"; samples: {rec['perturbed']['success_rate']:.3g} success of {rec['perturbed']['samples']}"
+                 if "perturbed" in rec else ""), flush=True)
+    rows = table_rows(out, pairs, cfg.samples)
+    prs = pair_rows(out, cfg)
     write_text(out / "table.csv", rows_csv(rows))
+    write_text(out / "pairs.csv", rows_csv(prs, PAIR_COLUMNS))
     write_text(out / "timings.csv", timings_csv(rows))
-    write_text(out / "table.md", rows_markdown(rows, cfg))
+    write_text(out / "table.md", rows_markdown(rows, cfg, prs))
     plot_compare(rows, out / "compare.png")
     write_json(out / "compare.json", {"config": {**cfg.__dict__, "models": list(cfg.models),
-                                                 "controllers": list(cfg.controllers)}})
+                                                 "controllers": list(cfg.controllers),
+                                                 "spec_file": cfg.spec_path,
+                                                 "pairs": [list(p) for p in cfg.chosen_pairs]}})
     return rows
 
 
-__all__ = ["COLUMNS", "OUTPUT_FILES", "TIMING_COLUMNS", "CompareConfig", "compute_cost_us", "control_energy",
-           "plot_compare", "run_compare", "run_pair", "rows_csv", "rows_markdown", "table_rows", "timings_csv"]
+__all__ = ["COLUMNS", "DEFAULT_PAIR", "DEFAULT_SAMPLES", "DEFAULT_SPEC", "OUTPUT_FILES", "PAIR_COLUMNS",
+           "TIMING_COLUMNS", "CompareConfig", "check_paired", "compute_cost_us", "control_energy",
+           "default_spec_path", "pair_rows", "pair_spec", "perturbed_stats", "plot_compare", "run_compare",
+           "run_pair", "rows_csv", "rows_markdown", "sample_records", "table_rows", "timings_csv"]

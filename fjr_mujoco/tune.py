@@ -506,12 +506,34 @@ def load_gains_file(path: str | os.PathLike[str], model: str, controller: str) -
         raise ConfigError(f"--gains-file {p}: tuned for model '{rec['model']}', not '{model}' "
                           f"(tune it: fjr tune {model} --controller {controller} --budget N)")
     gains = rec["gains"]
-    if not isinstance(gains, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                              for v in gains.values()):
+    if not isinstance(gains, dict):
         raise ConfigError(f"--gains-file {p}: 'gains' must map gain names to numbers")
+    for k, v in gains.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ConfigError(f"--gains-file {p}: gain '{k}' must be a finite number, got {v!r}")
     return {str(k): float(v) for k, v in gains.items()}
 
 
+def gains_file_spec(spec, path: str | os.PathLike[str]):
+    """``spec`` (a :class:`~fjr_mujoco.run.RunSpec`) with the gains of the gains file ``path`` (read by
+    :func:`load_gains_file`, as ``fjr run --gains-file``) as overrides; refuses, in one line naming the file and
+    the gain, a gain the controller does not have or a value its gains refuse."""
+    from fjr_mujoco.errors import GainError
+    from fjr_mujoco.run import plan_run
+    gains = load_gains_file(path, spec.model, spec.controller)
+    names = [f.name for f in fields(plan_run(spec).gains)]
+    for k in gains:
+        if k not in names:
+            raise ConfigError(f"--gains-file {path}: unknown gain '{k}' for controller '{spec.controller}' (its "
+                              f"gains: {', '.join(names)})")
+    out = spec.with_gains(gains)
+    try:
+        plan_run(out)
+    except GainError as exc:
+        raise ConfigError(f"--gains-file {path}: {' '.join(str(exc).split())}") from None
+    return out
+
+
 __all__ = ["OBJECTIVE", "SAMPLERS", "Score", "SearchParam", "TrialSeededSampler", "TuneConfig", "TuneOutcome",
-           "evaluate", "fail_stale_trials", "load_gains_file", "open_study", "plan_with_gains", "run_worker",
-           "score_result", "search_space", "tune", "write_gains_file"]
+           "evaluate", "fail_stale_trials", "gains_file_spec", "load_gains_file", "open_study", "plan_with_gains",
+           "run_worker", "score_result", "search_space", "tune", "write_gains_file"]

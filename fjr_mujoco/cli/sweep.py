@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from fjr_mujoco.cli import tune as tune_cli
 from fjr_mujoco.cli.common import (
     EXIT_INPUT,
     EXIT_OK,
@@ -52,6 +53,7 @@ def add_parser(sub) -> None:
                    help="backstepping first virtual control (printed, feedforward, scaled, feedforward_scaled; "
                         "default as fjr run), see 'fjr run --help'")
     add_drive_options(s, default_rate=RATE_DEFAULT)
+    tune_cli.add_gains_file_argument(s)
     s.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask distributed scheduler address (e.g. tcp://host:8786) instead of local processes")
     s.add_argument("--batch", type=int, default=16, metavar="N",
@@ -78,6 +80,11 @@ def cmd(a: argparse.Namespace) -> int:
                       gains=a.gains,
                       design_box=tuple(a.design_box) if a.design_box else None, dsc_law=a.dsc_law,
                       x3_law=a.x3_law, control_rate=a.control_rate, torque_limit=a.torque_limit)
+    if a.gains_file is not None:  # read as fjr run --gains-file reads it; its gains are the sweep's nominal gains
+        from dataclasses import replace
+
+        from fjr_mujoco.tune import gains_file_spec
+        cfg = replace(cfg, gain=gains_file_spec(cfg.run_spec(), a.gains_file).gain)
     s = run_sweep(cfg, a.samples, a.out, workers=a.workers, scheduler=a.scheduler, progress=not a.no_progress,
                   figures=not a.no_figures, batch=a.batch)
     err = s["max_abs_error_total"] or {}

@@ -66,6 +66,7 @@ class SweepConfig:
     x3_law: str | None = None  # backstepping variant (fjr_mujoco.run.RunSpec.x3_law; None: the builder's default)
     control_rate: float | None = None  # [Hz] (fjr_mujoco.run.RunSpec.control_rate; None: the builder's default)
     torque_limit: str | tuple[float, ...] = "rated"  # fjr_mujoco.run.RunSpec.torque_limit
+    gain: tuple[tuple[str, float], ...] = ()  # gain overrides (fjr_mujoco.run.RunSpec.gain; e.g. a gains file's)
 
     def __post_init__(self):
         check_seed(self.seed)
@@ -76,6 +77,8 @@ class SweepConfig:
         for k in ("design_box", "dsc_law", "x3_law"):  # sweeps written before these options resume unchanged
             if d[k] is None:
                 del d[k]
+        if not d["gain"]:
+            del d["gain"]
         d["spec"] = {"description": self.spec.description,
                      "parameters": {k: {"dist": v.kind, **v.args} for k, v in self.spec.parameters.items()}}
         return json.loads(json.dumps(d))
@@ -87,7 +90,8 @@ class SweepConfig:
                        gains=self.gains, bounds=None if self.bounds == "design" else self.bounds,  # the default
                        design_box=self.design_box,
                        theta_bounds=self.theta_bounds, transient=self.transient, dsc_law=self.dsc_law,
-                       x3_law=self.x3_law, control_rate=self.control_rate, torque_limit=self.torque_limit)
+                       x3_law=self.x3_law, control_rate=self.control_rate, torque_limit=self.torque_limit,
+                       gain=tuple(self.gain))
 
 
 def check_seed(seed) -> int:
