@@ -230,7 +230,8 @@ def run_pair(cfg: CompareConfig, model: str, controller: str, out: Path, *, prog
                             control_rate=cfg.control_rate, torque_limit=cfg.torque_limit, gain=s.gain)
         summary = run_sweep(sweep, cfg.samples, rdir / "sweep", workers=cfg.workers, progress=progress,
                             figures=False, batch=cfg.batch)
-        rec["perturbed"] = {"success_rate": summary["success_rate"], "samples": summary["samples"]}
+        rec["perturbed"] = {"success_rate": summary["success_rate"], "samples": summary["samples"],
+                            "ok": summary["ok"]}
     write_json(rdir / "status.json", rec)
     return rec
 
@@ -461,7 +462,7 @@ def run_compare(cfg: CompareConfig, out: str | Path, *, progress: bool = False) 
     for m, c in pairs:
         rec = run_pair(cfg, m, c, out, progress=progress)
         print(f"fjr compare: {Path(m).stem} / {c}: {rec['status']}" + (f" ({rec['note']})" if rec.get("note") else "")
-              + (f"; samples: {rec['perturbed']['success_rate']:.3g} success of {rec['perturbed']['samples']}"
+              + (f"; {rec['perturbed']['ok']} of {rec['perturbed']['samples']} samples ran to the end"
                  if "perturbed" in rec else ""), flush=True)
     rows = table_rows(out, pairs, cfg.samples)
     prs = pair_rows(out, cfg)

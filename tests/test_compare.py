@@ -1,9 +1,11 @@
-"""`fjr compare`: every number in the table comes from a run saved beside it; a pair that cannot run says why."""
+"""`fjr compare`: like for like and paired; every number in the table comes from a run saved beside it; a pair that
+cannot run says why; gains files on sweep and compare."""
 
 from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -11,52 +13,150 @@ import pytest
 
 from fjr_mujoco.cli import main
 from fjr_mujoco.compare import CompareConfig, control_energy, run_compare
+from fjr_mujoco.errors import ConfigError
 from fjr_mujoco.result import Result, metrics
+from fjr_mujoco.stats import median, p90, paired_bootstrap, wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
+SPEC = str(ROOT / "examples/specs/compare_default.toml")
 
 
 @pytest.fixture(scope="module")
 def compared(tmp_path_factory):
+    """two_link_paper (1 kHz, rated: the builder's defaults), the default spec, 3 paired samples of 1.2 s."""
     out = tmp_path_factory.mktemp("compare")
-    cfg = CompareConfig(models=("single_link",), controllers=("dsc", "backstepping"), duration=1.2,
-                        spec=str(ROOT / "examples/specs/moderate_uncertainty.toml"), samples=2, workers=1)
+    cfg = CompareConfig(models=("two_link_paper",), controllers=("dsc", "pd_gravity", "backstepping"), duration=1.2,
+                        spec="default", samples=3, workers=1)
     rows = run_compare(cfg, out)
-    return out, rows
+    return out, rows, cfg
+
+
+def _table(out: Path, name: str = "table.csv") -> list[dict]:
+    with open(out / name) as fh:
+        return list(csv.DictReader(fh))
+
+
+def _samples(out: Path, controller: str) -> list[dict]:
+    sdir = out / "runs/two_link_paper" / controller / "sweep/samples"
+    return [json.loads(p.read_text()) for p in sorted(sdir.glob("[0-9]*.json"))]
+
+
+def test_every_controller_runs_the_same_samples(compared):
+    out, rows, cfg = compared
+    recs = {c: _samples(out, c) for c in cfg.controllers}
+    assert all(len(r) == 3 for r in recs.values())
+    base = recs["dsc"]
+    for c, r in recs.items():
+        # the same index draws the same values (exact: the same spec, seed and nominal model, no arithmetic between)
+        assert [x["index"] for x in r] == [0, 1, 2]
+        assert [x["values"] for x in r] == [x["values"] for x in base], c
+    # every joint is perturbed (the default spec's '*' entries), and the sweeps stored the same resolved spec
+    names = set(base[0]["values"])
+    for j in ("joint1", "joint2"):
+        assert {f"{j}.stiffness", f"{j}.rotor_inertia", f"{j}.stiffness_cubic", f"{j}.rotor_friction"} <= names
+    specs = {c: json.loads((out / "runs/two_link_paper" / c / "sweep/sweep.json").read_text())["spec"]
+             for c in cfg.controllers}
+    assert all(s == specs["dsc"] for s in specs.values())
+    # like for like: the same physics step, control period and rating for every controller (the builder's defaults)
+    table = _table(out)
+    assert len({(r["dt"], r["control_period"], r["torque_limit"]) for r in table}) == 1
+    assert table[0]["control_period"] == "0.001" and table[0]["torque_limit"] == "20 10"
+
+
+def test_interval_columns_equal_the_stats_on_the_saved_samples(compared):
+    out, rows, cfg = compared
+    table = {r["controller"]: r for r in _table(out)}
+    for c in cfg.controllers:
+        recs = _samples(out, c)
+        ok = [r for r in recs if r["status"] == "ok"]
+        err = [r["metrics"]["max_abs_error"] if r["status"] == "ok" else math.inf for r in recs]
+        row = table[c]
+        lo, hi = wilson_interval(len(ok), len(recs))
+        # repr() in the CSV round-trips floats exactly and the same functions compute them: equality, no tolerance
+        assert int(row["successes"]) == len(ok) and int(row["samples"]) == 3
+        assert float(row["success_lo"]) == lo and float(row["success_hi"]) == hi
+        assert float(row["max_abs_error_p50"]) == median(err) and float(row["max_abs_error_p90"]) == p90(err)
+        if ok:
+            assert float(row["rms_torque_applied_p50"]) == float(np.median([r["metrics"]["rms_torque_applied"]
+                                                                            for r in ok]))
+    pairs = _table(out, "pairs.csv")
+    assert [(p["a"], p["b"]) for p in pairs] == [("dsc", "pd_gravity")]  # the default pair
+    a, b = _samples(out, "dsc"), _samples(out, "pd_gravity")
+    both = [(x, y) for x, y in zip(a, b, strict=True) if x["status"] == "ok" and y["status"] == "ok"]
+    assert int(pairs[0]["both_ok"]) == len(both)
+    if len(both) >= 2:
+        d = paired_bootstrap([x["metrics"]["max_abs_error"] for x, _ in both],
+                             [y["metrics"]["max_abs_error"] for _, y in both], statistic="median",
+                             estimand="statistic_of_differences", n_resamples=9999, seed=0)
+        # the same seeded resampling of the same numbers: equal to the last bit
+        assert float(pairs[0]["difference"]) == d.estimate
+        assert float(pairs[0]["low"]) == d.low and float(pairs[0]["high"]) == d.high
+
+
+def test_known_small_case_wilson_and_bootstrap():
+    # hand-computed: 3 of 4 at 95 % (z = 1.959964, z^2 = 3.8415): centre (0.75 + z^2/8) / (1 + z^2/4) = 0.6275,
+    # half-width z sqrt(0.75 * 0.25 / 4 + z^2/64) / (1 + z^2/4) = 0.3269: [0.3006, 0.9544]; to the 4 digits
+    # computed by hand (abs 1e-4)
+    lo, hi = wilson_interval(3, 4)
+    assert lo == pytest.approx(0.3006, abs=1e-4) and hi == pytest.approx(0.9544, abs=1e-4)
+    # a median next to a diverged (inf) sample is the finite middle value, not inf (numpy's lerp gives NaN there)
+    assert median([0.703, 0.741, math.inf]) == 0.741 and p90([1.0] * 9 + [math.inf]) == math.inf
+    # constant paired differences: the interval is the point itself (no spread), exactly
+    d = paired_bootstrap([2.0, 3.0, 4.0], [1.0, 2.0, 3.0], estimand="statistic_of_differences")
+    assert (d.estimate, d.low, d.high) == (1.0, 1.0, 1.0)
+
+
+def test_knowledge_column_comes_from_the_classes(compared):
+    from fjr_mujoco.controllers import BASELINES
+    from fjr_mujoco.controllers.backstepping import BacksteppingController
+    from fjr_mujoco.controllers.dsc import DSCController
+    from fjr_mujoco.design import BoundDesign
+    from fjr_mujoco.tuning import BacksteppingSuggestion, LawSuggestion
+    out, rows, cfg = compared
+    table = {r["controller"]: r["knowledge"] for r in _table(out)}
+    pd_cls, pd_gains = BASELINES["pd_gravity"]
+    assert table["pd_gravity"] == f"gain rule: {pd_gains.rule_reads}; law: {pd_cls.model_reads}"
+    assert table["dsc"] == (f"gain rule: {LawSuggestion.rule_reads}; bounds: {BoundDesign.model_reads}; "
+                            f"law: {DSCController.model_reads}")
+    assert table["backstepping"] == (f"gain rule: {BacksteppingSuggestion.rule_reads}; bounds: "
+                                     f"{BoundDesign.model_reads}; law: {BacksteppingController.model_reads}")
+    # the DSC variants' rule reads M and K, their law none of the model; PD + gravity's law reads h(q)
+    assert "M(q), K" in LawSuggestion.rule_reads and DSCController.model_reads.startswith("none")
+    assert "h(q)" in pd_cls.model_reads
+    # every registered controller declares what its law and its default-gain rule read
+    for name, (cls, gains_cls) in BASELINES.items():
+        assert cls.model_reads, name
+        if name != "dsc_nonadaptive":  # its gains come from the DSC rule (a suggestion), like dsc's
+            assert gains_cls.rule_reads, name
+
+
+def test_tables_are_byte_reproducible(compared, tmp_path):
+    out, rows, cfg = compared
+    # rerun into a copy of the folder: the samples are resumed (kept), the nominal runs redone: identical files
+    import shutil
+    again = tmp_path / "again"
+    shutil.copytree(out, again)
+    run_compare(cfg, again)
+    for f in ("table.csv", "table.md", "pairs.csv"):
+        assert (again / f).read_bytes() == (out / f).read_bytes(), f
 
 
 def test_table_numbers_equal_the_saved_runs(compared):
-    out, rows = compared
-    with open(out / "table.csv") as fh:
-        table = {r["controller"]: r for r in csv.DictReader(fh)}
-    dsc = table["dsc"]
-    r = Result.load(out / "runs/single_link/dsc/nominal.npz")
+    out, rows, cfg = compared
+    dsc = next(r for r in _table(out) if r["controller"] == "pd_gravity")
+    r = Result.load(out / "runs/two_link_paper/pd_gravity/nominal.npz")
     m = metrics(r, t_transient=0.3)  # the default window of a 1.2 s run: min(5 s, 1.2 s / 4)
-    # repr() in the CSV round-trips floats exactly: equality, not a tolerance
-    assert float(dsc["max_abs_error"]) == m["max_abs_error"]
-    assert float(dsc["rms_torque"]) == m["rms_torque"]
-    assert float(dsc["control_energy"]) == control_energy(r)
-    samples = [json.loads(p.read_text()) for p in sorted((out / "runs/single_link/dsc/sweep/samples").glob("*.json"))]
-    ok = [s["metrics"]["max_abs_error"] for s in samples if s["status"] == "ok"]
-    assert int(dsc["perturbed_samples"]) == 2
-    assert float(dsc["perturbed_success_rate"]) == len(ok) / 2
-    if ok:
-        assert float(dsc["perturbed_max_abs_error_p50"]) == float(np.median(ok))
-
-
-def test_a_pair_that_fails_says_why(compared):
-    out, rows = compared
+    assert float(dsc["nominal_max_abs_error"]) == m["max_abs_error"]  # repr() round-trips: equality
+    assert float(dsc["nominal_control_energy"]) == control_energy(r)
     md = (out / "table.md").read_text()
-    bs = next(r for r in rows if r["controller"] == "backstepping")
-    # the paper's backstepping gains on the single link diverge at dt = 1 ms (README, measured ~1 s)
-    assert bs["status"] == "diverged" and "diverged at t =" in bs["note"]
-    assert "| single_link | backstepping |" in md and "diverged: diverged at t =" in md
+    assert "| two_link_paper | pd_gravity | stated defaults |" in md
+    assert "Every controller of a model ran at the same physics step, control period, rating and gain source." in md
     assert (out / "compare.png").stat().st_size > 0
 
 
 def test_unaffordable_pair_is_listed_not_run(tmp_path, capsys):
     rc = main(["compare", "--models", "single_link", "--controllers", "dsc", "--duration", "1", "--max-steps", "10",
-               "--out", str(tmp_path)])
+               "--spec", "none", "--out", str(tmp_path)])
     # no pair could run: the table is still written, saying why, but the command fails with one line (exit 2)
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "none of the 1 pair(s) could run" in err
@@ -68,3 +168,60 @@ def test_compare_refuses_unknown_controller_before_running(tmp_path, capsys):
     rc = main(["compare", "--controllers", "pid", "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert rc == 2 and "controller 'pid' is unknown" in err and err.count("\n") == 1
+
+
+# ---- gains files on sweep and compare ------------------------------------------------------------------------
+def _gains_file(path: Path, gains: dict, *, model="single_link", controller="pd_gravity") -> Path:
+    from fjr_mujoco.tune import write_gains_file
+    rec = {"model": model, "controller": controller, "objective": "test", "budget": 0, "seed": 0,
+           "command": "written by the test", "gains": gains, "value": 0.0}
+    return write_gains_file(path, rec)
+
+
+def test_gains_file_round_trip_on_sweep_and_compare(tmp_path):
+    gfile = _gains_file(tmp_path / "pd.json", {"kp": 7.5, "kd": 1.25})
+    spec = tmp_path / "k.toml"
+    spec.write_text('[parameters]\njoint1.stiffness = {dist = "uniform_rel", range = 0.1}\n')
+    rc = main(["sweep", str(spec), "--model", "single_link", "--controller", "pd_gravity", "--samples", "1",
+               "--duration", "0.5", "--workers", "1", "--no-figures", "--no-progress", "--gains-file", str(gfile),
+               "--out", str(tmp_path / "sweep")])
+    assert rc == 0
+    ident = json.loads((tmp_path / "sweep/sweep.json").read_text())
+    assert ident["gain"] == [["kd", 1.25], ["kp", 7.5]]  # the file's gains are the sweep's nominal gains, exactly
+    rc = main(["compare", "--models", "single_link", "--controllers", "pd_gravity", "dsc", "--duration", "0.5",
+               "--spec", "none", "--gains-file", f"pd_gravity={gfile}", "--out", str(tmp_path / "cmp")])
+    assert rc == 0
+    r = Result.load(tmp_path / "cmp/runs/single_link/pd_gravity/nominal.npz")
+    assert r.meta["run"]["spec"]["gain"] == [["kd", 1.25], ["kp", 7.5]]
+    table = {row["controller"]: row for row in _table(tmp_path / "cmp")}
+    assert table["pd_gravity"]["gains"] == f"tuned: {gfile}" and table["dsc"]["gains"] == "stated defaults"
+    assert "the gains differs between controllers" in (tmp_path / "cmp/table.md").read_text()
+
+
+@pytest.mark.parametrize("command", ["sweep", "compare"])
+def test_bad_gains_file_is_one_line_naming_file_and_key(tmp_path, capsys, command):
+    bad_key = _gains_file(tmp_path / "bad_key.json", {"kp": 7.5, "c1": 2.0})
+    bad_value = _gains_file(tmp_path / "bad_value.json", {"kp": -1.0})
+    not_json = tmp_path / "not.json"
+    not_json.write_text("{kp = 1")
+    spec = tmp_path / "k.toml"
+    spec.write_text('[parameters]\njoint1.stiffness = {dist = "uniform_rel", range = 0.1}\n')
+    cases = [(bad_key, f"--gains-file {bad_key}: unknown gain 'c1' for controller 'pd_gravity'"),
+             (bad_value, f"--gains-file {bad_value}: .*kp must be > 0"),
+             (not_json, f"--gains-file {not_json}: not JSON"),
+             (tmp_path / "missing.json", f"--gains-file {tmp_path / 'missing.json'}: cannot read it")]
+    for path, msg in cases:
+        if command == "sweep":
+            argv = ["sweep", str(spec), "--model", "single_link", "--controller", "pd_gravity", "--samples", "1",
+                    "--gains-file", str(path), "--out", str(tmp_path / "s")]
+        else:
+            argv = ["compare", "--models", "single_link", "--controllers", "pd_gravity", "--spec", "none",
+                    "--gains-file", f"pd_gravity={path}", "--out", str(tmp_path / "c")]
+        rc = main(argv)
+        err = capsys.readouterr().err
+        assert rc == 2 and err.count("\n") == 1, (path, err)
+        import re
+        assert re.search(msg, err), (msg, err)
+        assert not (tmp_path / "c" / "runs").exists()  # refused before any run
+    with pytest.raises(ConfigError, match="controller 'dsc' is not compared"):
+        CompareConfig(models=("single_link",), controllers=("pd_gravity",), gains_files=(("dsc", "x.json"),))
