@@ -225,3 +225,19 @@ def test_bad_gains_file_is_one_line_naming_file_and_key(tmp_path, capsys, comman
         assert not (tmp_path / "c" / "runs").exists()  # refused before any run
     with pytest.raises(ConfigError, match="controller 'dsc' is not compared"):
         CompareConfig(models=("single_link",), controllers=("pd_gravity",), gains_files=(("dsc", "x.json"),))
+
+
+def test_default_spec_resolves_on_every_joint_with_model_relative_ranges():
+    from fjr_mujoco.robot import load_robot
+    from fjr_mujoco.sweep import load_spec, resolve
+    two = resolve(load_spec(SPEC), load_robot("two_link_paper")).parameters
+    # 'of' scales by the nominal of the named parameter: k3 up to 100 K (K = 5 N m/rad), friction up to 2 % of
+    # the rating (20 and 10 N m), payload up to half the last link's mass; exact products of two stored floats
+    assert two["joint1.stiffness_cubic"].args["high"] == 100.0 * 5.0
+    assert two["joint2.rotor_friction"].args["high"] == 0.02 * 10.0
+    assert two["payload.mass"].args["high"] == 0.5 * load_robot("two_link_paper").model.body_mass[
+        load_robot("two_link_paper").link_body[-1]]
+    one = resolve(load_spec(SPEC), load_robot("single_link")).parameters
+    # the single link has no rating: its friction is fixed at 0, and the resolved spec says why
+    assert one["joint1.rotor_friction"].kind == "fixed" and one["joint1.rotor_friction"].args["value"] == 0.0
+    assert "not finite" in one["joint1.rotor_friction"].args["scaled_by"]
