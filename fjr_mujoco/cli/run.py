@@ -144,6 +144,11 @@ def cmd(a: argparse.Namespace) -> int:
     from fjr_mujoco.run import build_run, plan_run
 
     spec = run_spec_from_args(a)
+    if a.gains_file is not None:  # the file's gains checked against the controller's, naming the file and gain
+        from dataclasses import replace
+
+        from fjr_mujoco.tune import gains_file_spec
+        gains_file_spec(replace(spec, gain=()), a.gains_file)
     out = Path(a.out)
     check_output_dir(out, files=RUN_FILES)  # every output checked before any work
     if a.video is not None:
