@@ -173,6 +173,7 @@ class DSCController(Controller):
     """Adaptive DSC for n flexible joints. State: x3bar, x4bar (n,), theta_hat (scalar)."""
 
     name = "dsc"
+    model_reads = "none (its bounds phi0, phi1, phi2 only)"
 
     def __init__(self, n: int, bounds: BoundingFunctions, gains: DSCGains | None = None,
                  options: DSCOptions | None = None, *, nominal=None):
@@ -315,6 +316,10 @@ class DSCController(Controller):
         if self._gamma_b is not None:
             out["bias_hat"] = self.bias_hat.copy()
         return out
+
+    def knowledge(self) -> str:
+        b2 = self.options.x4bar_feedforward
+        return self.model_reads + ("" if b2 is None else "; b2 (x4bar' feed-forward)")
 
     def describe(self) -> dict:
         out = {"name": self.name, "gains": asdict(self.gains), "options": asdict(self.options),
