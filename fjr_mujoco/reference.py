@@ -179,3 +179,77 @@ class PointToPoint(Reference):
     def describe(self) -> dict:
         return {"type": "PointToPoint", "q_start": self.q_start.tolist(), "q_end": self.q_end.tolist(),
                 "t0": self.t0, "duration": self.duration, "degree": self.degree}
+
+
+def blend_weights(t: float, duration: float) -> tuple[float, float, float, float, float]:
+    """The quintic blend p(s) = 10 s^3 - 15 s^4 + 6 s^5, s = t / duration, and its time derivatives up to the
+    4th, as explicit products (the compiled reference computes them with the same operations)."""
+    s = t / duration
+    s2 = s * s
+    s3 = s2 * s
+    s4 = s3 * s
+    s5 = s4 * s
+    T2 = duration * duration
+    T3 = T2 * duration
+    p = 10.0 * s3 - 15.0 * s4 + 6.0 * s5
+    dp = (30.0 * s2 - 60.0 * s3 + 30.0 * s4) / duration
+    ddp = (60.0 * s - 180.0 * s2 + 120.0 * s3) / T2
+    d3p = (60.0 - 360.0 * s + 360.0 * s2) / T3
+    d4p = (-360.0 + 720.0 * s) / (T3 * duration)
+    return p, dp, ddp, d3p, d4p
+
+
+def blend_rows(rows: list, q_start: np.ndarray, w: tuple) -> list:
+    """The blended rows q_start + p (qd - q_start) and their derivatives (Leibniz) from the task's rows, each
+    sum written left to right as the compiled reference writes it."""
+    p, dp, ddp, d3p, d4p = w
+    e = rows[0] - q_start
+    out = [q_start + p * e]
+    if len(rows) > 1:
+        out.append(p * rows[1] + dp * e)
+    if len(rows) > 2:
+        out.append(p * rows[2] + 2.0 * dp * rows[1] + ddp * e)
+    if len(rows) > 3:
+        out.append(p * rows[3] + 3.0 * dp * rows[2] + 3.0 * ddp * rows[1] + d3p * e)
+    if len(rows) > 4:
+        out.append(p * rows[4] + 4.0 * dp * rows[3] + 6.0 * ddp * rows[2] + 4.0 * d3p * rows[1] + d4p * e)
+    return out
+
+
+@dataclass(frozen=True, init=False)
+class Blended(Reference):
+    """A soft start: the task reference ``inner`` blended in from ``q_start`` (the measured link angles at t = 0)
+    over [0, ``duration``]: q_b = q_start + p(t / T) (q_d - q_start) with the quintic p (p, p', p'' zero at t = 0;
+    p = 1, p' = p'' = 0 at T), so q_b(0) = q_start with zero velocity and acceleration whatever the task's, and
+    q_b = q_d exactly from T on. Derivatives by Leibniz' rule from the task's (up to the 4th; the jerk jumps by
+    60 (q_d(0) - q_start) / T^3 at t = 0, as a degree-5 move's does)."""
+
+    n: int
+    inner: Reference
+    q_start: np.ndarray
+    duration: float
+
+    def __init__(self, inner: Reference, q_start, duration: float):
+        object.__setattr__(self, "n", inner.n)
+        object.__setattr__(self, "inner", inner)
+        object.__setattr__(self, "q_start", _vec("q_start", q_start, inner.n))
+        if not (np.isfinite(duration) and duration > 0):
+            raise ConfigError(f"reference: the blend duration must be > 0 s, got {duration}")
+        object.__setattr__(self, "duration", float(duration))
+
+    def __call__(self, t: float) -> RefSample:
+        r = self.inner(t)
+        if t >= self.duration:
+            return r
+        return RefSample(*blend_rows([r.qd, r.dqd, r.ddqd], self.q_start, blend_weights(max(t, 0.0),
+                                                                                        self.duration)))
+
+    def derivatives(self, t: float, order: int) -> tuple[np.ndarray, ...]:
+        d = self.inner.derivatives(t, order)
+        if t >= self.duration:
+            return d
+        return tuple(blend_rows(list(d), self.q_start, blend_weights(max(t, 0.0), self.duration)))
+
+    def describe(self) -> dict:
+        return {"type": "Blended", "duration": self.duration, "q_start": self.q_start.tolist(),
+                "inner": self.inner.describe()}

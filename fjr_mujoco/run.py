@@ -42,6 +42,7 @@ MODEL_BOUNDS = ("design", "paper")  # without --case: designed from the model, o
 #: whose command reaches the rating; "spring_bias_gravity" adds the nominal gravity feed-forward K^-1 h(qd) in x3*
 #: (model-based: reads h; Python loop only).
 DRIVE_TERMS = ("none", "spring_bias", "spring_bias_gravity")
+DEFAULT_BLEND = 2.0  # [s] the soft start from rest on an arm (RunSpec.blend; reference.Blended)
 DEFAULT_BIAS_RATE = 3.0  # [rad/s] kappa_b of the deflection estimate: gamma_b = kappa_b / (c1 + 1) (derivations.md)
 BOX_MARGIN = 0.5  # [rad] the derived DSC laws' default design box: the reference's range widened by this
 DEFAULT_ARM_RATE = 1000.0  # [Hz] control rate of a multi-joint arm whose model publishes none (a common servo rate)
@@ -158,6 +159,7 @@ class RunSpec:
     drive_terms: str | None = None
     bias_rate: float = DEFAULT_BIAS_RATE
     link_bandwidth: float | None = None
+    blend: float | None = None
 
     def __post_init__(self):
         if self.controller not in CONTROLLERS:
@@ -243,6 +245,8 @@ class RunSpec:
         if self.link_bandwidth is not None and not (math.isfinite(self.link_bandwidth) and self.link_bandwidth > 0):
             raise ConfigError(f"link_bandwidth (--link-bandwidth) must be > 0 rad/s and finite, got "
                               f"{self.link_bandwidth}")
+        if self.blend is not None and not (math.isfinite(self.blend) and self.blend >= 0):
+            raise ConfigError(f"blend (--blend) must be >= 0 s and finite (0: no soft start), got {self.blend}")
         if not self.max_steps > 0:  # inf: no limit
             raise ConfigError(f"max_steps (--max-steps) must be > 0 (inf: no limit), got {self.max_steps}")
 
@@ -566,12 +570,16 @@ def _drive_terms(s: RunSpec, robot, derived_dsc: bool, options, gains, control_e
         return options
     from dataclasses import replace as _replace
     gamma_b = s.bias_rate / (gains.c1 + 1)
-    out = _replace(options, spring_feedforward=tuple(float(k) for k in robot.stiffness), bias_gain=gamma_b,
-                   saturation_freeze=tuple(float(x) for x in robot.torque_limit) if rated else None,
+    K, lim = robot.stiffness, robot.torque_limit
+    # |b-hat_i| <= max_j rating_j / K_j: a deflection the rated motors cannot hold is not learnt (derivations.md)
+    bound = float(np.max((lim / K)[np.isfinite(lim)])) if rated else None
+    out = _replace(options, spring_feedforward=tuple(float(k) for k in K), bias_gain=gamma_b, bias_bound=bound,
+                   saturation_freeze=tuple(float(x) for x in lim) if rated else None,
                    gravity_feedforward=drive == "spring_bias_gravity")
     why = "" if s.drive_terms else " (the default on a real drive; --drive-terms none for the variant alone)"
     notes.append(f"drive terms: {drive}{why}: u += K^ (x3 - x1) with the model's K; x3* += b-hat, b-hat' = "
                  f"-gamma_b z2, gamma_b = {s.bias_rate:g} / (c1 + 1) = {gamma_b:.4g}"
+                 + (f", |b-hat| <= max(rating / K) = {bound:.3g} rad" if rated else "")
                  + ("; theta-hat and b-hat held in a period whose command reaches the rating" if rated else "")
                  + ("; x3* += K^-1 h(qd) of the nominal model (model-based)" if drive == "spring_bias_gravity"
                     else "") + f". Law reads: {out.reads()}")
@@ -755,6 +763,17 @@ def plan_run(spec: RunSpec) -> RunPlan:
     from fjr_mujoco.simulate import INITIAL_MODES
     if initial not in INITIAL_MODES:
         raise ConfigError(f"initial state '{initial}' is unknown; choose one of {', '.join(INITIAL_MODES)}")
+    blend = s.blend if s.blend is not None else (DEFAULT_BLEND if initial == "rest" and robot.n > 1 else 0.0)
+    if blend > 0:
+        if initial == "consistent":
+            raise ConfigError("blend (--blend, the soft start) starts the reference from the initial link angles; "
+                              "the 'consistent' initial state is solved from the reference itself: use 'rest' or "
+                              "'reference'")
+        from fjr_mujoco.reference import Blended
+        q_start = np.zeros(robot.n) if initial == "rest" else reference(0.0).qd
+        reference = Blended(reference, q_start, blend)
+        why = "" if s.blend is not None else " (the default from rest on an arm; --blend 0 for none)"
+        notes.append(f"soft start: the reference blends in from the initial link angles over {blend:g} s{why}")
     if s.transient is None:
         transient = min(DEFAULT_TRANSIENT, 0.25 * s.duration)
         if transient < DEFAULT_TRANSIENT:

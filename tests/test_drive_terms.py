@@ -78,7 +78,7 @@ def test_spring_feedforward_is_the_spring_torque_in_u():
     plan = _plan()
     n = plan.robot.n
     K = tuple(plan.robot.stiffness)
-    base = replace(plan.dsc_options, spring_feedforward=None, bias_gain=0.0, saturation_freeze=None)
+    base = replace(plan.dsc_options, spring_feedforward=None, bias_gain=0.0, bias_bound=None, saturation_freeze=None)
 
     def du(options, cls=DSCController):
         outs = []
@@ -109,7 +109,7 @@ def _disturbed_runs(bias: bool, mutate: bool = False, duration: float = 2.0):
     """two_link_planar, 1 kHz, rated, a constant 0.3 N m load torque on each link (a payload's gravity the
     bounds do not know), from the reference; the bias element on or off (or with the wrong sign)."""
     plan = _plan(duration=duration, backend="python")
-    o = plan.dsc_options if bias else replace(plan.dsc_options, bias_gain=0.0)
+    o = plan.dsc_options if bias else replace(plan.dsc_options, bias_gain=0.0, bias_bound=None)
     c = DSCController(plan.robot.n, plan.bounds, plan.gains, o)
     if mutate:
         c._gamma_b = -c._gamma_b  # b-hat' = +gamma_b z2: the wrong sign
@@ -139,11 +139,11 @@ def test_deflection_estimate_removes_a_constant_load():
 
 
 def test_adaptation_is_held_while_the_command_is_at_the_rating():
-    """From rest (a start-up that reaches the rating), theta-hat and b-hat do not change over a period whose
+    """From rest without the soft start (a start-up that reaches the rating), theta-hat and b-hat do not change over a period whose
     command reached the rating (the row is flagged adaptation_frozen) and do change over most other periods; a
     law that keeps adapting (the freeze off) changes them in the flagged periods."""
-    plan = plan_run(RunSpec(model="three_link", controller="dsc", duration=0.3, initial="rest", record_rate=1000.0,
-                            backend="python"))  # three_link from rest: 29 % of the periods at the rating, measured
+    plan = plan_run(RunSpec(model="three_link", controller="dsc", duration=0.3, initial="rest", blend=0.0,
+                            record_rate=1000.0, backend="python"))  # no soft start: 29 % of the periods rated
     r = build_run(plan).simulate()
     frozen = np.asarray(r["adaptation_frozen"]) > 0.5
     assert 0 < frozen.sum() < frozen.size - 1
@@ -162,7 +162,7 @@ def test_both_loops_agree_with_every_element_on():
     """The compiled law is the Python law element by element in the same order of operations: same record to
     rounding (1e-9 of each signal's scale; measured bit-identical on this machine) over 0.3 s from rest (so that
     the freeze is exercised), with leakage and a bound on b-hat as well."""
-    plan = _plan(duration=0.3, initial="rest")
+    plan = _plan(duration=0.3, initial="rest", blend=0.0)
     o = replace(plan.dsc_options, bias_leakage=0.5, bias_bound=5e-4)
     res = []
     for backend in ("python", "compiled"):
@@ -183,7 +183,7 @@ def test_gravity_feedforward_is_the_nominal_deflection_in_x3_star():
     plan = _plan()
     nom = NominalModel(plan.robot)
     n = plan.robot.n
-    base = replace(plan.dsc_options, spring_feedforward=None, bias_gain=0.0, saturation_freeze=None)
+    base = replace(plan.dsc_options, spring_feedforward=None, bias_gain=0.0, bias_bound=None, saturation_freeze=None)
     m, ref = _state(n, 1), plan.reference(0.2)
     xs = []
     for o in (base, replace(base, gravity_feedforward=True)):
@@ -198,3 +198,63 @@ def test_gravity_feedforward_is_the_nominal_deflection_in_x3_star():
     c = DSCController(n, plan.bounds, plan.gains, replace(base, gravity_feedforward=True), nominal=nom)
     with pytest.raises(ConfigError, match="no compiled form"):
         simulate(plan.robot, c, plan.reference, duration=0.01, backend="compiled")
+
+
+def test_blended_reference_derivatives_are_those_of_its_position():
+    """The soft start's rows are the time derivatives of its position: central differences of row k (step 1e-5 s)
+    match row k + 1 to 1e-6 of the row's scale (the difference error is O(h^2) times the next derivative: about
+    1e-9 here); a blend that drops Leibniz' cross terms (q_b' = p q_d' only) fails by the e p' term, of order
+    |q_d(0) - q_start| / T. From T on the task's rows are returned unchanged."""
+    from fjr_mujoco.reference import Blended, Sinusoid, blend_rows
+
+    inner = Sinusoid(2, amplitude=[0.5, 0.3], omega=[0.5, 2.0], phase=[0.3, 1.0], offset=[0.2, -0.4])
+    ref = Blended(inner, [0.0, 0.5], 2.0)
+    h = 1e-5
+    for t in (0.3, 1.0, 1.7):
+        rows = ref.derivatives(t, 4)
+        for k in range(4):
+            fd = (ref.derivatives(t + h, 4)[k] - ref.derivatives(t - h, 4)[k]) / (2 * h)
+            np.testing.assert_allclose(fd, rows[k + 1], rtol=0, atol=1e-6 * max(1.0, np.max(np.abs(rows[k + 1]))))
+        np.testing.assert_array_equal(ref(t).qd, rows[0])
+    assert np.array_equal(ref.derivatives(2.0, 3)[3], inner.derivatives(2.0, 3)[3])
+    np.testing.assert_array_equal(ref(0.0).qd, [0.0, 0.5])
+    np.testing.assert_array_equal(ref(0.0).dqd, [0.0, 0.0])
+
+    def no_cross_terms(rows, q_start, w):
+        out = blend_rows(rows, q_start, w)
+        out[1] = w[0] * rows[1]
+        return out
+
+    import fjr_mujoco.reference as reference_module
+    saved = reference_module.blend_rows
+    reference_module.blend_rows = no_cross_terms
+    try:
+        t = 1.0
+        fd = (ref(t + h).qd - ref(t - h).qd) / (2 * h)
+        assert np.max(np.abs(fd - ref(t).dqd)) > 0.1
+    finally:
+        reference_module.blend_rows = saved
+
+
+def test_soft_start_from_rest_keeps_the_command_within_the_rating():
+    """The start-up has no burst: two_link_planar from rest (q = 0, the reference starting 0.35 rad away on joint
+    2) at 1 kHz with its 25 / 10 N m rating. With the default 2 s soft start the peak command over the first 1 s
+    stays below the rating (measured: 0.41 / 0.37 of it) and no period saturates; without it (--blend 0, the
+    mutated start) the law commands more than the rating (measured: 99.7 % of the periods at the rating). Both
+    loops give the same soft-start record (the compiled blend is the Python one, operation by operation)."""
+    spec = dict(duration=1.0, initial="rest")
+    soft = _plan(**spec, backend="python")
+    assert any("soft start" in n for n in soft.notes)
+    r = build_run(soft).simulate()
+    lim = soft.robot.torque_limit
+    assert np.all(np.asarray(r.meta["peak_abs_u"]) < lim) and r.meta["saturated_periods_any"] == 0
+    hard = _plan(**spec, blend=0.0, backend="python")
+    rh = build_run(hard).simulate()
+    assert np.any(np.asarray(rh.meta["peak_abs_u"]) > lim)
+    rc = build_run(_plan(**spec, backend="compiled")).simulate()
+    for k in ("qd", "dqd", "ddqd", "u", "q1"):
+        x = np.asarray(r[k])
+        np.testing.assert_allclose(np.asarray(rc[k]), x, rtol=0, atol=1e-9 * max(np.max(np.abs(x)), 1e-300),
+                                   err_msg=k)
+    with pytest.raises(ConfigError, match="consistent"):
+        _plan(duration=0.1, initial="consistent", blend=1.0)

@@ -18,20 +18,29 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "results" / "real_drives.md"
 MODELS = ("panda_flex", "two_link_paper", "two_link_planar", "three_link")
-CONTROLLERS = ("dsc", "backstepping", "pd_gravity")
-DURATION = 3.0  # [s]
+#: (row label, output folder, fjr run arguments): the default DSC (with the real-drive elements), the same variant
+#: without them (the law before issue 22 part 4), backstepping and PD + gravity
+CONTROLLERS = (("dsc", "dsc", ["--controller", "dsc"]),
+               ("dsc --drive-terms none", "dsc_none", ["--controller", "dsc", "--drive-terms", "none"]),
+               ("backstepping", "backstepping", ["--controller", "backstepping"]),
+               ("pd_gravity", "pd_gravity", ["--controller", "pd_gravity"]))
+DURATION = 10.0  # [s]
 
 
-def command(model: str, controller: str, out: Path) -> list[str]:
-    return ["fjr", "run", model, "--controller", controller, "--duration", f"{DURATION:g}", "--out",
-            str(out / f"{model}_{controller}")]
+def command(model: str, args: list[str], out: Path, folder: str) -> list[str]:
+    return ["fjr", "run", model, *args, "--duration", f"{DURATION:g}", "--out", str(out / f"{model}_{folder}")]
 
 
 def run(out: Path) -> None:
     for m in MODELS:
-        for c in CONTROLLERS:
-            cmd = command(m, c, out)
-            subprocess.run([sys.executable, "-m", "fjr_mujoco.cli", *cmd[1:]], cwd=ROOT, check=False)
+        for _, folder, args in CONTROLLERS:
+            cmd = command(m, args, out, folder)
+            err = out / f"{m}_{folder}.err"
+            out.mkdir(parents=True, exist_ok=True)
+            p = subprocess.run([sys.executable, "-m", "fjr_mujoco.cli", *cmd[1:]], cwd=ROOT, check=False,
+                               capture_output=True, text=True)
+            if p.returncode != 0:
+                err.write_text(p.stderr.strip().splitlines()[-1] if p.stderr.strip() else f"exit {p.returncode}")
 
 
 def _control_period(npz: Path) -> float | None:
@@ -50,21 +59,21 @@ def write(out: Path) -> None:
                             text=True).stdout.strip()
     rows = []
     for m in MODELS:
-        for c in CONTROLLERS:
-            f = out / f"{m}_{c}" / "metrics.json"
+        for c, folder, _ in CONTROLLERS:
+            f = out / f"{m}_{folder}" / "metrics.json"
             if not f.is_file():
-                err = out / f"{m}_{c}.err"
+                err = out / f"{m}_{folder}.err"
                 why = " ".join(err.read_text().split()) if err.is_file() else "no metrics.json"
                 rows.append(f"| {m} | {c} | - | - | - | - | - | refused: {why} |")
                 continue
             met = json.loads(f.read_text())
-            met["control_period_s"] = _control_period(out / f"{m}_{c}" / "result.npz")
+            met["control_period_s"] = _control_period(out / f"{m}_{folder}" / "result.npz")
             dv = met.get("divergence")
             status = f"diverged at t = {dv['time']:.3g} s ({dv['signal']})" if met["diverged"] else "no"
             rows.append(f"| {m} | {c} | {_fmt(met.get('control_period_s'), 'g')} | {_fmt(met['max_abs_error'])} | "
                         f"{_fmt(met['peak_torque'])} | {_fmt(met['peak_torque_applied'])} | "
                         f"{_fmt(100 * met['saturation_fraction'], '.3g')} % | {status} |")
-    cmd = " ".join(command("MODEL", "CONTROLLER", Path("OUT")))
+    cmd = " ".join(command("MODEL", ["--controller", "CONTROLLER"], Path("OUT"), "CONTROLLER"))
     text = HEADER.format(commit=commit, cmd=cmd, duration=DURATION) + TABLE_HEAD + "\n".join(rows) + "\n" + FOOTER
     DOC.parent.mkdir(parents=True, exist_ok=True)
     DOC.write_text(text)

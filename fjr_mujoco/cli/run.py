@@ -62,6 +62,9 @@ def add_parser(sub) -> None:
                         "spring_bias on a real drive (control period > physics step or a rated motor), else none")
     r.add_argument("--bias-rate", type=float, default=None, metavar="RAD_S",
                    help="kappa_b of the deflection estimate, gamma_b = kappa_b / (c1 + 1) [rad/s] (default 3)")
+    r.add_argument("--blend", type=float, default=None, metavar="SECONDS",
+                   help="soft start: the reference blends in from the initial link angles over this time (quintic; "
+                        "0: none); default 2 s from --initial rest on an arm, else 0")
     r.add_argument("--link-bandwidth", type=float, default=None, metavar="RAD_S",
                    help="the DSC variants' link bandwidth w_l [rad/s] for their gain rule, instead of the fastest "
                         "the control period allows")
@@ -131,7 +134,7 @@ def run_spec_from_args(a: argparse.Namespace):
                    dsc_law=a.dsc_law, x3_law=a.x3_law, link_weight=a.link_weight,
                    transient=a.transient, record_every=a.record_every, record_rate=a.record_rate, backend=a.backend,
                    allow_large_dt=a.allow_large_dt,
-                   max_steps=a.max_steps, drive_terms=a.drive_terms, link_bandwidth=a.link_bandwidth,
+                   max_steps=a.max_steps, drive_terms=a.drive_terms, link_bandwidth=a.link_bandwidth, blend=a.blend,
                    **({} if a.bias_rate is None else {"bias_rate": a.bias_rate}))
 
 

@@ -1,5 +1,6 @@
-"""References in compiled form: Sinusoid and PointToPoint (degree 5) as a parameter row and their evaluation with
-the arithmetic of :mod:`fjr_mujoco.reference`."""
+"""References in compiled form: Sinusoid and PointToPoint (degree 5), and either blended in from the initial state
+(Blended, the soft start), as a parameter row and their evaluation with the arithmetic of
+:mod:`fjr_mujoco.reference`."""
 
 from __future__ import annotations
 
@@ -9,14 +10,18 @@ import numpy as np
 from numba import njit
 
 from fjr_mujoco.errors import ConfigError
-from fjr_mujoco.reference import PointToPoint, Reference, Sinusoid
+from fjr_mujoco.reference import Blended, PointToPoint, Reference, Sinusoid
 
-REF_SINUSOID, REF_P2P = 1, 2
+REF_SINUSOID, REF_P2P, REF_BLEND = 1, 2, 3
 
 
 def ref_params(reference: Reference) -> np.ndarray:
     """[kind, n, ...] of a compilable reference; ConfigError otherwise."""
     n = reference.n
+    if type(reference) is Blended:  # [3, n, T, q_start, the task's row]
+        if type(reference.inner) is Blended:
+            raise ConfigError("reference: a blend of a blended reference has no compiled form")
+        return np.concatenate([[REF_BLEND, n, reference.duration], reference.q_start, ref_params(reference.inner)])
     if type(reference) is Sinusoid:  # + amplitude omega^k (k = 0..4) as Sinusoid.derivatives computes them
         return np.concatenate([[REF_SINUSOID, n], reference.amplitude, reference.omega, reference.phase,
                                reference.offset, *(reference.amplitude * reference.omega**k for k in range(5))])
@@ -32,8 +37,54 @@ def ref_params(reference: Reference) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
+def _weights(t, T):
+    """reference.blend_weights, the same operations."""
+    s = t / T
+    s2 = s * s
+    s3 = s2 * s
+    s4 = s3 * s
+    s5 = s4 * s
+    T2 = T * T
+    T3 = T2 * T
+    return (10.0 * s3 - 15.0 * s4 + 6.0 * s5, (30.0 * s2 - 60.0 * s3 + 30.0 * s4) / T,
+            (60.0 * s - 180.0 * s2 + 120.0 * s3) / T2, (60.0 - 360.0 * s + 360.0 * s2) / T3,
+            (-360.0 + 720.0 * s) / (T3 * T))
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
+def _blend(rp, t, out, rows):
+    """reference.blend_rows in place on the first ``rows`` rows of out (t < T), the same operations."""
+    n = int(rp[1])
+    p, dp, ddp, d3p, d4p = _weights(max(t, 0.0), rp[2])
+    for i in range(n):
+        e = out[0, i] - rp[3 + i]
+        r1 = out[1, i]
+        r2 = out[2, i]
+        out[0, i] = rp[3 + i] + p * e
+        out[1, i] = p * r1 + dp * e
+        out[2, i] = p * r2 + 2.0 * dp * r1 + ddp * e
+        if rows > 3:
+            r3 = out[3, i]
+            out[3, i] = p * r3 + 3.0 * dp * r2 + 3.0 * ddp * r1 + d3p * e
+            if rows > 4:
+                out[4, i] = p * out[4, i] + 4.0 * dp * r3 + 6.0 * ddp * r2 + 4.0 * d3p * r1 + d4p * e
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
 def ref_eval(rp, t, out, jerk):
     """Reference at t into out (4, n): qd, qd', qd'' and (if jerk) qd'''; same arithmetic as reference.py."""
+    if int(rp[0]) == REF_BLEND:
+        n = int(rp[1])
+        _task_eval(rp[3 + n:], t, out, jerk)
+        if t < rp[2]:
+            _blend(rp, t, out, 4 if jerk else 3)
+    else:
+        _task_eval(rp, t, out, jerk)
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
+def _task_eval(rp, t, out, jerk):
+    """ref_eval of a Sinusoid or PointToPoint row."""
     n = int(rp[1])
     if int(rp[0]) == REF_SINUSOID:
         a, w, ph, off = rp[2:2 + n], rp[2 + n:2 + 2 * n], rp[2 + 2 * n:2 + 3 * n], rp[2 + 3 * n:2 + 4 * n]
@@ -73,6 +124,18 @@ def ref_eval_order4(rp, t, out):
     """Reference at t into out (5, n), qd .. qd'''', with the arithmetic of Reference.sample(t, 4) (that is
     Sinusoid.derivatives and PointToPoint.derivatives, degree 5, whose rows 0-2 round differently from
     __call__'s); the powers omega^k, T^k come precomputed (_ref_params)."""
+    if int(rp[0]) == REF_BLEND:
+        n = int(rp[1])
+        _task_order4(rp[3 + n:], t, out)
+        if t < rp[2]:
+            _blend(rp, t, out, 5)
+    else:
+        _task_order4(rp, t, out)
+
+
+@njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
+def _task_order4(rp, t, out):
+    """ref_eval_order4 of a Sinusoid or PointToPoint row."""
     n = int(rp[1])
     if int(rp[0]) == REF_SINUSOID:
         w, ph, off = rp[2 + n:2 + 2 * n], rp[2 + 2 * n:2 + 3 * n], rp[2 + 3 * n:2 + 4 * n]
