@@ -139,9 +139,9 @@ def test_deflection_estimate_removes_a_constant_load():
 
 
 def test_adaptation_is_held_while_the_command_is_at_the_rating():
-    """From rest without the soft start (a start-up that reaches the rating), theta-hat and b-hat do not change over a period whose
-    command reached the rating (the row is flagged adaptation_frozen) and do change over most other periods; a
-    law that keeps adapting (the freeze off) changes them in the flagged periods."""
+    """From rest without the soft start (a start-up that reaches the rating), theta-hat and b-hat do not change
+    over a period whose command reached the rating (the row is flagged adaptation_frozen) and do change over most
+    other periods; a law that keeps adapting (the freeze off) changes them in the flagged periods."""
     plan = plan_run(RunSpec(model="three_link", controller="dsc", duration=0.3, initial="rest", blend=0.0,
                             record_rate=1000.0, backend="python"))  # no soft start: 29 % of the periods rated
     r = build_run(plan).simulate()
