@@ -74,7 +74,7 @@ def write(out: Path) -> None:
                         f"{_fmt(met['peak_torque'])} | {_fmt(met['peak_torque_applied'])} | "
                         f"{_fmt(100 * met['saturation_fraction'], '.3g')} % | {status} |")
     cmd = " ".join(command("MODEL", ["--controller", "CONTROLLER"], Path("OUT"), "CONTROLLER"))
-    text = HEADER.format(commit=commit, cmd=cmd, duration=DURATION) + TABLE_HEAD + "\n".join(rows) + "\n" + FOOTER
+    text = HEADER.format(commit=commit, cmd=cmd, duration=DURATION, window=min(5.0, DURATION / 4)) + TABLE_HEAD + "\n".join(rows) + "\n" + FOOTER
     DOC.parent.mkdir(parents=True, exist_ok=True)
     DOC.write_text(text)
     print(f"wrote {DOC}")
@@ -90,9 +90,10 @@ Every controller on every arm at the arm's own control rate and within its rated
 Defaults taken: panda_flex at Franka's 1 kHz (stored in the model) with Franka's rated 87 / 12 N m; the other arms
 at 1 kHz (none published) with their illustrative ratings (their README.md, "Rated torque"); the physics step
 chosen for the spring modes and dividing the 1 ms period. The gain rules (DSC, backstepping) design for the 1 ms
-control period. The adaptive laws are the repository's, unchanged.
+control period. The default DSC carries the real-drive elements (`--drive-terms spring_bias`, the default on a
+real drive); the row `dsc --drive-terms none` is the same variant without them, the law before they existed.
 
-Columns: control period [s]; max |z1| = max |q1 - qd| over t >= 0.75 s (the default window, min(5 s, duration / 4))
+Columns: control period [s]; max |z1| = max |q1 - qd| over t >= {window:g} s (the default window, min(5 s, duration / 4))
 [rad]; peak commanded |u| (per physics step; a diverged run stops when |u| > 1e8 N m) and peak applied |u|
 (MuJoCo's `actuator_force`, clamped to the rating) [N m]; the fraction of control periods in which MuJoCo clamped
 at least one motor; whether the run diverged.
@@ -103,20 +104,27 @@ TABLE_HEAD = ("| model | controller | control period [s] | max \\|z1\\| [rad] | 
               "peak applied \\|u\\| [N m] | saturated periods | diverged |\n|---|---|---|---|---|---|---|---|\n")
 
 FOOTER = """
-Reading (the laws are unchanged; only the drive became real):
+Reading:
 
-- The model-based motor PD with gravity compensation fits every rating and never saturates (it is a regulator
-  without feed-forward: two_link_paper's 0.25 rad is its lag on the moving set point, not a drive effect).
-- The arms' adaptive laws are not ready for a real drive. On two_link_paper both diverge with every control period
-  saturated: their start-up burst (DSC 332 N m, backstepping 4.2e4 N m commanded against 20 / 10 N m) is clipped,
-  the error grows and the laws wind up. The same runs with `--torque-limit none` track to max |z1| = 1.5e-3 rad
-  (DSC) and 5.7e-4 rad (backstepping) at the same 1 kHz, so the rating, not the rate, breaks them there.
-  two_link_planar's backstepping does not diverge but commands 2e6 N m and saturates all the time (0.61 rad).
-- On panda_flex the DSC law does not diverge but does not track (2.7 rad, theta-hat 20.9 at 3 s, 440 N m
-  commanded), and the backstepping rule refuses a 1 ms period (no stable link bandwidth up to 1 / period). On
-  three_link the DSC law stays within the rating but tracks to 0.78 rad only; backstepping reaches 0.064 rad with a
-  short saturated start.
-- "refused": the run builder could not make the run; the message is the builder's.
+- **panda_flex: target met.** The default DSC (the `feedforward_scaled` variant with the real-drive elements of
+  docs/theory/derivations.md, "Real-drive elements": spring-torque feed-forward reading K, a learnt per-joint
+  deflection, adaptation held at the rating) tracks to 3.3e-4 rad over 10 s at Franka's 1 kHz. It never
+  saturates and peaks at 76 N m against 87 N m. PD + gravity reaches 9.3e-3 rad. The same variant without the
+  elements (`--drive-terms none`) commands 440 N m and tracks to 3.9 rad. The backstepping rule still refuses a
+  1 ms period (message in the table).
+- **two_link_planar: 7.0e-3 rad, target (0.005) missed.** That is 3 times better than the variant alone.
+  Backstepping diverges at 5.7 s with its command at the rating in every period.
+- **three_link: target missed.** The elements do not help at the rule's link bandwidth (89 rad/s, chosen for the
+  rate, not the rating): 0.53 rad with 23 % of the periods saturated. With `--link-bandwidth 20` the same law
+  reaches 3.0e-3 rad over 4 s (15 rad/s: 4.0e-3, 50 rad/s: 1.7e-2; measured, no saturation). The gain rule
+  does not yet design for the rating.
+- **two_link_paper: the paper family fails.** Its soft springs (K = 5 N m/rad, spring modes near 3 rad/s) need
+  deflections of order a radian against ratings of 20 / 10 N m. The default DSC no longer diverges but saturates
+  in every period (4.5 rad); without the elements it diverges at 2 s, and backstepping diverges at 0.72 s. Link
+  bandwidths of 5-150 rad/s gave 0.012-2.3 rad over 4 s, the best (75 rad/s) with 18 % of the periods saturated;
+  none meets 0.005 rad. PD + gravity (a regulator, no feed-forward) stays at 0.29 rad.
+- "refused": the run builder could not make the run; the message is the builder's. From rest, the default
+  2 s soft start (`--blend`) keeps two_link_planar within its rating (docs/theory/derivations.md).
 """
 
 
