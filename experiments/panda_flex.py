@@ -1,4 +1,4 @@
-"""DSC on panda_flex: printed gains vs the tuning rule (see experiments/_multilink.py).
+"""DSC on panda_flex: printed gains vs the tuning rule (see fjr_mujoco/arm_experiment.py).
 
 The tuning rule needs dt = 1.08e-8 s on the Panda: the wrist's 6100 N m/rad spring on a ~4e-3 kg m^2 link-side
 inertia gives lambda_max(M^-1 K) = 2.75e6 1/s^2 over the joint ranges, and the law's x3* = -G1 z2 (no
@@ -18,12 +18,10 @@ Usage: python experiments/panda_flex.py [--out DIR] [--duration S] [--tuned-dura
 """
 
 import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _multilink import Setup, main  # noqa: E402
+from fjr_mujoco.arm_experiment import Setup, main
 
 DURATION = 0.2        # simulated time of the printed runs [s] (they diverge within milliseconds)
 TUNED_DURATION = 0.1  # simulated time of the tuned runs [s] (dt = 1.08e-8 s)

@@ -1,4 +1,4 @@
-"""DSC on the three-link arm: printed gains vs the tuning rule (see experiments/_multilink.py).
+"""DSC on the three-link arm: printed gains vs the tuning rule (see fjr_mujoco/arm_experiment.py).
 
 The bounds are designed on the workspace the references visit, q in [-1, 1]^3 rad (twice the sinusoid
 amplitude; the point-to-point move stays in [0, 0.5]): on the whole box [-pi, pi]^3 the base-yaw inertia with
@@ -10,10 +10,8 @@ Usage: python experiments/three_link.py [--out DIR] [--duration S] [--video FILE
 """
 
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _multilink import Setup, main  # noqa: E402
+from fjr_mujoco.arm_experiment import Setup, main
 
 DURATION = 2.0        # simulated time [s]
 TRANSIENT = 0.5       # metrics from here [s] (the slow link pole (1 + G1 (c1 + 1)) / G1 ~ 3 1/s)

@@ -1,16 +1,14 @@
 """DSC on two_link_paper (two copies of the paper's Sec. 5 link and drive): printed gains vs the tuning rule.
 
-See experiments/_multilink.py for what is run and written. Every run here uses the model's dt = 1 ms (the rule
+See fjr_mujoco/arm_experiment.py for what is run and written. Every run here uses the model's dt = 1 ms (the rule
 asks for dt <= 4.9 ms on this arm), so the script takes seconds.
 
 Usage: python experiments/two_link_paper.py [--out DIR] [--duration S] [--video FILE]
 """
 
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _multilink import Setup, main  # noqa: E402
+from fjr_mujoco.arm_experiment import Setup, main
 
 DURATION = 20.0       # simulated time [s] (the paper's 20 s)
 TRANSIENT = 5.0       # metrics from here [s] (as the paper's single-link figures: t >= 5 s)

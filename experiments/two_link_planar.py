@@ -1,13 +1,11 @@
-"""DSC on the two-link planar arm: printed gains vs the tuning rule (see experiments/_multilink.py).
+"""DSC on the two-link planar arm: printed gains vs the tuning rule (see fjr_mujoco/arm_experiment.py).
 
 Usage: python experiments/two_link_planar.py [--out DIR] [--duration S] [--video FILE]
 """
 
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _multilink import Setup, main  # noqa: E402
+from fjr_mujoco.arm_experiment import Setup, main
 
 DURATION = 20.0       # simulated time [s] (the paper's 20 s; tuned runs: dt = 4.06e-5 s, ~1.4 s wall per simulated s)
 TRANSIENT = 1.0       # metrics from here [s]

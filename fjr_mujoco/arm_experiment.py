@@ -1,4 +1,4 @@
-"""Shared body of the multi-link experiments (two_link_planar.py, three_link.py, panda_flex.py).
+"""The shared body of the multi-link experiment scripts (experiments/two_link_planar.py, three_link.py, panda_flex.py).
 
 For one model and two smooth references (a Sinusoid with a different phase per joint and a quintic
 PointToPoint move) it runs the DSC law in up to three configurations:
