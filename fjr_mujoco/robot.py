@@ -9,6 +9,7 @@ acts on ``<j>_rotor`` only; sensors ``<j>_pos``, ``<j>_vel``, ``<j>_rotor_pos``,
 from __future__ import annotations
 
 import copy
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -146,6 +147,33 @@ class RobotModel:
             m.actuator_forcelimited[a] = 1 if finite else 0
             m.actuator_forcerange[a] = (-lim[i], lim[i]) if finite else (0.0, 0.0)
         return self.with_model(m)
+
+    def with_actuator_delay(self, delay: float) -> RobotModel:
+        """A copy recompiled from its MJCF file whose motors apply ``ctrl`` ``delay`` seconds late (MuJoCo's
+        actuator ``delay`` with a history buffer of ceil(delay / dt) + 2 samples, zero-order interpolation), at
+        this model's time step and torque limits. Other edits of the compiled model are not carried over: the
+        model must be as loaded, apart from its time step and limits (a paper case or a perturbed model is
+        refused by the run builder)."""
+        if not (math.isfinite(delay) and delay >= 0):
+            raise ConfigError(f"{self.source}: actuator delay must be >= 0 s and finite, got {delay}")
+        if self.path is None:
+            raise ConfigError("an actuator delay needs a model loaded from a file (it is recompiled from it)")
+        spec = mujoco.MjSpec.from_file(str(self.path))
+        m = self.model
+        dt = float(m.opt.timestep)
+        spec.option.timestep = dt
+        for act in spec.actuators:
+            a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, act.name)
+            if a < 0:
+                raise ConfigError(f"{self.source}: actuator '{act.name}' of the file is not in the compiled model")
+            act.ctrllimited = int(m.actuator_ctrllimited[a])
+            act.ctrlrange = m.actuator_ctrlrange[a].copy()
+            act.forcelimited = int(m.actuator_forcelimited[a])
+            act.forcerange = m.actuator_forcerange[a].copy()
+            if delay > 0:
+                act.delay = float(delay)
+                act.nsample = int(math.ceil(delay / dt - 1e-9)) + 2
+        return index_robot(_compile_with_userdata(spec), self.path)
 
     @property
     def control_rate(self) -> float | None:

@@ -160,6 +160,7 @@ class RunSpec:
     bias_rate: float = DEFAULT_BIAS_RATE
     link_bandwidth: float | None = None
     blend: float | None = None
+    actuator_delay: float = 0.0
 
     def __post_init__(self):
         if self.controller not in CONTROLLERS:
@@ -245,6 +246,11 @@ class RunSpec:
         if self.link_bandwidth is not None and not (math.isfinite(self.link_bandwidth) and self.link_bandwidth > 0):
             raise ConfigError(f"link_bandwidth (--link-bandwidth) must be > 0 rad/s and finite, got "
                               f"{self.link_bandwidth}")
+        if not (math.isfinite(self.actuator_delay) and self.actuator_delay >= 0):
+            raise ConfigError(f"actuator_delay (--actuator-delay) must be >= 0 s and finite, got {self.actuator_delay}")
+        if self.actuator_delay > 0 and self.case is not None:
+            raise ConfigError("actuator_delay (--actuator-delay) recompiles the model from its file; it is not "
+                              "available with a paper case (--case)")
         if self.blend is not None and not (math.isfinite(self.blend) and self.blend >= 0):
             raise ConfigError(f"blend (--blend) must be >= 0 s and finite (0: no soft start), got {self.blend}")
         if not self.max_steps > 0:  # inf: no limit
@@ -749,6 +755,11 @@ def plan_run(spec: RunSpec) -> RunPlan:
                                notes)
     if dt is not None:
         robot = robot.with_timestep(dt)
+    if s.actuator_delay > 0:
+        robot = robot.with_actuator_delay(s.actuator_delay)
+        steps_late = s.actuator_delay / float(robot.model.opt.timestep)
+        notes.append(f"actuator delay: every motor applies its command {s.actuator_delay:g} s late (MuJoCo's "
+                     f"actuator delay, {steps_late:.3g} physics steps; the Python loop runs it)")
     if not s.allow_large_dt:
         check_timestep(robot)
     dt = float(robot.model.opt.timestep)

@@ -155,6 +155,8 @@ def _python_loop(robot: RobotModel, controller: Controller, reference: Reference
     applied = d.actuator_force  # MuJoCo's applied torque of the last step (clamped to the rating): a live view
     peak_applied = np.zeros(n)
     saturated = np.zeros(n, dtype=np.int64)  # control periods in which MuJoCo clamped the torque, per joint
+    delayed = bool(np.any(robot.model.actuator_delay[robot.actuator_id] > 0))
+    rated = robot.torque_limit
     periods = saturated_any = 0
     lim = np.concatenate([np.full(2 * n, limits.angle), np.full(2 * n, limits.rate), np.full(n, limits.torque)])
     interrupted = False
@@ -215,7 +217,8 @@ def _python_loop(robot: RobotModel, controller: Controller, reference: Reference
             np.maximum(peak_applied, np.abs(u_app), out=peak_applied)
             if k % control_every == 0:
                 periods += 1
-                clamped = u_app != u
+                # a delayed motor applies an earlier command: clamped = at its limit (else: applied != commanded)
+                clamped = np.abs(u_app) >= rated if delayed else u_app != u
                 saturated += clamped
                 saturated_any += bool(clamped.any())
             if progress is not None and k % 1000 == 0:

@@ -258,3 +258,27 @@ def test_soft_start_from_rest_keeps_the_command_within_the_rating():
                                    err_msg=k)
     with pytest.raises(ConfigError, match="consistent"):
         _plan(duration=0.1, initial="consistent", blend=1.0)
+
+
+def test_actuator_delay_applies_the_command_late():
+    """MuJoCo's actuator delay as a drive setting (RunSpec.actuator_delay): two_link_planar, dt 5e-4 s, a 2 ms
+    delay = 4 physics steps. The applied torque of step k is the command of step k - 4, clamped to the rating,
+    exactly (MuJoCo copies ctrl into its history buffer; zero-order interpolation); read 3 or 5 steps late it
+    differs (the check would pass a wrong delay otherwise). The run says so in its notes and, as the compiled
+    callback does not mirror a delayed motor, runs on the Python loop (said in backend_notes)."""
+    plan = _plan(duration=0.05, actuator_delay=0.002, record_rate=math.inf)
+    assert any("actuator delay" in n for n in plan.notes)
+    r = build_run(plan).simulate()
+    assert r.meta["backend"] == "python"
+    u, ua = np.asarray(r["u"])[:-1], np.asarray(r["u_applied"])[:-1]
+    lim = plan.robot.torque_limit
+    k = int(round(0.002 / plan.dt))
+    assert k == 4
+    np.testing.assert_array_equal(ua[k:], np.clip(u[:-k], -lim, lim))
+    assert np.all(ua[:k] == 0)  # nothing commanded before t = 0
+    # the saturation count sees the limit, not the lag (a delayed applied torque differs from the command always)
+    assert r.meta["saturated_periods_any"] < r.meta["control_periods"] / 2
+    for wrong in (k - 1, k + 1):
+        assert np.max(np.abs(ua[wrong:] - np.clip(u[:-wrong], -lim, lim))) > 1e-3
+    with pytest.raises(ConfigError, match="paper case"):
+        RunSpec(model="single_link", case="a", actuator_delay=0.001)

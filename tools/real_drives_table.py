@@ -74,7 +74,8 @@ def write(out: Path) -> None:
                         f"{_fmt(met['peak_torque'])} | {_fmt(met['peak_torque_applied'])} | "
                         f"{_fmt(100 * met['saturation_fraction'], '.3g')} % | {status} |")
     cmd = " ".join(command("MODEL", ["--controller", "CONTROLLER"], Path("OUT"), "CONTROLLER"))
-    text = HEADER.format(commit=commit, cmd=cmd, duration=DURATION, window=min(5.0, DURATION / 4)) + TABLE_HEAD + "\n".join(rows) + "\n" + FOOTER
+    head = HEADER.format(commit=commit, cmd=cmd, duration=DURATION, window=min(5.0, DURATION / 4))
+    text = head + TABLE_HEAD + "\n".join(rows) + "\n" + FOOTER
     DOC.parent.mkdir(parents=True, exist_ok=True)
     DOC.write_text(text)
     print(f"wrote {DOC}")
@@ -93,10 +94,10 @@ chosen for the spring modes and dividing the 1 ms period. The gain rules (DSC, b
 control period. The default DSC carries the real-drive elements (`--drive-terms spring_bias`, the default on a
 real drive); the row `dsc --drive-terms none` is the same variant without them, the law before they existed.
 
-Columns: control period [s]; max |z1| = max |q1 - qd| over t >= {window:g} s (the default window, min(5 s, duration / 4))
-[rad]; peak commanded |u| (per physics step; a diverged run stops when |u| > 1e8 N m) and peak applied |u|
-(MuJoCo's `actuator_force`, clamped to the rating) [N m]; the fraction of control periods in which MuJoCo clamped
-at least one motor; whether the run diverged.
+Columns: control period [s]; max |z1| = max |q1 - qd| over t >= {window:g} s (the default window, min(5 s,
+duration / 4)) [rad]; peak commanded |u| (per physics step; a diverged run stops when |u| > 1e8 N m) and peak
+applied |u| (MuJoCo's `actuator_force`, clamped to the rating) [N m]; the fraction of control periods in which
+MuJoCo clamped at least one motor; whether the run diverged.
 
 """
 
@@ -123,6 +124,14 @@ Reading:
   in every period (4.5 rad); without the elements it diverges at 2 s, and backstepping diverges at 0.72 s. Link
   bandwidths of 5-150 rad/s gave 0.012-2.3 rad over 4 s, the best (75 rad/s) with 18 % of the periods saturated;
   none meets 0.005 rad. PD + gravity (a regulator, no feed-forward) stays at 0.29 rad.
+- **Actuator delay** (`--actuator-delay`, MuJoCo's actuator delay; Python loop; measured separately, default
+  settings, two_link_planar and three_link 4 s, panda_flex 2 s). Max |z1| for no delay / 1 ms / 2 ms:
+  - panda_flex: DSC 2.8e-3 / 2.8e-3 / 0.090 rad; PD + gravity 7.7e-3 / 0.030 / 0.48 rad (peak 1.2e4 N m commanded
+    at 2 ms).
+  - two_link_planar: DSC 5.7e-3 rad at all three delays.
+  - three_link: DSC 0.25 / 0.26 / 0.28 rad; PD + gravity 0.016 rad at all three.
+
+  On the Panda the DSC law tolerates one control period of delay better than PD + gravity does.
 - "refused": the run builder could not make the run; the message is the builder's. From rest, the default
   2 s soft start (`--blend`) keeps two_link_planar within its rating (docs/theory/derivations.md).
 """

@@ -65,6 +65,9 @@ def add_parser(sub) -> None:
     r.add_argument("--blend", type=float, default=None, metavar="SECONDS",
                    help="soft start: the reference blends in from the initial link angles over this time (quintic; "
                         "0: none); default 2 s from --initial rest on an arm, else 0")
+    r.add_argument("--actuator-delay", type=float, default=0.0, metavar="SECONDS",
+                   help="every motor applies its command this late (MuJoCo's actuator delay; the Python loop runs "
+                        "it); default 0")
     r.add_argument("--link-bandwidth", type=float, default=None, metavar="RAD_S",
                    help="the DSC variants' link bandwidth w_l [rad/s] for their gain rule, instead of the fastest "
                         "the control period allows")
@@ -135,6 +138,7 @@ def run_spec_from_args(a: argparse.Namespace):
                    transient=a.transient, record_every=a.record_every, record_rate=a.record_rate, backend=a.backend,
                    allow_large_dt=a.allow_large_dt,
                    max_steps=a.max_steps, drive_terms=a.drive_terms, link_bandwidth=a.link_bandwidth, blend=a.blend,
+                   actuator_delay=a.actuator_delay,
                    **({} if a.bias_rate is None else {"bias_rate": a.bias_rate}))
 
 
