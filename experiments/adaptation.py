@@ -267,8 +267,9 @@ def main(argv=None) -> int:
                         thc = (f"{r['theta_change_pct']:+.3g} % ({r['theta_change_range'][0]:+.3g}, "
                                f"{r['theta_change_range'][1]:+.3g})") if r["theta_change_pct"] is not None else "-"
                         lines.append(
-                            f"| {tf:g} x | {gf:g} x ({g0 * gf:.3g}) | {r['a_bounded']}/{r['n']} {_ci(r['a_bounded_ci'])}"
-                            f" | {r['a_track']}/{r['n']} {_ci(r['a_track_ci'])} | {r['b_bounded']}/{r['n']} "
+                            f"| {tf:g} x | {gf:g} x ({g0 * gf:.3g}) | {r['a_bounded']}/{r['n']} "
+                            f"{_ci(r['a_bounded_ci'])} | {r['a_track']}/{r['n']} {_ci(r['a_track_ci'])} | "
+                            f"{r['b_bounded']}/{r['n']} "
                             f"{_ci(r['b_bounded_ci'])} | {r['b_track']}/{r['n']} {_ci(r['b_track_ci'])} | "
                             f"{r['a_median']:.3g} / {r['b_median']:.3g} | {dtxt} | {rel} | {thc} |")
                         if d and d["excludes_zero"] and d["high"] < 0:
