@@ -208,11 +208,14 @@ def main(argv=None) -> int:
     p.add_argument("--models", default=",".join(MODELS), help=f"comma-separated models (default {','.join(MODELS)})")
     p.add_argument("--seeds-for", action="append", default=[], metavar="MODEL=N",
                    help="fewer (or more) seeds on one model, e.g. panda_flex=20")
+    p.add_argument("--drives-for", action="append", default=[], metavar="MODEL=D[,D]",
+                   help="only these drive terms on one model (compute), e.g. panda_flex=spring_bias")
     p.add_argument("--out", default="out/adaptation", help="folder of the cached records (default out/adaptation)")
     p.add_argument("--page", default=str(ROOT / "docs/results/adaptation.md"), help="the results page to write")
     a = p.parse_args(argv)
     out = Path(a.out)
     per_model = {k: int(v) for k, v in (x.split("=") for x in a.seeds_for)}
+    drives_for = {k: tuple(v.split(",")) for k, v in (x.split("=") for x in a.drives_for)}
     models = [m for m in a.models.split(",") if m]
     t_start = time.perf_counter()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
@@ -228,7 +231,7 @@ def main(argv=None) -> int:
         panels = []
         lines += [f"## {model}", ""]
         for limit in LIMITS.get(model, ("rated",)):
-            for drive in DRIVES:
+            for drive in drives_for.get(model, DRIVES):
                 spec0 = base_spec(model, limit, drive)
                 pa = plan_run(spec0)
                 pn = plan_run(replace(spec0, controller="dsc_nonadaptive"))
