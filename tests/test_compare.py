@@ -116,8 +116,13 @@ def test_knowledge_column_comes_from_the_classes(compared):
     table = {r["controller"]: r["knowledge"] for r in _table(out)}
     pd_cls, pd_gains = BASELINES["pd_gravity"]
     assert table["pd_gravity"] == f"gain rule: {pd_gains.rule_reads}; law: {pd_cls.model_reads}"
+    # on a rated arm at 1 kHz the DSC variant carries the real-drive elements (run.DRIVE_TERMS "spring_bias"): its
+    # law then reads K and the rating, as its options state (DSCOptions.reads)
+    from fjr_mujoco.controllers.dsc import DSCOptions
+    drive = DSCOptions(spring_feedforward=(1.0,), bias_gain=1.0, saturation_freeze=(1.0,)).reads()
+    assert drive == "K (spring torque feed-forward), the torque rating"
     assert table["dsc"] == (f"gain rule: {LawSuggestion.rule_reads}; bounds: {BoundDesign.model_reads}; "
-                            f"law: {DSCController.model_reads}")
+                            f"law: {drive}; its bounds phi0, phi1, phi2")
     assert table["backstepping"] == (f"gain rule: {BacksteppingSuggestion.rule_reads}; bounds: "
                                      f"{BoundDesign.model_reads}; law: {BacksteppingController.model_reads}")
     # the DSC variants' rule reads M and K, their law none of the model; PD + gravity's law reads h(q)

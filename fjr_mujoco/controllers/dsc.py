@@ -123,7 +123,7 @@ class DSCOptions(FirstVirtualControl):
         if self.gravity_feedforward:
             parts.append("h(q), K (nominal gravity feed-forward)")
         if self.x4bar_feedforward is not None:
-            parts.append("b2")
+            parts.append("b2 (x4bar' feed-forward)")
         if self.saturation_freeze is not None:
             parts.append("the torque rating")
         return ", ".join(parts) if parts else "none"
@@ -318,8 +318,9 @@ class DSCController(Controller):
         return out
 
     def knowledge(self) -> str:
-        b2 = self.options.x4bar_feedforward
-        return self.model_reads + ("" if b2 is None else "; b2 (x4bar' feed-forward)")
+        """The class's declaration, refined by the options that read the model (DSCOptions.reads)."""
+        reads = self.options.reads()
+        return self.model_reads if reads == "none" else f"{reads}; its bounds phi0, phi1, phi2"
 
     def describe(self) -> dict:
         out = {"name": self.name, "gains": asdict(self.gains), "options": asdict(self.options),
