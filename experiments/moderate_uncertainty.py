@@ -37,6 +37,9 @@ SAMPLES = 50
 SEED = 0
 DURATION = 4.0        # [s] per sample
 TARGET = 0.95         # issue 22: >= 95 % of the samples bounded on every arm (the default adaptive controller)
+#: [rad] issue 22's nominal tracking targets at 1 kHz (the single link has none): the "tracking" column counts the
+#: samples that stay within them, since a rated drive keeps a failing loop bounded (MuJoCo clamps the torque)
+TRACK = {"panda_flex": 0.01, "two_link_planar": 0.005, "two_link_paper": 0.005, "three_link": 0.005}
 WORKERS = 1           # local worker processes (the machine is shared)
 BATCH = 16            # samples stepped together by mujoco.batch where they compile
 
@@ -60,18 +63,19 @@ def one(model: str, controller: str, samples: int, out: Path, fresh: bool) -> di
     folder = out / f"{model}_{controller}"
     if fresh and folder.exists():
         shutil.rmtree(folder)
-    t0 = time.perf_counter()
     try:
         cfg = SweepConfig(model=model, spec=load_study_spec(str(SPEC)), seed=SEED, controller=controller,
                           duration=DURATION)
         run_sweep(cfg, samples, folder, workers=WORKERS, progress=False, figures=False, batch=BATCH)
     except FjrError as exc:
         return {**row, "status": "refused", "why": f"{type(exc).__name__}: {exc}"}
-    row["wall_s"] = time.perf_counter() - t0
     recs = [json.loads(p.read_text()) for p in sorted((folder / "samples").glob("[0-9]*.json"))]
     valid = [r for r in recs if r["status"] != "invalid"]
     bounded = sum(r["status"] == "ok" for r in valid)
     err = [r["metrics"]["max_abs_error"] if r["status"] == "ok" else math.inf for r in valid]
+    track = TRACK.get(model)
+    row["tracking"] = None if track is None else sum(e <= track for e in err)
+    row["wall_s"] = sum(float(r.get("wall_time_s") or 0.0) for r in recs)  # the samples' own, kept on resume
     row.update(status="ok", valid=len(valid), invalid=len(recs) - len(valid), bounded=bounded,
                diverged=len(valid) - bounded)
     if valid:
@@ -101,10 +105,11 @@ def _fmt(v, spec=".3g") -> str:
     return format(v, spec)
 
 
-def page(rows: list[dict], stamp: str, command: str, wall: float) -> str:
+def page(rows: list[dict], stamp: str, command: str) -> str:
     out = ["# Moderate uncertainty at the real rates and ratings (issue 22)", "",
            f"Written by `{command}` at commit `{stamp}`, on this machine's CPU (2 cores shared with other jobs, one "
-           f"worker: {wall:.0f} s of wall time in all, an upper bound). Each row is one sweep of "
+           f"worker: {sum(r.get('wall_s', 0.0) for r in rows):.0f} s of samples' wall time in all, the first sample of "
+           "each sweep compiling its law, an upper bound). Each row is one sweep of "
            f"`{SPEC.relative_to(ROOT)}` through the sweep API (as `fjr sweep SPEC --model MODEL --controller C "
            f"--samples {rows[0]['samples']} --duration {DURATION:g}` runs it): seed {SEED}, {DURATION:g} s per "
            "sample (the spec sets no duration), the run builder's defaults: the model's control rate (panda_flex "
@@ -119,21 +124,25 @@ def page(rows: list[dict], stamp: str, command: str, wall: float) -> str:
            f"{100 * TARGET:g} % for the default adaptive controller (dsc). Median and p90 of max |z1| after the "
            "transient [rad] over the valid samples, a diverged sample counted as inf. Peak |u|: median over the "
            "bounded samples of the peak commanded torque [N m]; saturated: the largest fraction of control "
-           "periods at the rating among the bounded samples.", "",
+           "periods at the rating among the bounded samples; tracking: the samples whose max |z1| after the transient "
+           "is within issue 22's nominal target (panda_flex 0.01 rad, the other arms 0.005 rad; a rated drive keeps "
+           "a failing loop bounded, so bounded alone says little).", "",
            "| model | controller | bounded | 95 % Wilson | median max \\|z1\\| | p90 max \\|z1\\| | median peak "
-           "\\|u\\| [N m] | max saturated | invalid | wall [s] | target met |",
-           "|---|---|---|---|---|---|---|---|---|---|---|"]
+           "\\|u\\| [N m] | max saturated | tracking | invalid | samples' wall [s] | target met |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     notes = []
     for r in rows:
         if r["status"] != "ok":
-            out.append(f"| {r['model']} | {r['controller']} | refused: {r['why']} | | | | | | | | no |")
+            out.append(f"| {r['model']} | {r['controller']} | refused: {r['why']} | | | | | | | | | no |")
             continue
         lo, hi = r.get("wilson", (math.nan, math.nan))
         met = "-" if r["controller"] != "dsc" else ("yes" if r.get("fraction", 0) >= TARGET else "no")
         sat = r.get("saturation_max")
+        trk = "-" if r.get("tracking") is None else f"{r['tracking']}/{r['valid']}"
         out.append(f"| {r['model']} | {r['controller']} | {r['bounded']}/{r['valid']} ({_fmt(100 * r['fraction'])} "
                    f"%) | [{_fmt(100 * lo)}, {_fmt(100 * hi)}] % | {_fmt(r.get('median'))} | {_fmt(r.get('p90'))} "
                    f"| {_fmt(r.get('peak_u_p50'))} | {_fmt(100 * sat if sat is not None else None)} % | "
+                   f"{trk} | "
                    f"{r['invalid']} | {_fmt(r['wall_s'], '.0f')} | {met} |")
         if r.get("first_divergence"):
             notes.append(f"- {r['model']} {r['controller']}: first diverged {r['first_divergence']}")
@@ -162,7 +171,7 @@ def main() -> int:
         for controller in a.controllers:
             rows.append(one(model, controller, a.samples, Path(a.out), a.fresh))
             print(json.dumps(rows[-1], default=str), flush=True)
-            write_text(md, page(rows, stamp, command, time.perf_counter() - t0))  # after each sweep: partial pages
+            write_text(md, page(rows, stamp, command))  # after each sweep: partial pages
     wall = time.perf_counter() - t0
     print(f"wrote {md} ({wall:.0f} s)")
     return 0
