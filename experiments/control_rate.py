@@ -127,8 +127,10 @@ def page(rows: list[dict], models, stamp: str, command: str, wall: float, readin
            "The laws and the rules are the repository's, unchanged.", "",
            "Columns: max |z1| = max |q1 - qd| over the default window (t >= min(5 s, duration / 4)) [rad]; the "
            "fraction of control periods in which MuJoCo clamped at least one motor; the peak commanded |u| [N m] "
-           "(what the law asked, every physics step; a diverged run stops when |u| > 1e8 N m). Refused: the plan "
-           "raised (message below the table); diverged: where and why.", ""]
+           "(what the law asked, every physics step; a diverged run stops when |u| > 1e8 N m). Bounded: ran to the "
+           "end without the divergence test firing (under a rating MuJoCo clamps the applied torque, so a failing "
+           "loop can stay bounded: read max |z1|); refused: the plan raised (message below the table); diverged: "
+           "where and why (max |z1| '-' when it diverged before the window).", ""]
     for model in models:
         mine = [r for r in rows if r["model"] == model]
         lim = next((r.get("torque_limit") for r in mine if r.get("torque_limit")), None)
@@ -139,7 +141,7 @@ def page(rows: list[dict], models, stamp: str, command: str, wall: float, readin
         notes = []
         for label, _, _ in CONTROLLERS:
             for r in (r for r in mine if r["label"] == label):
-                status = r["status"]
+                status = {"ok": "bounded"}.get(r["status"], r["status"])
                 if r.get("why"):
                     if status == "refused":
                         notes.append(f"- {label} at {r['rate']:g} Hz refused: {r['why']}")
@@ -176,29 +178,40 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=DURATION, help="simulated time per run [s]")
     ap.add_argument("--out", default="out/control_rate", help="folder for results.json")
     ap.add_argument("--docs", default=str(ROOT / "docs"), help="docs folder (results/ and figures/ under it)")
+    ap.add_argument("--from-json", default=None, metavar="FILE",
+                    help="rewrite the page and figures from an earlier results.json (its commit and command)")
     a = ap.parse_args()
     from fjr_mujoco.atomic import write_text
-    stamp, command = commit(), "python " + " ".join(shlex.quote(x) for x in
-                                                     ["experiments/control_rate.py", *sys.argv[1:]])
-    t0 = time.perf_counter()
-    rows = []
-    for model in a.models:
-        for label, controller, extra in CONTROLLERS:
-            for rate in a.rates:
-                row = {"label": label, **measure(model, controller, extra, rate, a.duration)}
-                rows.append(row)
-                print(json.dumps({k: row.get(k) for k in ("model", "label", "rate", "status", "max_abs_z1",
-                                                           "saturation", "peak_u", "wall_s", "why")}), flush=True)
-    wall = time.perf_counter() - t0
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_text(out / "results.json", json.dumps({"commit": stamp, "command": command, "rows": rows}, indent=1,
-                                                default=str))
+    if a.from_json:
+        saved = json.loads(Path(a.from_json).read_text())
+        stamp, command, rows, wall = saved["commit"], saved["command"], saved["rows"], saved.get("wall_s")
+        if wall is None:  # written before wall_s was saved: the runs' own simulate times (no planning, no compile)
+            wall = sum(float(r.get("wall_s") or 0.0) for r in rows)
+        models = list(dict.fromkeys(r["model"] for r in rows))
+    else:
+        stamp, command = commit(), "python " + " ".join(shlex.quote(x) for x in
+                                                         ["experiments/control_rate.py", *sys.argv[1:]])
+        models = a.models
+        t0 = time.perf_counter()
+        rows = []
+        for model in models:
+            for label, controller, extra in CONTROLLERS:
+                for rate in a.rates:
+                    row = {"label": label, **measure(model, controller, extra, rate, a.duration)}
+                    rows.append(row)
+                    print(json.dumps({k: row.get(k) for k in ("model", "label", "rate", "status", "max_abs_z1",
+                                                               "saturation", "peak_u", "wall_s", "why")}),
+                          flush=True)
+        wall = time.perf_counter() - t0
+        out = Path(a.out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_text(out / "results.json", json.dumps({"commit": stamp, "command": command, "wall_s": wall,
+                                                     "rows": rows}, indent=1, default=str))
     docs = Path(a.docs)
-    for model in a.models:
+    for model in models:
         figure(model, [r for r in rows if r["model"] == model], docs / "figures" / f"control_rate_{model}.png")
     md = docs / "results" / "control_rate.md"
-    write_text(md, page(rows, a.models, stamp, command, wall, kept_reading(md)))
+    write_text(md, page(rows, models, stamp, command, wall, kept_reading(md)))
     print(f"wrote {md} ({wall:.0f} s)")
     return 0
 
