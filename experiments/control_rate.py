@@ -108,7 +108,7 @@ def figure(model: str, rows: list[dict], path: Path) -> None:
     ax.set_xlabel("control rate [Hz]")
     ax.set_ylabel("max |z1| after the transient [rad]")
     ax.set_title(f"{model}: rated torque, {rows[0]['duration']:g} s (x: diverged at {DIVERGED_Y:g}, |: refused)")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="best", framealpha=0.6)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -147,10 +147,11 @@ def page(rows: list[dict], models, stamp: str, command: str, wall: float, readin
                         notes.append(f"- {label} at {r['rate']:g} Hz refused: {r['why']}")
                         status = f"refused ({len(notes)})"
                     else:
-                        status = f"diverged {r['why']}"
+                        status = f"diverged {r['why']}".replace("|", "\\|")
                 sat = r.get("saturation")
+                sat = "-" if sat is None else _fmt(100 * sat) + " %"
                 out.append(f"| {label} | {r['rate']:g} | {_fmt(r.get('dt'))} | {_fmt(r.get('max_abs_z1'))} | "
-                           f"{_fmt(100 * sat if sat is not None else None)} % | {_fmt(r.get('peak_u'))} | {status} |")
+                           f"{sat} | {_fmt(r.get('peak_u'))} | {status} |")
         out += [""] + (["Refusals:", ""] + [f"{i + 1}. {n[2:]}" for i, n in enumerate(notes)] + [""] if notes
                        else [])
     out += ["## Reading", "", reading or READING_TODO, ""]
