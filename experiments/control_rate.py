@@ -23,10 +23,11 @@ import argparse
 import json
 import math
 import shlex
-import subprocess
 import sys
 import time
 from pathlib import Path
+
+from _pages import READING_TODO, commit, kept_reading
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("panda_flex", "two_link_planar", "two_link_paper", "three_link")
@@ -43,14 +44,6 @@ TARGET = {"panda_flex": 0.01}   # [rad] issue 22's max |z1| target at 1 kHz (0.0
 TARGET_OTHER = 0.005            # [rad]
 TARGET_RATE = 1000.0            # [Hz] the rate the targets are stated at
 DIVERGED_Y = 10.0               # [rad] where a diverged point is drawn
-
-
-def commit() -> str:
-    """Short commit of the worktree, with '+dirty' when tracked files differ from it."""
-    sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout
-    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True,
-                           text=True).stdout.strip()
-    return sha.strip() + ("+dirty" if dirty else "")
 
 
 def measure(model: str, controller: str, extra: dict, rate: float, duration: float) -> dict:
@@ -156,20 +149,6 @@ def page(rows: list[dict], models, stamp: str, command: str, wall: float, readin
                        else [])
     out += ["## Reading", "", reading or READING_TODO, ""]
     return "\n".join(out) + "\n"
-
-
-READING_TODO = "(to be written: the reading is hand-written and kept when the script rewrites the page)"
-
-
-def kept_reading(path: Path) -> str | None:
-    """The hand-written "## Reading" section of an existing page (kept across rewrites), or None."""
-    if not path.exists():
-        return None
-    text = path.read_text()
-    if "\n## Reading\n" not in text:
-        return None
-    body = text.split("\n## Reading\n", 1)[1].strip()
-    return None if not body or body == READING_TODO else body
 
 
 def main() -> int:

@@ -24,10 +24,11 @@ import json
 import math
 import shlex
 import shutil
-import subprocess
 import sys
 import time
 from pathlib import Path
+
+from _pages import commit, reading_section
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples" / "specs" / "moderate_uncertainty.toml"
@@ -42,14 +43,6 @@ TARGET = 0.95         # issue 22: >= 95 % of the samples bounded on every arm (t
 TRACK = {"panda_flex": 0.01, "two_link_planar": 0.005, "two_link_paper": 0.005, "three_link": 0.005}
 WORKERS = 1           # local worker processes (the machine is shared)
 BATCH = 16            # samples stepped together by mujoco.batch where they compile
-
-
-def commit() -> str:
-    """Short commit of the worktree, with '+dirty' when tracked files differ from it."""
-    sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout
-    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True,
-                           text=True).stdout.strip()
-    return sha.strip() + ("+dirty" if dirty else "")
 
 
 def one(model: str, controller: str, samples: int, out: Path, fresh: bool) -> dict:
@@ -105,7 +98,7 @@ def _fmt(v, spec=".3g") -> str:
     return format(v, spec)
 
 
-def page(rows: list[dict], stamp: str, command: str) -> str:
+def page(rows: list[dict], stamp: str, command: str, md: Path) -> str:
     out = ["# Moderate uncertainty at the real rates and ratings (issue 22)", "",
            f"Written by `{command}` at commit `{stamp}`, on this machine's CPU (2 cores shared with other jobs, one "
            f"worker: {sum(r.get('wall_s', 0.0) for r in rows):.0f} s of samples' wall time in all, the first sample of "
@@ -148,7 +141,7 @@ def page(rows: list[dict], stamp: str, command: str) -> str:
             notes.append(f"- {r['model']} {r['controller']}: first diverged {r['first_divergence']}")
         if r.get("invalid_example"):
             notes.append(f"- {r['model']} {r['controller']}: invalid, e.g. {r['invalid_example']}")
-    out += [""] + (["Notes:", ""] + notes + [""] if notes else [])
+    out += [""] + (["Notes:", ""] + notes + [""] if notes else []) + reading_section(md)
     return "\n".join(out) + "\n"
 
 
@@ -171,7 +164,7 @@ def main() -> int:
         for controller in a.controllers:
             rows.append(one(model, controller, a.samples, Path(a.out), a.fresh))
             print(json.dumps(rows[-1], default=str), flush=True)
-            write_text(md, page(rows, stamp, command))  # after each sweep: partial pages
+            write_text(md, page(rows, stamp, command, md))  # after each sweep: partial pages
     wall = time.perf_counter() - t0
     print(f"wrote {md} ({wall:.0f} s)")
     return 0

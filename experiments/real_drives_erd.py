@@ -27,20 +27,14 @@ import sys
 import time
 from pathlib import Path
 
+from _pages import commit, reading_section
+
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ("ur5", "panda", "z1")
 CONTROLLERS = ("dsc", "pd_gravity")
 DURATION = 4.0          # [s]
 TARGET = 0.02           # [rad] issue 22's max |z1| target for the flexified arms
 TIMEOUT = 1800.0        # [s] per command (a first run compiles its law: minutes)
-
-
-def commit() -> str:
-    """Short commit of the worktree, with '+dirty' when tracked files differ from it."""
-    sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout
-    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True,
-                           text=True).stdout.strip()
-    return sha.strip() + ("+dirty" if dirty else "")
 
 
 def fjr(*args: str) -> tuple[int, str, float]:
@@ -102,7 +96,7 @@ def _fmt(v, spec=".3g") -> str:
     return format(v, spec)
 
 
-def page(rows: list[dict], stamp: str, command: str, wall: float) -> str:
+def page(rows: list[dict], stamp: str, command: str, wall: float, md: Path) -> str:
     out = ["# Arms flexified from example-robot-data, at their makers' rates and URDF ratings (issue 22)", "",
            f"Written by `{command}` at commit `{stamp}`, on this machine's CPU (2 cores shared with other jobs: "
            f"{wall:.0f} s of wall time in all, an upper bound, most of it compiling each arm's control laws once). "
@@ -137,7 +131,7 @@ def page(rows: list[dict], stamp: str, command: str, wall: float) -> str:
             if key not in seen:
                 seen.add(key)
                 out.append(f"- {r['robot']}: {n}")
-    return "\n".join(out) + "\n"
+    return "\n".join(out + [""] + reading_section(md)) + "\n"
 
 
 def main() -> int:
@@ -146,17 +140,27 @@ def main() -> int:
     ap.add_argument("--controllers", nargs="+", default=list(CONTROLLERS))
     ap.add_argument("--out", default="out/real_drives_erd", help="folder for the flexified models and the runs")
     ap.add_argument("--docs", default=str(ROOT / "docs"), help="docs folder (the page goes to results/ under it)")
+    ap.add_argument("--from-json", default=None, metavar="FILE",
+                    help="rewrite the page from an earlier OUT/results.json (its commit and command)")
     a = ap.parse_args()
     from fjr_mujoco.atomic import write_text
+    md = Path(a.docs) / "results" / "real_drives_erd.md"
+    if a.from_json:
+        saved = json.loads(Path(a.from_json).read_text())
+        write_text(md, page(saved["rows"], saved["commit"], saved["command"], saved["wall_s"], md))
+        print(f"wrote {md}")
+        return 0
     stamp = commit()
     command = "python " + " ".join(shlex.quote(x) for x in ["experiments/real_drives_erd.py", *sys.argv[1:]])
-    md = Path(a.docs) / "results" / "real_drives_erd.md"
     out = Path(a.out).resolve()
     t0 = time.perf_counter()
     rows: list[dict] = []
     for name in a.robots:
         rows += robot_rows(name, a.controllers, out)
-        write_text(md, page(rows, stamp, command, time.perf_counter() - t0))  # after each robot: partial pages
+        wall = time.perf_counter() - t0
+        write_text(out / "results.json", json.dumps({"commit": stamp, "command": command, "wall_s": wall,
+                                                     "rows": rows}, indent=1, default=str))
+        write_text(md, page(rows, stamp, command, wall, md))  # after each robot: partial pages
     print(f"wrote {md} ({time.perf_counter() - t0:.0f} s)")
     return 0
 
