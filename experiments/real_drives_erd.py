@@ -116,12 +116,13 @@ def page(rows: list[dict], stamp: str, command: str, wall: float, md: Path) -> s
             out.append(f"| {r['robot']} | {r['controller']} | | | | | | | no | {r['status']}: `{r['why']}` |")
             continue
         met = "yes" if r["status"] == "ok" and r["max_abs_z1"] <= TARGET else "no"
+        status = "bounded" if r["status"] == "ok" else r["status"]  # not diverged: read max |z1|
         pj = r.get("peak_applied_per_joint")
         lim = r.get("torque_limit")
         out.append(f"| {r['robot']} | {r['controller']} | {_fmt(r.get('control_period'))} / {_fmt(r.get('dt'))} | "
                    f"{_fmt(r['max_abs_z1'])} | {_fmt(100 * r['saturation'])} % | {_fmt(r['peak_u'])} | "
                    f"{', '.join(_fmt(v, '.3g') for v in pj) if pj else '-'} | "
-                   f"{', '.join(_fmt(float(v), 'g') for v in lim) if lim else '-'} | {met} | {r['status']}"
+                   f"{', '.join(_fmt(float(v), 'g') for v in lim) if lim else '-'} | {met} | {status}"
                    f"{': ' + r['why'] if r.get('why') else ''} |")
     out += ["", "The builder's choices, as `fjr run` printed them:", ""]
     seen = set()
