@@ -99,7 +99,7 @@ def _fmt(v, spec=".3g") -> str:
 def page(rows: list[dict], stamp: str, command: str, wall: float, md: Path) -> str:
     out = ["# Arms flexified from example-robot-data, at their makers' rates and URDF ratings (issue 22)", "",
            f"Written by `{command}` at commit `{stamp}`, on this machine's CPU (2 cores shared with other jobs: "
-           f"{wall:.0f} s of wall time in all, an upper bound, most of it compiling each arm's control laws once). "
+           f"{wall:.0f} s of wall time in all, an upper bound, including compiling any control law not yet cached). "
            f"Each arm: `fjr flexify --robot NAME OUT/NAME/NAME.xml` (drive values and rate from "
            f"examples/robots.toml, effort limits from the URDF), then `fjr run OUT/NAME/NAME.xml --duration "
            f"{DURATION:g} --controller C` at its defaults (the rate flexify stored, the rating, the default "
