@@ -90,6 +90,41 @@ def one(model: str, controller: str, samples: int, out: Path, fresh: bool) -> di
     return row
 
 
+def sensing_check(model: str) -> list[dict]:
+    """The nominal plant under dsc with each of the spec's non-ideal sensing entries alone and together (no
+    parameter perturbation, the sweep's sample-0 noise stream): what the sensing does by itself."""
+    import numpy as np
+
+    from fjr_mujoco.cli.common import load_study_spec
+    from fjr_mujoco.controllers.nonideal import NonIdeal
+    from fjr_mujoco.result import metrics
+    from fjr_mujoco.run import RunSpec, build_run, plan_run
+    from fjr_mujoco.sweep.spec import resolve, sample
+
+    plan = plan_run(RunSpec(model=model, duration=DURATION, backend="compiled"))
+    values = sample(resolve(load_study_spec(str(SPEC)), plan.robot, plan.gains, "dsc"), SEED, 0)
+    ni = {k.partition(".")[2]: v for k, v in values.items() if k.startswith("nonideal.")}
+    rows = []
+    for label, kw in [("none", {}), *((k, {k: v}) for k, v in ni.items()), ("all", ni)]:
+        r = build_run(plan, nonideal=NonIdeal(**kw), rng=np.random.default_rng([SEED, 0, 1])).simulate()
+        m = metrics(r, t_transient=plan.transient)
+        rows.append({"model": model, "sensing": label, "max_abs_z1": m["max_abs_error"], "diverged": r.diverged,
+                     "saturation": m["saturation_fraction"], "peak_u": m["peak_torque"]})
+    return rows
+
+
+def sensing_table(rows: list[dict]) -> list[str]:
+    out = ["## The sensing alone", "",
+           "The nominal plant (no parameter perturbation) under dsc with the spec's non-ideal sensing entries one at "
+           "a time and together (sample 0's noise stream), at the same rate, rating and duration:", "",
+           "| model | sensing | max \\|z1\\| [rad] | saturated | peak commanded \\|u\\| [N m] | diverged |",
+           "|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['model']} | {r['sensing']} | {_fmt(r['max_abs_z1'])} | {_fmt(100 * r['saturation'])} % | "
+                   f"{_fmt(r['peak_u'])} | {'yes' if r['diverged'] else 'no'} |")
+    return out + [""]
+
+
 def _fmt(v, spec=".3g") -> str:
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "-"
@@ -98,7 +133,7 @@ def _fmt(v, spec=".3g") -> str:
     return format(v, spec)
 
 
-def page(rows: list[dict], stamp: str, command: str, md: Path) -> str:
+def page(rows: list[dict], stamp: str, command: str, md: Path, sensing: list[dict]) -> str:
     out = ["# Moderate uncertainty at the real rates and ratings (issue 22)", "",
            f"Written by `{command}` at commit `{stamp}`, on this machine's CPU (2 cores shared with other jobs, one "
            f"worker: {sum(r.get('wall_s', 0.0) for r in rows):.0f} s of samples' wall time in all, the first sample of "
@@ -141,7 +176,8 @@ def page(rows: list[dict], stamp: str, command: str, md: Path) -> str:
             notes.append(f"- {r['model']} {r['controller']}: first diverged {r['first_divergence']}")
         if r.get("invalid_example"):
             notes.append(f"- {r['model']} {r['controller']}: invalid, e.g. {r['invalid_example']}")
-    out += [""] + (["Notes:", ""] + notes + [""] if notes else []) + reading_section(md)
+    out += [""] + (["Notes:", ""] + notes + [""] if notes else [])
+    out += (sensing_table(sensing) if sensing else []) + reading_section(md)
     return "\n".join(out) + "\n"
 
 
@@ -151,6 +187,7 @@ def main() -> int:
     ap.add_argument("--controllers", nargs="+", default=list(CONTROLLERS))
     ap.add_argument("--samples", type=int, default=SAMPLES)
     ap.add_argument("--out", default="out/moderate_uncertainty", help="folder of the sweeps (resumable)")
+    ap.add_argument("--no-sensing", action="store_true", help="skip the sensing-alone runs (one per entry)")
     ap.add_argument("--fresh", action="store_true", help="delete earlier sweeps in OUT first")
     ap.add_argument("--docs", default=str(ROOT / "docs"), help="docs folder (the page goes to results/ under it)")
     a = ap.parse_args()
@@ -159,12 +196,15 @@ def main() -> int:
     command = "python " + " ".join(shlex.quote(x) for x in ["experiments/moderate_uncertainty.py", *sys.argv[1:]])
     md = Path(a.docs) / "results" / "moderate_uncertainty.md"
     t0 = time.perf_counter()
-    rows = []
+    rows: list[dict] = []
+    sensing: list[dict] = []
     for model in a.models:
+        if not a.no_sensing and "dsc" in a.controllers:
+            sensing += sensing_check(model)
         for controller in a.controllers:
             rows.append(one(model, controller, a.samples, Path(a.out), a.fresh))
             print(json.dumps(rows[-1], default=str), flush=True)
-            write_text(md, page(rows, stamp, command, md))  # after each sweep: partial pages
+            write_text(md, page(rows, stamp, command, md, sensing))  # after each sweep: partial pages
     wall = time.perf_counter() - t0
     print(f"wrote {md} ({wall:.0f} s)")
     return 0
