@@ -110,9 +110,11 @@ def figure(model: str, rows: list[dict], path: Path) -> None:
 
 
 def page(rows: list[dict], models, stamp: str, command: str, wall: float, reading: str | None) -> str:
+    wall_text = (f"{wall:.0f} s of wall time in all" if wall >= 0 else
+                 f"{-wall:.0f} s of the runs' simulate calls in all, planning and compiling not counted")
     out = ["# Max |z1| against the control rate (issue 22)", "",
            f"Written by `{command}` at commit `{stamp}`, on this machine's CPU (2 cores shared with other jobs: "
-           f"{wall:.0f} s of wall time in all, an upper bound). Every run is `fjr run MODEL --controller C "
+           f"{wall_text}, an upper bound). Every run is `fjr run MODEL --controller C "
            f"--control-rate HZ --duration {DURATION:g}` through the run builder (`plan_run(RunSpec(...))`, "
            "`build_run(plan).simulate()`), compiled backend: the default reference and initial state, the default "
            "soft start, the motors' rating enforced by MuJoCo, the physics step the builder picks for the spring "
@@ -166,7 +168,7 @@ def main() -> int:
         saved = json.loads(Path(a.from_json).read_text())
         stamp, command, rows, wall = saved["commit"], saved["command"], saved["rows"], saved.get("wall_s")
         if wall is None:  # written before wall_s was saved: the runs' own simulate times (no planning, no compile)
-            wall = sum(float(r.get("wall_s") or 0.0) for r in rows)
+            wall = -sum(float(r.get("wall_s") or 0.0) for r in rows)  # negative: simulate times only
         models = list(dict.fromkeys(r["model"] for r in rows))
     else:
         stamp, command = commit(), "python " + " ".join(shlex.quote(x) for x in
@@ -192,7 +194,7 @@ def main() -> int:
         figure(model, [r for r in rows if r["model"] == model], docs / "figures" / f"control_rate_{model}.png")
     md = docs / "results" / "control_rate.md"
     write_text(md, page(rows, models, stamp, command, wall, kept_reading(md)))
-    print(f"wrote {md} ({wall:.0f} s)")
+    print(f"wrote {md} ({abs(wall):.0f} s)")
     return 0
 
 
