@@ -11,19 +11,25 @@ model) and case b (produced by perturbing case a), and writes to OUT (default ou
 
 Every run at the paper's dt = 1 ms is rerun at 0.5 ms (fjr_mujoco.convergence.check_dt) and reported as
 converged / changed / diverged; the continuous-time loop (fjr_mujoco.ode_reference, solve_ivp) is the reference
-that a divergence is compared with. Every run is on the compiled loop. Wall time on 2 shared cores: about 2.5 min
-with the defaults (--sweep-duration 2, --basin-duration 10); the report states the measured time.
+that a divergence is compared with. Every run is on the compiled loop. The studies are independent tasks run on
+worker processes (--workers, default: this process's CPUs; the numbers and figures do not depend on it). Wall time
+with the defaults (--sweep-duration 2, --basin-duration 10) on 2 cores shared with other jobs: about 75 s from a
+cold compile cache (about 30 s of it compiling the law once, while the other worker integrates the continuous
+loops), about 55 s warm; the report states the measured time.
 
 Usage: python experiments/single_link_paper.py [--out DIR] [--duration S] [--sweep-duration S]
-       [--basin-duration S] [--quick] [--video FILE.mp4 [--fps F]]
+       [--basin-duration S] [--quick] [--workers N] [--video FILE.mp4 [--fps F]]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 
 import mujoco
@@ -89,25 +95,41 @@ BASIN_VARIANTS = ("eq37_reference", "eq37_rest_proj", "eq37_rest_x4ff", "robust_
 C1_VALUES = (0.75, 1.5, 3.0, 6.0)
 
 
+@cache
+def case_data(case: str):
+    """paper_case(case), built once per process: every run reads its robot and never changes it."""
+    return paper_case(case)
+
+
+@cache
+def case_robot(case: str, dt: float):
+    """The case's robot at physics step dt [s], built once per process and step."""
+    robot = case_data(case).robot
+    return robot if dt == robot.model.opt.timestep else robot.with_timestep(dt)
+
+
 def controller(v: Variant, case: str, gains: DSCGains | None = None) -> DSCController:
     """The variant's controller; "x4bar' in u" is DSCOptions.x4bar_feedforward with b2 = J (the rotor inertia:
     the bound of Assumption 2 at equality)."""
-    b2 = paper_case(case).parameters["J"] if v.x4bar_ff else None
+    b2 = case_data(case).parameters["J"] if v.x4bar_ff else None
     opts = DSCOptions(filter_init=v.filter_init, theta_bounds=v.theta_bounds, x4bar_feedforward=b2)
     return DSCController(1, paper_bounds(case, v.bounds), gains or DSCGains(), opts)
 
 
 def runner(v: Variant, case: str, duration: float, initial=None, gains: DSCGains | None = None):
     """run(dt) -> Result of variant v in case `case` (for fjr_mujoco.convergence.check_dt)."""
-    pc = paper_case(case)
+    pc = case_data(case)
 
     def run(dt: float) -> Result:
-        robot = pc.robot if dt == pc.robot.model.opt.timestep else pc.robot.with_timestep(dt)
-        return simulate(robot, controller(v, case, gains), Sinusoid(1), duration=duration,
+        return simulate(case_robot(case, dt), controller(v, case, gains), Sinusoid(1), duration=duration,
                         initial=initial if initial is not None else v.initial, disturbance=pc.disturbance,
                         backend=BACKEND, meta={"case": case, "variant": v.key})
 
     return run
+
+
+def _variant(key: str) -> Variant:
+    return next(x for x in VARIANTS if x.key == key)
 
 
 def _fmt(x, spec=".3g"):
@@ -131,111 +153,195 @@ def _outcome(r: Result, met: dict | None = None) -> str:
     return f"no divergence in {r.time[-1]:.3g} s"
 
 
-def run_variants(duration: float, out: Path, quick: bool):
-    rows, results = [], {}
-    for v in VARIANTS:
-        for case in ("a", "b"):
-            if v.bounds == "assumption3" and case == "a":
-                continue  # identical to printed for case a (no disturbance)
-            run = runner(v, case, duration)
-            r = run(DT_PAPER)
-            verdict = check_dt(run, DT_PAPER, factor=0.5, tol_rad=TOL_RAD, t_transient=min(T_TRANSIENT, duration / 4),
-                               base=r) if not quick else None
-            r.save(out / "results" / f"{v.key}_{case}.npz")
-            met = metrics(r, t_transient=min(T_TRANSIENT, duration / 4))
-            results[(v.key, case)] = r
-            rows.append({"variant": v.key, "case": case, "label": v.label, "departs": v.departs, "dt": DT_PAPER,
-                         "u0": float(abs(r["u"][0, 0])), **met,
-                         "dt_check": verdict.as_dict() if verdict else None})
-            print(f"{v.key:28s} case {case}: {_outcome(r, met)}; dt check: "
-                  f"{verdict.status if verdict else 'skipped (--quick)'}", flush=True)
-    return rows, results
+# The studies are split into tasks, each a pure function of its arguments that returns (value, log line): the
+# tasks are independent, so they run on worker processes (main) and every number is the one a sequential run
+# gives (each run is deterministic; only the wall times differ).
+
+def variant_jobs() -> list[tuple[str, str]]:
+    return [(v.key, case) for v in VARIANTS for case in ("a", "b")
+            if not (v.bounds == "assumption3" and case == "a")]  # identical to printed for case a (no disturbance)
 
 
-def continuous_loops(duration: float) -> dict:
-    """The ODE reference from the reference and from rest, eq. 37 filters, printed law: outcome per case."""
-    out = {}
-    for case in ("a", "b"):
-        for initial in ("reference", "rest"):
-            t0 = time.perf_counter()
-            o = integrate(LoopSpec(case=case, initial=initial), duration, rtol=1e-9, atol=1e-10, method="LSODA")
-            e = o.q1 - 0.5 * np.sin(0.5 * o.t)
-            w = o.t >= min(T_TRANSIENT, duration / 4)
-            out[(case, initial)] = {
-                "case": case, "initial": initial, "t_diverged": o.t_diverged,
-                "max_abs_error": float(np.max(np.abs(e[w]))) if o.t_diverged is None and w.any() else None,
-                "theta_hat_end": float(o.theta_hat[-1]) if o.t.size else None, "wall_s": time.perf_counter() - t0}
-            print(f"continuous loop case {case} from {initial}: "
-                  + (f"escapes at {o.t_diverged:.4g} s" if o.t_diverged is not None else
-                     f"tracks, max abs z1 = {out[(case, initial)]['max_abs_error']:.3g} rad"), flush=True)
-    return out
+def variant_task(key: str, case: str, duration: float, out: Path, quick: bool):
+    """One variant at dt = 1 ms, its dt check (rerun at 0.5 ms) unless quick; saves its result; (row, Result)."""
+    v = _variant(key)
+    run = runner(v, case, duration)
+    r = run(DT_PAPER)
+    verdict = check_dt(run, DT_PAPER, factor=0.5, tol_rad=TOL_RAD, t_transient=min(T_TRANSIENT, duration / 4),
+                       base=r) if not quick else None
+    r.save(out / "results" / f"{v.key}_{case}.npz")
+    met = metrics(r, t_transient=min(T_TRANSIENT, duration / 4))
+    row = {"variant": v.key, "case": case, "label": v.label, "departs": v.departs, "dt": DT_PAPER,
+           "u0": float(abs(r["u"][0, 0])), **met, "dt_check": verdict.as_dict() if verdict else None}
+    line = (f"{v.key:28s} case {case}: {_outcome(r, met)}; dt check: "
+            f"{verdict.status if verdict else 'skipped (--quick)'}")
+    return (row, r), line
 
 
-def dt_sweep(duration: float, key: str = "eq37_rest", dts=None):
-    """From rest, printed law (eq. 37 or printed filter values): outcome at each dt; q1 change to the next dt."""
-    v = next(x for x in VARIANTS if x.key == key)
-    rows, runs = [], {}
-    for case in ("a", "b"):
-        run = runner(v, case, duration)
-        prev = None
-        for dt in dts or SWEEP_DTS:
-            t0 = time.perf_counter()
-            r = run(dt)
-            runs[(case, dt)] = r
-            met = metrics(r, t_transient=duration / 2)
-            rows.append({"variant": key, "case": case, "dt": dt, "diverged": r.diverged,
-                         "t_diverged": r.divergence["time"] if r.diverged else None,
-                         "max_abs_error_2nd_half": met["max_abs_error"], "theta_hat_end": met["theta_hat_final"],
-                         "q1_change_from_previous_dt": q1_change(prev, r) if prev is not None else None,
-                         "wall_s": time.perf_counter() - t0})
-            print(f"sweep {key} case {case} dt {dt:g}: {_outcome(r)} ({rows[-1]['wall_s']:.1f} s wall)", flush=True)
-            prev = r
-    return rows, runs
+def continuous_task(case: str, initial: str, duration: float):
+    """The ODE reference (eq. 37 filters, printed law) from `initial`: its outcome."""
+    t0 = time.perf_counter()
+    o = integrate(LoopSpec(case=case, initial=initial), duration, rtol=1e-9, atol=1e-10, method="LSODA")
+    e = o.q1 - 0.5 * np.sin(0.5 * o.t)
+    w = o.t >= min(T_TRANSIENT, duration / 4)
+    res = {"case": case, "initial": initial, "t_diverged": o.t_diverged,
+           "max_abs_error": float(np.max(np.abs(e[w]))) if o.t_diverged is None and w.any() else None,
+           "theta_hat_end": float(o.theta_hat[-1]) if o.t.size else None, "wall_s": time.perf_counter() - t0}
+    line = (f"continuous loop case {case} from {initial}: "
+            + (f"escapes at {o.t_diverged:.4g} s" if o.t_diverged is not None else
+               f"tracks, max abs z1 = {res['max_abs_error']:.3g} rad"))
+    return res, line
 
 
-def basin(duration: float, quick: bool, dt: float = DT_PAPER):
-    """Grid of starts per case (q1(0) = qd(0) + offset, q1'(0) in BASIN_RATES, rotor at the static deflection,
-    at rest) at step dt; a start 'converges' when the run does not diverge AND check_dt says converged (q1
-    within TOL_RAD at dt/2 over the second half)."""
-    offsets = BASIN_OFFSETS[::5] if quick else BASIN_OFFSETS
-    out = {}
-    for key in BASIN_VARIANTS:
-        v = next(x for x in VARIANTS if x.key == key)
-        for case in ("a", "b"):
-            p = paper_case(case).parameters
-            starts = [(float(o), float(w)) for w in BASIN_RATES for o in offsets]
-            cells = []
-            for off, rate in starts:
-                q1 = 0.0 + off  # qd(0) = 0
-                x0 = InitialState(np.array([q1]), np.array([rate]), np.array([q1 + p["Mgl"] * np.sin(q1) / p["K"]]),
-                                  np.zeros(1))
-                run = runner(v, case, duration, initial=x0)
-                verdict = check_dt(run, dt, factor=0.5, tol_rad=TOL_RAD, t_transient=duration / 2)
-                base = verdict.runs[0]
-                cells.append({"q1_offset": off, "dq1": rate, "diverged": base.diverged, "t_diverged": base.t_diverged,
-                              "status": verdict.status, "max_q1_change": verdict.max_q1_change})
-            conv = sum(c["status"] == "converged" for c in cells)
-            tracks = sum(not c["diverged"] for c in cells)
-            out[(key, case)] = {"variant": key, "case": case, "n": len(cells), "converged": conv, "dt": dt,
-                                "no_divergence": tracks, "cells": cells}
-            print(f"basin {key:16s} case {case}: {conv}/{len(cells)} converge (dt-checked), {tracks} do not "
-                  f"diverge at dt = {dt:g} s", flush=True)
-    return out
+def continuous_jobs() -> list[tuple[str, str]]:
+    return [(case, initial) for case in ("a", "b") for initial in ("reference", "rest")]
 
 
-def c1_lever(duration: float):
-    v = next(x for x in VARIANTS if x.key == DEFAULT)
-    rows = []
-    for case in ("a", "b"):
-        for c1 in C1_VALUES:
-            run = runner(v, case, duration, gains=DSCGains(c1=c1))
-            verdict = check_dt(run, DT_PAPER, factor=0.5, tol_rad=TOL_RAD, t_transient=min(T_TRANSIENT, duration / 4))
-            r = run(DT_PAPER)
-            met = metrics(r, t_transient=min(T_TRANSIENT, duration / 4))
-            rows.append({"case": case, "c1": c1, "diverged": r.diverged, "max_abs_error": met["max_abs_error"],
-                         "peak_torque": met["peak_torque"], "status": verdict.status})
-            print(f"c1 = {c1:g} case {case}: {_outcome(r, met)} ({verdict.status})", flush=True)
+def sweep_task(key: str, case: str, dt: float, duration: float):
+    """From rest, printed law (eq. 37 or printed filter values) at one dt: (row without the q1 change, Result)."""
+    t0 = time.perf_counter()
+    r = runner(_variant(key), case, duration)(dt)
+    met = metrics(r, t_transient=duration / 2)
+    row = {"variant": key, "case": case, "dt": dt, "diverged": r.diverged,
+           "t_diverged": r.divergence["time"] if r.diverged else None,
+           "max_abs_error_2nd_half": met["max_abs_error"], "theta_hat_end": met["theta_hat_final"],
+           "q1_change_from_previous_dt": None, "wall_s": time.perf_counter() - t0}
+    return (row, r), f"sweep {key} case {case} dt {dt:g}: {_outcome(r)} ({row['wall_s']:.1f} s wall)"
+
+
+def sweep_jobs(dts) -> list[tuple[str, str, float]]:
+    """(variant, case, dt) of the eq. 37 sweep over dts and of the printed filter values over PRINTED_SWEEP_DTS, in
+    the order of the report."""
+    return ([("eq37_rest", case, dt) for case in ("a", "b") for dt in dts]
+            + [("printed_rest", case, dt) for case in ("a", "b") for dt in PRINTED_SWEEP_DTS])
+
+
+def sweep_rows(done: list[tuple[dict, Result]]) -> list[dict]:
+    """The sweep's rows with each run's q1 change against the previous dt of its variant and case."""
+    rows, prev = [], {}
+    for row, r in done:
+        k = (row["variant"], row["case"])
+        rows.append({**row, "q1_change_from_previous_dt": q1_change(prev[k], r) if k in prev else None})
+        prev[k] = r
     return rows
+
+
+def basin_task(key: str, case: str, duration: float, quick: bool, dt: float = DT_PAPER):
+    """Grid of starts (q1(0) = qd(0) + offset, q1'(0) in BASIN_RATES, rotor at the static deflection, at rest) at
+    step dt for one law and case; a start 'converges' when the run does not diverge AND check_dt says converged
+    (q1 within TOL_RAD at dt/2 over the second half)."""
+    offsets = BASIN_OFFSETS[::5] if quick else BASIN_OFFSETS
+    v = _variant(key)
+    p = case_data(case).parameters
+    starts = [(float(o), float(w)) for w in BASIN_RATES for o in offsets]
+    cells = []
+    for off, rate in starts:
+        q1 = 0.0 + off  # qd(0) = 0
+        x0 = InitialState(np.array([q1]), np.array([rate]), np.array([q1 + p["Mgl"] * np.sin(q1) / p["K"]]),
+                          np.zeros(1))
+        verdict = check_dt(runner(v, case, duration, initial=x0), dt, factor=0.5, tol_rad=TOL_RAD,
+                           t_transient=duration / 2)
+        base = verdict.runs[0]
+        cells.append({"q1_offset": off, "dq1": rate, "diverged": base.diverged, "t_diverged": base.t_diverged,
+                      "status": verdict.status, "max_q1_change": verdict.max_q1_change})
+    conv = sum(c["status"] == "converged" for c in cells)
+    tracks = sum(not c["diverged"] for c in cells)
+    res = {"variant": key, "case": case, "n": len(cells), "converged": conv, "dt": dt, "no_divergence": tracks,
+           "cells": cells}
+    return res, (f"basin {key:16s} case {case}: {conv}/{len(cells)} converge (dt-checked), {tracks} do not "
+                 f"diverge at dt = {dt:g} s")
+
+
+def basin_jobs() -> list[tuple[str, str]]:
+    return [(key, case) for key in BASIN_VARIANTS for case in ("a", "b")]
+
+
+def c1_task(case: str, c1: float, duration: float):
+    """The default variant with gain c1, at dt = 1 ms and its dt check."""
+    run = runner(_variant(DEFAULT), case, duration, gains=DSCGains(c1=c1))
+    verdict = check_dt(run, DT_PAPER, factor=0.5, tol_rad=TOL_RAD, t_transient=min(T_TRANSIENT, duration / 4))
+    r = run(DT_PAPER)
+    met = metrics(r, t_transient=min(T_TRANSIENT, duration / 4))
+    row = {"case": case, "c1": c1, "diverged": r.diverged, "max_abs_error": met["max_abs_error"],
+           "peak_torque": met["peak_torque"], "status": verdict.status}
+    return row, f"c1 = {c1:g} case {case}: {_outcome(r, met)} ({verdict.status})"
+
+
+def c1_jobs() -> list[tuple[str, float]]:
+    return [(case, c1) for case in ("a", "b") for c1 in C1_VALUES]
+
+
+def plot_task(kind: str, *args, **kwargs):
+    """One figure (plots are pure functions of results); returns (None, "")."""
+    {"paper": plot_paper_figures, "grid": plot_error_grid}[kind](*args, **kwargs)
+    return None, ""
+
+
+class InlineExecutor:
+    """submit() runs the task at once in this process (--workers 1): the same tasks, no worker processes."""
+
+    def submit(self, fn, *args, **kwargs) -> Future:
+        f: Future = Future()
+        f.set_result(fn(*args, **kwargs))
+        return f
+
+    def shutdown(self, wait: bool = True, cancel_futures: bool = False) -> None:
+        pass
+
+
+def default_workers() -> int:
+    """The CPUs this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def collect(futures: list[Future]) -> list:
+    """The tasks' values in submission order, each log line printed as it is collected (so the log reads in the
+    order of the studies, whichever worker finished first)."""
+    values = []
+    for f in futures:
+        value, line = f.result()
+        if line:
+            print(line, flush=True)
+        values.append(value)
+    return values
+
+
+def studies(pool, a, out: Path, dts):
+    """Every study as tasks on ``pool``. The first variant run compiles the control law (one kernel serves every
+    variant, case and dt: they differ in parameters only) while the other workers integrate the continuous loops;
+    the other compiled tasks are submitted once the compiled law is in the cache, so no two workers compile it.
+    The figures are drawn on the workers as soon as their runs are in."""
+    vjobs = variant_jobs()
+    first = pool.submit(variant_task, *vjobs[0], a.duration, out, a.quick)
+    cont_f = [pool.submit(continuous_task, case, initial, min(a.duration, 20.0)) for case, initial in continuous_jobs()]
+    first.result()
+    # the longest tasks first (the smallest sweep steps), so that the two workers finish together
+    sjobs = sweep_jobs(dts)
+    sweep_f = {job: None for job in sjobs}
+    for job in sorted(sjobs, key=lambda j: j[2]):
+        sweep_f[job] = pool.submit(sweep_task, *job, a.sweep_duration)
+    var_f = [first] + [pool.submit(variant_task, *job, a.duration, out, a.quick) for job in vjobs[1:]]
+    done = collect(var_f)
+    rows = [row for row, _ in done]
+    results = {(row["variant"], row["case"]): r for row, r in done}
+    default = {c: results[(DEFAULT, c)] for c in ("a", "b")}
+    plots = [pool.submit(plot_task, "paper", default, out),
+             pool.submit(plot_task, "grid", [(f"{k}, case {c}", r) for (k, c), r in results.items()],
+                         out / "variants.png", ncols=2)]
+    basin_f = [pool.submit(basin_task, *job, a.basin_duration, a.quick, a.basin_dt) for job in basin_jobs()]
+    cont = dict(zip(continuous_jobs(), collect(cont_f), strict=True))
+    sdone = collect([sweep_f[job] for job in sjobs])
+    srows = sweep_rows(sdone)
+    sweep_runs = {(row["case"], row["dt"]): r for row, r in sdone if row["variant"] == "eq37_rest"}
+    plots.append(pool.submit(
+        plot_task, "grid", [(f"case {c}, dt = {dt:g} s", r) for (c, dt), r in sweep_runs.items()],
+        out / "dt_sweep.png", ncols=len(dts),
+        marks={f"case {c}, dt = {dt:g} s": cont[(c, "rest")]["t_diverged"] for (c, dt) in sweep_runs}))
+    c1_f = [pool.submit(c1_task, *job, min(a.duration, 10.0)) for job in c1_jobs()]
+    basins = dict(zip(basin_jobs(), collect(basin_f), strict=True))
+    c1_rows = collect(c1_f)
+    collect(plots)
+    return rows, results, cont, srows, basins, c1_rows
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -244,7 +350,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=DURATION, help="simulated time per variant run [s]")
     ap.add_argument("--sweep-duration", type=float, default=SWEEP_DURATION,
                     help=f"simulated time of each from-rest dt sweep run [s] (default {SWEEP_DURATION:g}; the "
-                         "2e-6 s runs cost about 10 s of wall time per simulated second)")
+                         "2e-6 s runs cost about 1.5 s of wall time per simulated second)")
     ap.add_argument("--basin-duration", type=float, default=BASIN_DURATION, help="simulated time per basin run [s]")
     ap.add_argument("--basin-dt", type=float, default=DT_PAPER,
                     help="time step of the basin runs [s] (default 1e-3; 1e-5 costs about 100x the wall time)")
@@ -253,36 +359,32 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--video", default=None, metavar="FILE.mp4",
                     help="render cases a and b of the default side by side (EGL, headless)")
     ap.add_argument("--fps", type=float, default=30.0, help="video frames per second (default 30)")
+    ap.add_argument("--workers", type=int, default=default_workers(),
+                    help="worker processes for the independent studies (default: this process's CPUs; 1: run "
+                         "everything in this process); the numbers do not depend on it")
     a = ap.parse_args(argv)
     for name in ("duration", "sweep_duration", "basin_duration", "basin_dt"):
         val = getattr(a, name)
         if not (np.isfinite(val) and val > 0):
             raise ConfigError(f"{name.replace('_', '-')}: duration must be > 0 s, got {val}")
+    if a.workers < 1:
+        raise ConfigError(f"workers: must be >= 1, got {a.workers}")
     out = Path(a.out)
     wall0 = time.perf_counter()
-    rows, results = run_variants(a.duration, out, a.quick)
-    cont = continuous_loops(min(a.duration, 20.0))
-    global SWEEP_DTS
-    if a.quick:
-        SWEEP_DTS = SWEEP_DTS[:3]
-    sweep_rows, sweep_runs = dt_sweep(a.sweep_duration)
-    printed_rows, _ = dt_sweep(a.sweep_duration, "printed_rest", PRINTED_SWEEP_DTS)
-    sweep_rows += printed_rows
-    basins = basin(a.basin_duration, a.quick, a.basin_dt)
-    c1_rows = c1_lever(min(a.duration, 10.0))
+    dts = SWEEP_DTS[:3] if a.quick else SWEEP_DTS
+    pool = ProcessPoolExecutor(a.workers) if a.workers > 1 else InlineExecutor()
+    try:
+        rows, results, cont, srows, basins, c1_rows = studies(pool, a, out, dts)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
     default = {c: results[(DEFAULT, c)] for c in ("a", "b")}
-    plot_paper_figures(default, out)
-    plot_error_grid([(f"{k}, case {c}", r) for (k, c), r in results.items()], out / "variants.png", ncols=2)
-    plot_error_grid([(f"case {c}, dt = {dt:g} s", r) for (c, dt), r in sweep_runs.items()], out / "dt_sweep.png",
-                    ncols=len(SWEEP_DTS),
-                    marks={f"case {c}, dt = {dt:g} s": cont[(c, "rest")]["t_diverged"] for (c, dt) in sweep_runs})
     wall = time.perf_counter() - wall0
     write_json(out / "metrics.json", {
         "rows": rows, "default_variant": DEFAULT, "t_transient": T_TRANSIENT, "duration": a.duration,
-        "continuous": list(cont.values()), "dt_sweep": sweep_rows, "sweep_duration": a.sweep_duration,
+        "continuous": list(cont.values()), "dt_sweep": srows, "sweep_duration": a.sweep_duration,
         "basin": [{k: v for k, v in b.items()} for b in basins.values()], "basin_duration": a.basin_duration,
         "c1_lever": c1_rows, "mujoco_version": mujoco.__version__, "tol_rad": TOL_RAD})
-    (out / "report.md").write_text(report(rows, results, cont, sweep_rows, basins, c1_rows, a, wall))
+    (out / "report.md").write_text(report(rows, results, cont, srows, basins, c1_rows, a, wall))
     if a.video:
         from fjr_mujoco.render import render_side_by_side
 
