@@ -82,6 +82,11 @@ def test_a_mutated_instruction_is_caught(tmp_path):
         del sys.modules["fjr_bs_mutated"]
 
 
+# A cold compile of the n = 7 law (34 s of the suite): in the slow step (.ci/run). The default run covers the same
+# claim with test_pieces_are_casadi_bit_for_bit[7] (the n = 7 pieces the compiled law evaluates are CasADi's and the
+# Python path's bit for bit) and tests/test_fastpath.py::test_backstepping_arms_match_python (the compiled
+# backstepping law around those pieces against the Python loop, n = 2 and 3: one generated code for any n).
+@pytest.mark.slow
 def test_panda_backstepping_compiled_matches_python():
     """n = 7, the run builder's default (feedforward_scaled, tuning.suggest_backstepping at dt = 1e-5 s), 2000
     steps recorded every step: the angles and rates within 1e-10 absolute + 1e-11 relative, theta-hat exactly; the
