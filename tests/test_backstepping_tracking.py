@@ -19,13 +19,20 @@ from fjr_mujoco.reference import Sinusoid
 from fjr_mujoco.result import metrics
 from fjr_mujoco.simulate import simulate
 
+#: The law's claims run on the compiled loop (the same corrected law, evaluated from CasADi's graph; ~30x faster
+#: than the Python loop, with one compiled kernel per arm shared by the suite). tests/test_fastpath.py::
+#: test_backstepping_single_link_matches_python and ::test_backstepping_arms_match_python hold it to the Python loop
+#: within 1e-10 rad, far inside the 5-20 % margins asserted here (the measured values are the Python loop's to their
+#: 4 digits).
+BACKEND = "compiled"
+
 
 @cache
 def _run(case: str, duration: float, **changes):
     pc, ref = paper_case(case), Sinusoid(1)
     gains = replace(BacksteppingGains.tracking_single_link(), **changes)
     c = BacksteppingController(1, paper_bounds(case, "printed"), paper_case_constants(case), gains, reference=ref)
-    return simulate(pc.robot, c, ref, duration=duration, disturbance=pc.disturbance)
+    return simulate(pc.robot, c, ref, duration=duration, disturbance=pc.disturbance, backend=BACKEND)
 
 
 def _err(case: str, **changes) -> float:
@@ -107,7 +114,7 @@ def test_two_link_backstepping_bounded_with_separated_gains():
                           nu=1e4)
     ref = Sinusoid(2, amplitude=0.5, omega=1.0, phase=np.arange(2) * np.pi / 4)
     c = BacksteppingController(2, design.bounding_functions(), BacksteppingBounds(b2=design.b2), g, reference=ref)
-    r = simulate(robot.with_timestep(1e-5), c, ref, duration=0.6, initial="consistent")
+    r = simulate(robot.with_timestep(1e-5), c, ref, duration=0.6, initial="consistent", backend=BACKEND)
     assert not r.diverged
     z1 = np.abs(r["q1"] - r["qd"])[r.time >= 0.3]
     assert np.max(z1) < 0.3 * 0.5

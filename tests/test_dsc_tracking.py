@@ -13,12 +13,16 @@ from fjr_mujoco.result import metrics
 from fjr_mujoco.simulate import simulate
 
 AMPLITUDE = 0.5  # rad, qd = 0.5 sin(0.5 t)
+#: On the compiled loop: on the single link it is the Python loop's bit for bit (tests/test_fastpath.py::
+#: test_dsc_single_link_2s_matches_python and the options' tests), so every number here is unchanged, ~30x faster.
+BACKEND = "compiled"
 
 
 def run(case, gains=None, options=None, duration=20.0, initial="reference"):
     pc = paper_case(case)
     c = DSCController(1, paper_bounds(case), gains or DSCGains(), options)
-    return simulate(pc.robot, c, Sinusoid(1), duration=duration, initial=initial, disturbance=pc.disturbance)
+    return simulate(pc.robot, c, Sinusoid(1), duration=duration, initial=initial, disturbance=pc.disturbance,
+                    backend=BACKEND)
 
 
 @pytest.fixture(scope="module")

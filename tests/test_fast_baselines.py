@@ -102,8 +102,8 @@ def assert_same(a, b, *, sig_tol: float = SIG_TOL):
 
 #: panda_flex's five compiles (n = 7, 10-40 s each cold: 107 s of the suite's 17.6 min) run in the slow step
 #: (.ci/run). The default run covers the same claim in two cheaper pieces: the law glue of every baseline is one
-#: generated code for any n, compared here on three_link (n = 3, a spatial arm: yaw and pitch axes); panda_flex's own structure (its
-#: axes, offsets and zero pattern, the only thing its kernels add) is covered by test_sx_numba.py::
+#: generated code for any n, compared here on three_link (n = 3, a spatial arm: yaw and pitch axes); panda_flex's
+#: own structure (its axes, offsets and zero pattern, the only thing its kernels add) is covered by test_sx_numba.py::
 #: test_numba_source_is_casadi_bit_for_bit[panda_flex] (its generated dynamics are CasADi's bit for bit) and
 #: test_fast_dynamics.py::test_matches_pinocchio[panda_flex] (that RNEA/CRBA against Pinocchio).
 MODELS = [pytest.param(m, marks=pytest.mark.slow) if m == "panda_flex" else m for m in available_models()]

@@ -19,6 +19,11 @@ from fjr_mujoco.simulate import initial_state, simulate
 from fjr_mujoco.tuning import linear_loop, suggest_gains
 
 AMPLITUDE = 0.5  # reference amplitude [rad]
+#: The tuned runs are on the compiled loop (one DSC kernel for every n, shared by the suite; ~30x faster than the
+#: Python loop): tests/test_fastpath.py::test_dsc_arms_match_python and ::test_arm_default_law_matches_python hold it
+#: to the Python loop within 1e-10 rad on these arms (numpy's BLAS sums in another order), far inside the bounds here
+#: (0.3-0.6 A on the error, a 10-100 s window on the drift's divergence). The measured values are the Python loop's.
+BACKEND = "compiled"
 
 
 def _setup(name):
@@ -92,7 +97,7 @@ def _tuned_run(robot, design, duration, omega):
     s = suggest_gains(design)
     rb = robot.with_timestep(s.dt_max)
     return simulate(rb, DSCController(robot.n, design.bounding_functions(), s.gains), _ref(robot.n, omega),
-                    duration=duration, initial="consistent")
+                    duration=duration, initial="consistent", backend=BACKEND)
 
 
 def _check_tracking(r, t_transient, bound):
@@ -146,7 +151,7 @@ def _three_link_run(three_link_ws, duration):
     s = suggest_gains(d)
     rb = robot.with_timestep(s.dt_max)
     return simulate(rb, DSCController(robot.n, d.bounding_functions(), s.gains), _ref(robot.n),
-                    duration=duration, initial="consistent"), d
+                    duration=duration, initial="consistent", backend=BACKEND), d
 
 
 def _check_three_link(r, d, t_transient):
@@ -202,7 +207,7 @@ def test_two_link_paper_tracks_over_20_s_with_suggested_gains(two_link_paper):
     assert sug.dt_max >= robot.model.opt.timestep  # the rule accepts the model's own 1 ms step
     ref = Sinusoid(robot.n, amplitude=AMPLITUDE, omega=0.5, phase=np.arange(robot.n) * np.pi / 4)
     r = simulate(robot, DSCController(robot.n, design.bounding_functions(), sug.gains), ref, duration=20.0,
-                 initial="consistent")
+                 initial="consistent", backend=BACKEND)
     assert not r.diverged
     z1 = np.abs(r["q1"] - r["qd"])[r.time >= 5.0]
     assert np.max(z1) < 0.6 * AMPLITUDE
@@ -223,7 +228,8 @@ def test_theta_hat_drift_diverges_and_projection_holds(two_link_paper):
     runs = {}
     for name, opts in (("printed", DSCOptions()), ("projection", DSCOptions(theta_bounds=box))):
         runs[name] = simulate(robot, DSCController(robot.n, design.bounding_functions(), sug.gains, opts),
-                              _ref(robot.n), duration=100.0, initial="consistent", record_every=10)
+                              _ref(robot.n), duration=100.0, initial="consistent", record_every=10,
+                              backend=BACKEND)
     dv = runs["printed"].divergence
     assert dv is not None and 10.0 < dv["time"] < 100.0
     proj = runs["projection"]

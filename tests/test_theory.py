@@ -23,6 +23,10 @@ from fjr_mujoco.result import metrics
 from fjr_mujoco.simulate import simulate
 from fjr_mujoco.theory import SingleLinkPlant, backstepping_eq33, dsc_eq57
 
+#: The unmutated DSC runs on the compiled loop: on the single link it is the Python loop's bit for bit
+#: (tests/test_fastpath.py::test_dsc_single_link_2s_matches_python), so every number is unchanged, ~30x faster. The
+#: mutated controllers (Python subclasses) run on the Python loop.
+BACKEND = "compiled"
 P = {"a": (1.0, 3.0, 5.0, 0.0), "b": (0.5, 1.5, 2.5, 0.5)}  # I, Mgl, K, f1 amplitude
 
 
@@ -32,7 +36,7 @@ def dsc_run(request):
     pc = paper_case(case)
     ref = Sinusoid(1)
     r = simulate(pc.robot, DSCController(1, paper_bounds(case, "printed"), DSCGains()), ref, duration=6.0,
-                 disturbance=pc.disturbance)
+                 disturbance=pc.disturbance, backend=BACKEND)
     assert not r.diverged
     return case, r, ref
 
@@ -83,7 +87,7 @@ def test_lemma2_inequalities_along_trajectory(dsc_run):
 def _max_err(case, **gains):
     pc = paper_case(case)
     r = simulate(pc.robot, DSCController(1, paper_bounds(case, "printed"), DSCGains(**gains)), Sinusoid(1),
-                 duration=12.0, disturbance=pc.disturbance)
+                 duration=12.0, disturbance=pc.disturbance, backend=BACKEND)
     return metrics(r, t_transient=5.0)["max_abs_error"]
 
 
