@@ -35,6 +35,9 @@ SETUPS = {
     ("a", "rest"): (0.01, (2e-6, 1e-6, 5e-7), 3300.0),
     ("b", "rest"): (0.01, (4e-6, 2e-6, 1e-6), 120.0),
 }
+#: The MuJoCo DSC loop runs compiled: on the single link it is the Python loop's bit for bit
+#: (tests/test_fastpath.py::test_dsc_single_link_2s_matches_python), so every number here is unchanged, ~30x faster.
+BACKEND = "compiled"
 _cache: dict = {}
 
 
@@ -45,7 +48,8 @@ def mujoco_q1(case: str, initial: str, dt: float, horizon: float):
     if key not in _cache:
         pc = paper_case(case)
         r = simulate(pc.robot.with_timestep(dt), DSCController(1, paper_bounds(case, "printed"), DSCGains()),
-                     Sinusoid(1), duration=horizon, initial=initial, disturbance=pc.disturbance, record_rate=np.inf)
+                     Sinusoid(1), duration=horizon, initial=initial, disturbance=pc.disturbance, record_rate=np.inf,
+                     backend=BACKEND)
         _cache[key] = (r.time, np.column_stack([r["q1"][:, 0], r["q2"][:, 0]]), r.diverged)
     return _cache[key]
 

@@ -113,7 +113,8 @@ def test_control_period_multiple_of_physics_step():
 
     def run_at(dt, every):
         return simulate(pc.robot.with_timestep(dt), DSCController(1, paper_bounds("a")), Sinusoid(1), duration=6.0,
-                        control_every=every, record_every=1)  # every physics step (the default: the control rate)
+                        control_every=every, record_every=1,  # every physics step (the default: the control rate)
+                        backend=BACKEND)
 
     r = run_at(5e-4, 2)
     u = r["u"][:, 0]
