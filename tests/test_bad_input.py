@@ -374,6 +374,13 @@ def test_mujoco_warnings_go_to_the_output_folder_not_the_current_one(tmp_path, m
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
+# Compiles DSC's callback afresh in a temporary folder on every run, warm cache or not (16 s cold, the same warm):
+# in the slow step (.ci/run). The default run covers the claim in two parts: tests/test_cache.py::
+# test_unwritable_cache_falls_back_to_a_temporary_folder (a generated module under an unwritable FJR_CACHE_DIR is
+# compiled from a temporary folder, with one note naming the folder and the way out, the blocking file untouched)
+# and tests/test_fast_baselines.py::test_fjr_run_says_the_compiled_loop_is_used (`fjr run` runs a generated module
+# on the compiled loop and says so).
+@pytest.mark.slow
 def test_unwritable_compile_cache_runs_compiled_and_says_so_once(tmp_path, capsys, monkeypatch):
     """FJR_CACHE_DIR under a regular file (unwritable even for root): `fjr run` still runs on the compiled loop,
     from a temporary folder, with one note naming the folder and the way out, and exit 0; the file is untouched.

@@ -59,10 +59,11 @@ def test_pieces_are_casadi_bit_for_bit(n):
 
 def test_a_mutated_instruction_is_caught(tmp_path):
     """The comparison above can fail: the same module text with its first sin turned into a cos differs from
-    CasADi."""
+    CasADi. At n = 2: the comparison is the same exact one for every n, and the mutated module is compiled afresh on
+    every run (no cache), 2.5 s at n = 2 against 6-10 s at n = 4."""
     from fjr_mujoco.compiled.laws import backstepping as _bs_numba
     from fjr_mujoco.controllers import _bs_casadi
-    n = 4
+    n = 2
     f, layout, _ = _bs_casadi.build(n, _bs_numba.PIECES)
     at = sum(size for _, size in layout)
     text, _ = _bs_numba.source(n, (0, at, at))
