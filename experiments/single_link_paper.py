@@ -13,10 +13,12 @@ Every run at the paper's dt = 1 ms is rerun at 0.5 ms (fjr_mujoco.convergence.ch
 converged / changed / diverged; the continuous-time loop (fjr_mujoco.ode_reference, solve_ivp) is the reference
 that a divergence is compared with. Every run is on the compiled loop. The studies are independent tasks run on
 worker processes (--workers, default: this process's CPUs; the numbers and figures do not depend on it). Wall time
-with the defaults (--sweep-duration 2, --basin-duration 10) on 2 cores at a load average of ~3 from other jobs:
-about 75 s from a cold compile cache (about 30 s of it compiling the law once, while the other worker integrates
-the continuous loops), about 55 s warm. With the cores oversubscribed (load 5-13) it took 140-160 s, no faster
-than one process: the workers only share out CPU time that is free. The report states the measured time.
+with the defaults (--sweep-duration 2, --basin-duration 10) on 2 cores, measured against the previous one-process
+script on the same machine: 42 s from a cold compile cache (15 s of it compiling the law once, while the other
+worker integrates the continuous loops) and 39 s warm with the cores nearly free (load average 1.5-2; one process:
+85 s and 65 s); 77 s and 55 s at a load of ~3 from other jobs; with the cores oversubscribed (load 5-13) 140-160
+s, no faster than one process (the workers only share out CPU time that is free). The report states the measured
+time.
 
 Usage: python experiments/single_link_paper.py [--out DIR] [--duration S] [--sweep-duration S]
        [--basin-duration S] [--quick] [--workers N] [--video FILE.mp4 [--fps F]]
