@@ -59,10 +59,11 @@ def test_pieces_are_casadi_bit_for_bit(n):
 
 def test_a_mutated_instruction_is_caught(tmp_path):
     """The comparison above can fail: the same module text with its first sin turned into a cos differs from
-    CasADi."""
+    CasADi. At n = 2: the comparison is the same exact one for every n, and the mutated module is compiled afresh on
+    every run (no cache), 2.5 s at n = 2 against 6-10 s at n = 4."""
     from fjr_mujoco.compiled.laws import backstepping as _bs_numba
     from fjr_mujoco.controllers import _bs_casadi
-    n = 4
+    n = 2
     f, layout, _ = _bs_casadi.build(n, _bs_numba.PIECES)
     at = sum(size for _, size in layout)
     text, _ = _bs_numba.source(n, (0, at, at))
@@ -82,6 +83,11 @@ def test_a_mutated_instruction_is_caught(tmp_path):
         del sys.modules["fjr_bs_mutated"]
 
 
+# A cold compile of the n = 7 law (34 s of the suite): in the slow step (.ci/run). The default run covers the same
+# claim with test_pieces_are_casadi_bit_for_bit[7] (the n = 7 pieces the compiled law evaluates are CasADi's and the
+# Python path's bit for bit) and tests/test_fastpath.py::test_backstepping_arms_match_python (the compiled
+# backstepping law around those pieces against the Python loop, n = 2 and 3: one generated code for any n).
+@pytest.mark.slow
 def test_panda_backstepping_compiled_matches_python():
     """n = 7, the run builder's default (feedforward_scaled, tuning.suggest_backstepping at dt = 1e-5 s), 2000
     steps recorded every step: the angles and rates within 1e-10 absolute + 1e-11 relative, theta-hat exactly; the

@@ -13,12 +13,16 @@ from fjr_mujoco.result import metrics
 from fjr_mujoco.simulate import simulate
 
 AMPLITUDE = 0.5  # rad, qd = 0.5 sin(0.5 t)
+#: On the compiled loop: on the single link it is the Python loop's bit for bit (tests/test_fastpath.py::
+#: test_dsc_single_link_2s_matches_python and the options' tests), so every number here is unchanged, ~30x faster.
+BACKEND = "compiled"
 
 
 def run(case, gains=None, options=None, duration=20.0, initial="reference"):
     pc = paper_case(case)
     c = DSCController(1, paper_bounds(case), gains or DSCGains(), options)
-    return simulate(pc.robot, c, Sinusoid(1), duration=duration, initial=initial, disturbance=pc.disturbance)
+    return simulate(pc.robot, c, Sinusoid(1), duration=duration, initial=initial, disturbance=pc.disturbance,
+                    backend=BACKEND)
 
 
 @pytest.fixture(scope="module")
@@ -109,7 +113,8 @@ def test_control_period_multiple_of_physics_step():
 
     def run_at(dt, every):
         return simulate(pc.robot.with_timestep(dt), DSCController(1, paper_bounds("a")), Sinusoid(1), duration=6.0,
-                        control_every=every, record_every=1)  # every physics step (the default: the control rate)
+                        control_every=every, record_every=1,  # every physics step (the default: the control rate)
+                        backend=BACKEND)
 
     r = run_at(5e-4, 2)
     u = r["u"][:, 0]
