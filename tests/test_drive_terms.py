@@ -282,3 +282,25 @@ def test_actuator_delay_applies_the_command_late():
         assert np.max(np.abs(ua[wrong:] - np.clip(u[:-wrong], -lim, lim))) > 1e-3
     with pytest.raises(ConfigError, match="paper case"):
         RunSpec(model="single_link", case="a", actuator_delay=0.001)
+
+
+def test_panda_at_franka_rate_and_rating_tracks_without_a_burst():
+    """issue 22's principal target, as a physical claim at the real drive: panda_flex at `fjr run`'s defaults
+    (Franka's 1 kHz, 87 / 12 N m enforced by MuJoCo, dt 1e-5 s, from the reference), the default DSC with the
+    real-drive elements. Over 2 s: no period saturates, the peak command on every joint stays below its rating
+    from the first step (no start-up burst; measured 42 / 76 / 27 / 46 / 5.1 / 4.9 / 0.8 N m), and max |z1| over
+    t in [1, 2] s is below 2e-3 rad (measured 4.7e-4; 0.01 rad is the issue's target, 2e-3 leaves a factor 4 for a
+    CPU's rounding while staying far below what the variant alone gives). The same variant without the elements
+    (--drive-terms none, the mutated law) commands 440 N m and is off by more than 0.5 rad."""
+    plan = plan_run(RunSpec(model="panda_flex", controller="dsc", duration=2.0))
+    assert plan.control_every == 100 and plan.dsc_options.adds_drive_terms
+    r = build_run(plan).simulate()
+    lim = plan.robot.torque_limit
+    assert r.divergence is None and r.meta["saturated_periods_any"] == 0
+    assert np.all(np.asarray(r.meta["peak_abs_u"]) < lim)
+    late = r.time >= 1.0
+    assert np.max(np.abs(r["z1"][late])) < 2e-3
+    bare = build_run(plan_run(RunSpec(model="panda_flex", controller="dsc", duration=2.0,
+                                      drive_terms="none"))).simulate()
+    assert np.max(np.abs(bare["z1"][bare.time >= 1.0])) > 0.5
+    assert np.any(np.asarray(bare.meta["peak_abs_u"]) > lim)
