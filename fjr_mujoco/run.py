@@ -574,12 +574,11 @@ def _drive_terms(s: RunSpec, robot, derived_dsc: bool, options, gains, control_e
             notes.append("drive terms: none (an ideal drive: control every physics step, no rating; --drive-terms "
                          "spring_bias for the real-drive elements)")
         return options
-    from dataclasses import replace as _replace
     gamma_b = s.bias_rate / (gains.c1 + 1)
     K, lim = robot.stiffness, robot.torque_limit
     # |b-hat_i| <= max_j rating_j / K_j: a deflection the rated motors cannot hold is not learnt (derivations.md)
     bound = float(np.max((lim / K)[np.isfinite(lim)])) if rated else None
-    out = _replace(options, spring_feedforward=tuple(float(k) for k in K), bias_gain=gamma_b, bias_bound=bound,
+    out = replace(options, spring_feedforward=tuple(float(k) for k in K), bias_gain=gamma_b, bias_bound=bound,
                    saturation_freeze=tuple(float(x) for x in lim) if rated else None,
                    gravity_feedforward=drive == "spring_bias_gravity")
     why = "" if s.drive_terms else " (the default on a real drive; --drive-terms none for the variant alone)"

@@ -208,8 +208,7 @@ class DSCController(Controller):
         self.x4bar = np.zeros(self.n)
         self.theta_hat = g.theta_hat0
         self.bias_hat = np.zeros(self.n)
-        self._pending: tuple[np.ndarray, np.ndarray, float] | None = None
-        self._pending_drive: tuple[np.ndarray, bool] | None = None
+        self._pending: tuple[np.ndarray, np.ndarray, float, np.ndarray, bool] | None = None
 
     # -- the law ---------------------------------------------------------------------------------
     def _first_stage(self, meas: Measurement, ref: RefSample, theta_hat: float):
@@ -239,7 +238,6 @@ class DSCController(Controller):
         self.theta_hat = float(self.gains.theta_hat0)
         self.bias_hat = np.zeros(self.n)
         self._pending = None
-        self._pending_drive = None
         if self.options.filter_init == "printed":
             self.x3bar = np.full(self.n, 1.5)
             self.x4bar = np.full(self.n, 3.5)
@@ -264,9 +262,8 @@ class DSCController(Controller):
         if self._k_spring is not None:  # DSCOptions.spring_feedforward: the spring torque K^ (x3 - x1)
             u = u + self._k_spring * (meas.q2 - meas.q1)
         lam = g.gamma * (omega1 * float(z2 @ z2) + omega2 * float(z4 @ z4))
-        self._pending = (x3s, x4s, lam)
         saturated = self._u_rated is not None and bool(np.any(np.abs(u) >= self._u_rated))
-        self._pending_drive = (z2, saturated)
+        self._pending = (x3s, x4s, lam, z2, saturated)
         signals = {
             "z1": z1, "z2": z2, "z3": z3, "z4": z4, "x3_star": x3s, "x4_star": x4s,
             "x3_bar": self.x3bar.copy(), "x4_bar": self.x4bar.copy(), "rho1": rho1, "rho2": rho2,
@@ -287,13 +284,11 @@ class DSCController(Controller):
         if self._pending is None:
             raise RuntimeError("advance() called before compute()")
         g = self.gains
-        x3s, x4s, lam = self._pending
+        x3s, x4s, lam, z2, frozen = self._pending
         self.x3bar = x3s + (self.x3bar - x3s) * np.exp(-dt / g.tau3)
         self.x4bar = x4s + (self.x4bar - x4s) * np.exp(-dt / g.tau4)
         o = self.options
-        z2, frozen = self._pending_drive
         self._pending = None
-        self._pending_drive = None
         if frozen:  # DSCOptions.saturation_freeze: no adaptation in a period whose command reached the rating
             return
         decay = np.exp(-g.sigma * dt)

@@ -131,14 +131,10 @@ def dsc_law(t, meas, ref, p, st, u, sig, dt):
             th = min(max(th, p[13]), p[14])
     st[2 * n] = th
     if bias:  # b' = -gamma_b z2 - sigma_b b, exact with z2 held (DSCController.advance)
-        leak, bounded, bound = p[o + 3 * n + 3], p[o + 3 * n + 4] != 0.0, p[o + 3 * n + 5]
+        bounded, bound = p[o + 3 * n + 4] != 0.0, p[o + 3 * n + 5]
         db, bc = p[o + 3 * n + 6], p[o + 3 * n + 7]
-        for i in range(n):
-            b = st[2 * n + 1 + i]
-            if leak > 0.0:
-                b = b * db - p[o + 2 * n + i] * sig[n + i] * bc
-            else:
-                b = b - p[o + 2 * n + i] * sig[n + i] * bc
+        for i in range(n):  # without leakage db = 1 and bc = dt: b * 1 - ... is DSCController's b - ... exactly
+            b = st[2 * n + 1 + i] * db - p[o + 2 * n + i] * sig[n + i] * bc
             if bounded:
                 b = min(max(b, -bound), bound)
             st[2 * n + 1 + i] = b
@@ -147,8 +143,7 @@ def dsc_at_period(p: np.ndarray, dt: float) -> np.ndarray:
     """The DSC parameters with the zero-order-hold factors of the control period dt [s] appended, computed with
     numpy's exp exactly as DSCController.advance computes them every period."""
     tau3, tau4, sigma = p[6], p[7], p[11]
-    n = int(round((p.size - 30 - 3 - 1 - 8) / 4))  # flags 3, W n, b2 1, drive 3n + 6 + the 2 bias factors
-    leak = p[30 + 3 + n + 1 + 3 * n + 3]
+    leak = p[-5]  # bias_leakage: the words end with leak, bound flag, bound, and the two factors written here
     if leak > 0:
         db = np.exp(-leak * dt)
         bc = (1 - db) / leak
