@@ -72,6 +72,13 @@ OUT = Path(__file__).resolve().parent / "results" / "fast_path.md"
 LINES: list[str] = []
 
 
+
+#: The run-builder rows are timed at the ideal drive (the controller every physics step, no torque limit), as their
+#: earlier results were: a per-step cost of the law, comparable across models. At `fjr run`'s real-drive defaults the
+#: backstepping rule refuses panda_flex's 1 ms period (docs/results/real_drives.md).
+IDEAL_DRIVE = {"control_rate": float("inf"), "torque_limit": "none"}
+
+
 def emit(line: str = "") -> None:
     print(line, flush=True)
     LINES.append(line)
@@ -96,7 +103,7 @@ def _baselines(name: str) -> list:
     n = load_robot(name).n
     adaptive = () if n == 1 else ("dsc", "backstepping")
     for c in (*adaptive, *BASELINES):
-        plan = plan_run(RunSpec(model=name, controller=c, duration=1.0))
+        plan = plan_run(RunSpec(model=name, controller=c, duration=1.0, **IDEAL_DRIVE))
         out.append((f"{c} (run builder)", plan.robot, lambda plan=plan: build_run(plan).controller, plan.reference,
                     plan.initial))
     return out
@@ -116,7 +123,7 @@ def _nonideal(name: str) -> tuple:
     if name == "single_link":
         robot, ctrls, ref, init = _setup(name)
         return (label, robot, lambda: NonIdealController(ctrls["dsc"](), spec, np.random.default_rng(0)), ref, init)
-    plan = plan_run(RunSpec(model=name, controller="dsc", duration=1.0))
+    plan = plan_run(RunSpec(model=name, controller="dsc", duration=1.0, **IDEAL_DRIVE))
     return (label + " (run builder)", plan.robot,
             lambda: build_run(plan, nonideal=spec, rng=np.random.default_rng(0)).controller, plan.reference,
             plan.initial)
