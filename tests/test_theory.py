@@ -124,7 +124,7 @@ class Mutated(Controller):
         if self.filter_tau is None:
             return self.inner.advance(dt)
         c, (tau3, tau4) = self.inner, self.filter_tau
-        x3s, x4s, lam = c._pending
+        x3s, x4s, lam, _z2, _frozen = c._pending  # the printed law: no bias term, never frozen
         c.x3bar = x3s + (c.x3bar - x3s) * np.exp(-dt / tau3)
         c.x4bar = x4s + (c.x4bar - x4s) * np.exp(-dt / tau4)
         decay = np.exp(-c.gains.sigma * dt)
