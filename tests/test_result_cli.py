@@ -54,6 +54,10 @@ def test_cli_run_end_to_end(tmp_path, capsys):
     for key in ("max_abs_error", "rms_error", "peak_torque", "theta_hat_final", "diverged"):
         assert key in met
     assert met["diverged"] is False and met["max_abs_error"] < 0.05
+    # issue 23 part 4: the theorem's bound at the run's gains, with its verdict (tests/test_guarantee.py: its value)
+    tb = met["theorem_bound"]
+    assert tb["theorem"].startswith("Theorem 2") and tb["vacuous"] is True and tb["bound_z1"] > 1e3
+    assert "Theorem 2 (eq. 58) at these gains" in capsys.readouterr().out
     assert (tmp_path / "tracking.png").stat().st_size > 10_000
     assert Result.load(tmp_path / "result.npz").time.size == 6000
 

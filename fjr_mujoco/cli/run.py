@@ -237,12 +237,14 @@ RUN_FILES = ("result.npz", "metrics.json", "tracking.png")
 
 def _write_run(a: argparse.Namespace, plan, run, result, out: Path, written: list[Path]) -> dict:
     """Write ``fjr run``'s result, metrics and figure (appending each path to ``written``); returns the metrics."""
+    from fjr_mujoco.guarantee import run_bound
     from fjr_mujoco.plots import plot_tracking
     from fjr_mujoco.result import metrics, write_json
 
     written.append(result.save(out / "result.npz"))
     met = metrics(result, t_transient=plan.transient)
     met["controller"] = run.controller.describe().get("name", plan.spec.controller)
+    met["theorem_bound"] = run_bound(plan, run.controller, result)
     if a.check_dt is not None and not result.interrupted:
         met.update(_check_dt(a, plan, result))
     written.append(write_json(out / "metrics.json", met))
@@ -277,6 +279,8 @@ def _report_run(a: argparse.Namespace, plan, run, result, out: Path, met: dict, 
         else:
             print(f"  (no samples at t >= --transient {plan.transient:g} s: the error metrics are undefined; lower "
                   f"--transient)")
+    from fjr_mujoco.guarantee import summary
+    print(f"  {summary(met['theorem_bound'])} (metrics.json: theorem_bound)")
     if "dt_check" in met:
         period = plan.control_period
         print(f"  dt check (plant step refined, control period {period:g} s held): {met['dt_check']['message']}")
