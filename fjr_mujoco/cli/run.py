@@ -68,9 +68,11 @@ def add_parser(sub) -> None:
     r.add_argument("--actuator-delay", type=float, default=0.0, metavar="SECONDS",
                    help="every motor applies its command this late (MuJoCo's actuator delay; the Python loop runs "
                         "it); default 0")
-    r.add_argument("--link-bandwidth", type=float, default=None, metavar="RAD_S",
+    r.add_argument("--link-bandwidth", type=_bandwidth, default=None, metavar="RAD_S|search",
                    help="the DSC variants' link bandwidth w_l [rad/s] for their gain rule, instead of the fastest "
-                        "the control period allows")
+                        "the control period allows; 'search': chosen with the bias rate for the rate and the rating "
+                        "by simulating the nominal model (fjr_mujoco/rule_search.py; up to ~12 runs of "
+                        "min(duration, 10 s), cached)")
     r.add_argument("--x3-law", default=None,
                    help="backstepping first virtual control: printed (eq. 19), feedforward, scaled or "
                         "feedforward_scaled (the DSC variants' derivation for Theorem 1, docs/theory/derivations.md; "
@@ -124,6 +126,16 @@ def add_parser(sub) -> None:
                    help="model camera (default: 'front' if the model has it, else a free camera)")
 
 
+def _bandwidth(text: str):
+    """--link-bandwidth: a positive number [rad/s] or the word 'search'."""
+    if text == "search":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number [rad/s] or 'search', got {text!r}") from None
+
+
 def run_spec_from_args(a: argparse.Namespace):
     """The :class:`~fjr_mujoco.run.RunSpec` described by ``fjr run``'s arguments (the namespace stops here)."""
     from fjr_mujoco.run import RunSpec
@@ -137,7 +149,8 @@ def run_spec_from_args(a: argparse.Namespace):
                    dsc_law=a.dsc_law, x3_law=a.x3_law, link_weight=a.link_weight,
                    transient=a.transient, record_every=a.record_every, record_rate=a.record_rate, backend=a.backend,
                    allow_large_dt=a.allow_large_dt,
-                   max_steps=a.max_steps, drive_terms=a.drive_terms, link_bandwidth=a.link_bandwidth, blend=a.blend,
+                   max_steps=a.max_steps, drive_terms=a.drive_terms,
+                   link_bandwidth=None if a.link_bandwidth == "search" else a.link_bandwidth, blend=a.blend,
                    actuator_delay=a.actuator_delay,
                    **({} if a.bias_rate is None else {"bias_rate": a.bias_rate}))
 
@@ -175,6 +188,16 @@ def cmd(a: argparse.Namespace) -> int:
         check_file_target(a.video, what="--video")
         if Path(a.video).resolve() in {(out / f).resolve() for f in RUN_FILES}:
             raise ConfigError(f"--video {a.video} is one of the run's own outputs in --out {out}")
+    searched = None
+    if a.link_bandwidth == "search":  # the rule's knobs chosen on the nominal model before the plan (rule_search.py)
+        from fjr_mujoco.rule_search import search
+        print("fjr: --link-bandwidth search: simulating the nominal model for the rule's link bandwidth and bias "
+              "rate (cached after the first time)")
+        searched = search(spec, progress=lambda c: print(
+            f"fjr:   link bandwidth {c.link_bandwidth:.4g} rad/s, bias rate {c.bias_rate:g} rad/s: objective "
+            f"{c.score:.4g} rad ({c.reason})"))
+        spec = searched.spec
+        print(f"fjr: {searched.summary()}")
     plan = plan_run(spec)
     for note in plan.notes:
         print(f"fjr: {note}")
@@ -208,6 +231,7 @@ def cmd(a: argparse.Namespace) -> int:
             bar.close()
     written: list[Path] = []
     try:
+        a.rule_search = searched.as_dict() if searched is not None else None
         met = _write_run(a, plan, run, result, out, written)
     except KeyboardInterrupt:
         if result.interrupted:
@@ -245,6 +269,8 @@ def _write_run(a: argparse.Namespace, plan, run, result, out: Path, written: lis
     met = metrics(result, t_transient=plan.transient)
     met["controller"] = run.controller.describe().get("name", plan.spec.controller)
     met["theorem_bound"] = run_bound(plan, run.controller, result)
+    if getattr(a, "rule_search", None) is not None:
+        met["rule_search"] = a.rule_search  # what the search simulated and what it reads of the model
     if a.check_dt is not None and not result.interrupted:
         met.update(_check_dt(a, plan, result))
     written.append(write_json(out / "metrics.json", met))
