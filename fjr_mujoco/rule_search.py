@@ -3,7 +3,8 @@
 The gain rule (:func:`fjr_mujoco.tuning.suggest`) derives every DSC gain from one link bandwidth, which it takes
 from the control period: the fastest the sampled rotor stage resolves. It does not see the torque rating, nor
 the lightly damped modes that a high bandwidth excites on some arms (three_link at 60 rad/s: a 1.7 Hz
-oscillation with no saturated period; at the rule's 89 rad/s: 23 % of the periods saturated). Which bandwidth is
+oscillation with no saturated period; at the rule's 89 rad/s: 23 % of the periods saturated), and it is
+conservative where the rotors differ. Which bandwidth is
 best depends on the arm (measured at 1 kHz, rated, 4 s: three_link best near 20 rad/s, two_link_planar at the
 rule's 222 rad/s), and so does the deflection estimate's rate (two_link_planar 2.8e-3 rad at 10 rad/s against
 5.7e-3 at the default 3 rad/s; panda_flex saturates at 10 rad/s).
@@ -11,9 +12,12 @@ rule's 222 rad/s), and so does the deflection estimate's rate (two_link_planar 2
 This module chooses them the way a practitioner does, on the NOMINAL model, at the run's own control rate,
 rating, reference and initial state: a deterministic coordinate search,
 
-1. link bandwidth on the ladder w_k = w_rate / ratio^k, k = 0, 1, ... (w_rate the rule's bandwidth for the
-   control period, never exceeded: the rotor stage could not resolve more), at the spec's bias rate, stopping
-   two rungs after the best or at ``max_rungs``;
+1. link bandwidth on the ladder w_k = w_rate ratio^k, k = 0, 1, ... upward, then (only when no rung above
+   beat w_rate) k = -1, -2, ... downward, at the spec's bias rate, each way stopping two rungs after the best or
+   at ``max_rungs``. w_rate is the rule's bandwidth for the control period; it is conservative where the rotors
+   differ (the rule sizes the rotor stage for the lightest one: the flexified UR5 at 500 Hz gets 12 rad/s and
+   0.49 rad, 40 rad/s gives 0.011 rad), and the simulation, not the rule, says whether more is stable on the
+   nominal model (it says nothing of the margin under a perturbed one);
 2. bias rate among ``bias_rates`` at that bandwidth;
 
 each candidate one simulation of ``horizon`` seconds scored by fjr tune's objective
@@ -38,10 +42,10 @@ import numpy as np
 
 from fjr_mujoco.errors import ConfigError, GainError, SimulationError
 
-SEARCH_VERSION = 1  # bump when the search's rule changes: cached results of an older rule are not reused
+SEARCH_VERSION = 2  # bump when the search's rule changes: cached results of an older rule are not reused
 DEFAULT_HORIZON = 10.0  # [s] at most; the run's duration when shorter (the issue-23 lesson: 3 s is too short)
 DEFAULT_RATIO = 1.5
-DEFAULT_MAX_RUNGS = 9  # w_rate / 1.5^8 = w_rate / 26
+DEFAULT_MAX_RUNGS = 9  # w_rate 1.5^{+-8} = w_rate x 26 or / 26
 DEFAULT_BIAS_RATES = (1.0, 3.0, 10.0)  # [rad/s] the deflection estimate's pole kappa_b (run.DEFAULT_BIAS_RATE = 3)
 READS = ("the nominal model, simulated through MuJoCo (M, C, h, K, B, friction, the torque rating) at design "
          "time: a nominal-model search of the rule's link bandwidth and bias rate")
@@ -186,15 +190,18 @@ def search(spec, *, horizon: float | None = None, ratio: float = DEFAULT_RATIO,
         return c
 
     best = run(rate_bw, spec.bias_rate)
-    since = 0
-    for k in range(1, max_rungs):
-        c = run(rate_bw / ratio**k, spec.bias_rate)
-        if c.score < best.score:
-            best, since = c, 0
-        else:
-            since += 1
-            if since >= 2:
-                break
+    for direction in (ratio, 1 / ratio):  # up first; down only when no rung above beat the rule's own bandwidth
+        if direction < 1 and best.link_bandwidth != rate_bw:
+            break
+        since = 0
+        for k in range(1, max_rungs):
+            c = run(rate_bw * direction**k, spec.bias_rate)
+            if c.score < best.score:
+                best, since = c, 0
+            else:
+                since += 1
+                if since >= 2:
+                    break
     for br in bias_rates if base.dsc_options.adapts_bias else ():  # no deflection estimate: no bias rate to choose
         if br != spec.bias_rate:
             c = run(best.link_bandwidth, br)

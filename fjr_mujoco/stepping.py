@@ -147,7 +147,9 @@ def initial_state(robot: RobotModel, reference: Reference, mode: str = "referenc
                   controller: Controller | None = None, *, data: mujoco.MjData | None = None) -> InitialState:
     """A documented initial state (the paper does not give one).
 
-    ``"rest"``: every angle and rate zero (the link hangs at q1 = 0, rotor aligned, all at rest).
+    ``"rest"``: every rate zero, link and rotor aligned at q1 = q2 = 0, or at the nearest end of a link joint's
+    range where 0 lies outside it (Panda joint 4 is in [-3.07, -0.07] rad: it starts at -0.07 rad, on its range,
+    not against its limit); no spring deflection, so the link is not held against gravity.
     ``"reference"``: the link on the reference, q1 = qd(0), q1' = qd'(0); the rotor at the spring deflection
     that holds the link statically, q2 = q1 + K^-1 g(q1) (g: MuJoCo's gravity torque), and at rest, q2' = 0.
     ``"consistent"``: see :func:`consistent_initial_state` (needs ``controller``).
@@ -156,7 +158,9 @@ def initial_state(robot: RobotModel, reference: Reference, mode: str = "referenc
     n = robot.n
     if mode == "rest":
         z = np.zeros(n)
-        return InitialState(z, z.copy(), z.copy(), z.copy())
+        lo, hi = robot.ranges().T
+        q = np.clip(z, lo, hi)
+        return InitialState(q, z.copy(), q.copy(), z.copy())
     if mode == "consistent":
         if controller is None:
             raise ConfigError("initial state 'consistent' needs the controller")

@@ -235,3 +235,17 @@ def test_theta_hat_drift_diverges_and_projection_holds(two_link_paper):
     proj = runs["projection"]
     assert not proj.diverged and proj.time[-1] > 99.9
     assert box[0] - 1e-15 <= np.min(proj["theta_hat"]) and np.max(proj["theta_hat"]) <= box[1] + 1e-15
+
+
+def test_rest_start_lies_on_the_joint_ranges():
+    """'rest' starts every joint at 0 or, where 0 is outside a link joint's range, at the range's nearest end:
+    panda_flex joint 4 is limited to [-3.0718, -0.0698] rad (Franka's), so it starts at -0.0698 rad, link and
+    rotor aligned, every rate zero; the other joints' ranges contain 0. Exact: a clip, no arithmetic."""
+    robot = load_robot("panda_flex")
+    x0 = initial_state(robot, Sinusoid(robot.n), "rest")
+    lo, hi = robot.ranges().T
+    assert np.all(x0.q1 >= lo) and np.all(x0.q1 <= hi)
+    expected = np.zeros(robot.n)
+    expected[3] = hi[3]
+    assert hi[3] < 0 and np.array_equal(x0.q1, expected) and np.array_equal(x0.q2, x0.q1)
+    assert not np.any(x0.dq1) and not np.any(x0.dq2)
