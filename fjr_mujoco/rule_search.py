@@ -12,9 +12,10 @@ rule's 222 rad/s), and so does the deflection estimate's rate (two_link_planar 2
 This module chooses them the way a practitioner does, on the NOMINAL model, at the run's own control rate,
 rating, reference and initial state: a deterministic coordinate search,
 
-1. link bandwidth on the ladder w_k = w_rate ratio^k, k = 0, 1, ... upward, then (only when no rung above
-   beat w_rate) k = -1, -2, ... downward, at the spec's bias rate, each way stopping two rungs after the best or
-   at ``max_rungs``. w_rate is the rule's bandwidth for the control period; it is conservative where the rotors
+1. link bandwidth on the ladder w_k = w_rate ratio^k, k = 0, 1, ... upward, then k = -1, -2, ... downward, at
+   the spec's bias rate, each way stopping two rungs after the best so far or at ``max_rungs``; both ways,
+   because the objective is not unimodal (three_link, 10 s: 0.53 rad at w_rate = 89 rad/s, 2.7e-3 at 300,
+   0.46 at 450 saturated; 1.8e-3 at 26). w_rate is the rule's bandwidth for the control period; it is conservative where the rotors
    differ (the rule sizes the rotor stage for the lightest one: the flexified UR5 at 500 Hz gets 12 rad/s and
    0.49 rad, 40 rad/s gives 0.011 rad), and the simulation, not the rule, says whether more is stable on the
    nominal model (it says nothing of the margin under a perturbed one);
@@ -42,7 +43,7 @@ import numpy as np
 
 from fjr_mujoco.errors import ConfigError, GainError, SimulationError
 
-SEARCH_VERSION = 2  # bump when the search's rule changes: cached results of an older rule are not reused
+SEARCH_VERSION = 3  # bump when the search's rule changes: cached results of an older rule are not reused
 DEFAULT_HORIZON = 10.0  # [s] at most; the run's duration when shorter (the issue-23 lesson: 3 s is too short)
 DEFAULT_RATIO = 1.5
 DEFAULT_MAX_RUNGS = 9  # w_rate 1.5^{+-8} = w_rate x 26 or / 26
@@ -190,9 +191,7 @@ def search(spec, *, horizon: float | None = None, ratio: float = DEFAULT_RATIO,
         return c
 
     best = run(rate_bw, spec.bias_rate)
-    for direction in (ratio, 1 / ratio):  # up first; down only when no rung above beat the rule's own bandwidth
-        if direction < 1 and best.link_bandwidth != rate_bw:
-            break
+    for direction in (ratio, 1 / ratio):  # both ways: the objective is not unimodal in the bandwidth (three_link)
         since = 0
         for k in range(1, max_rungs):
             c = run(rate_bw * direction**k, spec.bias_rate)

@@ -3,7 +3,7 @@
 On the single link with the arms' derived law (feedforward_scaled, the only laws with a link bandwidth), 1 s
 horizons at dt = 1 ms: seconds in all. The claims: the winner is the best candidate simulated and its score is
 the objective of that spec re-simulated (bit for bit: the same deterministic run); the ladder starts at the
-rule's bandwidth for the rate, on powers of 1.5, going up first; the search is reproducible and its cache returns
+rule's bandwidth for the rate, on powers of 1.5, going up first and then down; the search is reproducible and its cache returns
 the same choice; bad input is refused with the reason.
 """
 
@@ -39,6 +39,7 @@ def test_search_picks_the_best_candidate_and_its_score_is_the_objective(cache):
     ladder = [c.link_bandwidth / res.rate_bandwidth for c in res.candidates]
     assert all(abs(math.log(x) / math.log(1.5) - round(math.log(x) / math.log(1.5))) < 1e-9 for x in ladder)
     assert ladder[1] == pytest.approx(1.5, rel=1e-12)  # up first
+    assert min(ladder) < 1  # then down, whatever the way up found
     # re-simulated from the chosen spec: the same run, so the same objective to the last bit
     again = evaluate(SPEC, best.link_bandwidth, best.bias_rate, res.horizon)
     assert again.score == best.score
