@@ -20,13 +20,21 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from fjr_mujoco.compiled.buffer import STATUS_DIVERGED, STATUS_RUNNING, make_buffer, outcome, reset_state
+from fjr_mujoco.compiled.buffer import (
+    STAGE_LOST,
+    STATUS_DIVERGED,
+    STATUS_RUNNING,
+    STATUS_STAGE_LOST,
+    make_buffer,
+    outcome,
+    reset_state,
+)
 from fjr_mujoco.compiled.codegen import compiled_callback
 from fjr_mujoco.compiled.kernel import compiled_kernel
 from fjr_mujoco.compiled.layout import counts_by_name, data_layout, verify_layout, warning_numbers, with_userdata
 from fjr_mujoco.compiled.loop import installed, replay_to_stop
 from fjr_mujoco.controllers.base import Controller
-from fjr_mujoco.errors import ConfigError
+from fjr_mujoco.errors import ConfigError, SimulationError
 from fjr_mujoco.reference import Reference
 from fjr_mujoco.result import Result
 from fjr_mujoco.robot import RobotModel
@@ -68,8 +76,8 @@ def simulate_batch(
     threads (0: all CPUs). ``metas``: extra meta per member (e.g. the sweep's sample index). ``chunk``: steps
     between looks from Python; a member that stops is replayed alone over at most that many steps and the others go
     on without it (short chunks waste less on diverged members; each look copies each running member's MjData).
-    Controllers that have no compiled form, RK4 models and Python-function disturbances are refused (ConfigError),
-    as by ``backend="compiled"``.
+    Controllers that have no compiled form and Python-function disturbances are refused (ConfigError), as by
+    ``backend="compiled"``.
     """
     N = len(robots)
     if N == 0 or len(controllers) != N:
@@ -142,6 +150,8 @@ def simulate_batch(
                     sb = buffers[i]
                     if sb.status == STATUS_RUNNING and sb.steps_done == done:
                         still.append(i)
+                    elif sb.status == STATUS_STAGE_LOST:
+                        raise SimulationError(f"simulate_batch: member {i}: {STAGE_LOST} (at t = {sb.last_t:.9g} s)")
                     elif sb.status == STATUS_DIVERGED:  # the callback kept the stopping step's counters
                         ended[i] = (sb.stop_warnings, False)
                     else:

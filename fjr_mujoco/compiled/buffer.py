@@ -23,11 +23,19 @@ from fjr_mujoco.stepping import BASE_SIGNALS, LoopOutcome, check_row, qacc_diver
 # header words
 (H_STATUS, H_K, H_J, H_ROWS, H_REC_EVERY, H_CTRL_EVERY, H_N, H_BADQACC0, H_LAST_T, H_DT_CTRL, H_REC_ADDR, H_WIDTH,
  H_PARAMS, H_STATE, H_IDX, H_REF, H_PEAK, H_U, H_SIG, H_NSIG, H_LIM, H_SCRATCH, H_SIZE, H_JERK, H_STEPS,
- H_DIST, H_WARN, H_CLAMP, H_PEAK_APPLIED, H_SAT, H_PERIODS, H_SAT_ANY) = range(32)
-HEADER = 32
+ H_DIST, H_WARN, H_CLAMP, H_PEAK_APPLIED, H_SAT, H_PERIODS, H_SAT_ANY, H_STAGES, H_STAGE, H_DT) = range(35)
+HEADER = 35
+#: Control-callback calls per physics step: MuJoCo's RK4 calls it at each of its 4 stages (once inside the step's
+#: mj_forward, then once per further stage with the stage's time and the sensors of the step's start, which it does
+#: not recompute); every other integrator once. ``H_STAGE`` counts the calls within the current step.
+RK4_STAGES = 4
 NWARNING = len(mujoco.MjData(mujoco.MjModel.from_xml_string("<mujoco/>")).warning)  #: MuJoCo's warning kinds
 UNSIZED = 1 << 31  # nominal length of MuJoCo arrays the callback indexes only at validated indices
-STATUS_RUNNING, STATUS_DIVERGED = 0, 1
+STATUS_RUNNING, STATUS_DIVERGED, STATUS_STAGE_LOST = 0, 1, 2
+#: What STATUS_STAGE_LOST means, for the loops' SimulationError.
+STAGE_LOST = ("the control callback was called out of the RK4 integrator's stage order (a call at a time that is not "
+              "the next stage's: mj_forward called on the running MjData, or MuJoCo reset a bad position or velocity "
+              "before the step), so the held torque may have gone to the wrong stage; nothing after it is kept")
 
 
 @dataclass
@@ -119,6 +127,7 @@ def make_buffer(robot: RobotModel, kernel: Kernel, reference: Reference, state: 
     th_at = -1.0
     if "theta_hat" in names:
         th_at = float(sum(math.prod(s) for nm, s in kernel.signals[:names.index("theta_hat")]))
+    stages = RK4_STAGES if robot.model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4 else 1
     params = kernel.params if kernel.at_period is None else kernel.at_period(kernel.params, control_every * dt)
     sections = [("params", params), ("state", state), ("idx", idx), ("ref", rp), ("peak", np.zeros(n)),
                 ("u", np.zeros(n)), ("sig", np.zeros(kernel.nsig)),
@@ -139,9 +148,9 @@ def make_buffer(robot: RobotModel, kernel: Kernel, reference: Reference, state: 
     width = 1 + len(BASE_SIGNALS) * n + kernel.nsig
     rec = np.empty((rows, width))  # rows are read only once written (outcome keeps the first H_J of them)
     buf[[H_STATUS, H_K, H_J, H_ROWS, H_REC_EVERY, H_CTRL_EVERY, H_N, H_BADQACC0, H_LAST_T, H_DT_CTRL, H_WIDTH,
-         H_NSIG, H_SIZE, H_JERK, H_STEPS]] = [STATUS_RUNNING, 0, 0, rows, record_every, control_every, n, badqacc0,
-                                               np.nan, control_every * dt, width, kernel.nsig, size,
-                                               2.0 if kernel.needs_snap else float(kernel.needs_jerk), steps]
+         H_NSIG, H_SIZE, H_JERK, H_STEPS, H_STAGES, H_STAGE, H_DT]] = [
+        STATUS_RUNNING, 0, 0, rows, record_every, control_every, n, badqacc0, np.nan, control_every * dt, width,
+        kernel.nsig, size, 2.0 if kernel.needs_snap else float(kernel.needs_jerk), steps, stages, 0, dt]
     buf[H_REC_ADDR] = float(rec.ctypes.data)
     if int(buf[H_REC_ADDR]) != rec.ctypes.data or int(buf[H_SIZE]) != size:
         raise LayoutError("record address not representable in the sim buffer")

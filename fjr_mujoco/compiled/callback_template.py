@@ -15,6 +15,7 @@ from fjr_mujoco.compiled.buffer import (
     H_CLAMP,
     H_CTRL_EVERY,
     H_DIST,
+    H_DT,
     H_DT_CTRL,
     H_IDX,
     H_J,
@@ -37,6 +38,8 @@ from fjr_mujoco.compiled.buffer import (
     H_SCRATCH,
     H_SIG,
     H_SIZE,
+    H_STAGE,
+    H_STAGES,
     H_STATE,
     H_STATUS,
     H_U,
@@ -45,6 +48,7 @@ from fjr_mujoco.compiled.buffer import (
     HEADER,
     STATUS_DIVERGED,
     STATUS_RUNNING,
+    STATUS_STAGE_LOST,
     UNSIZED,
 )
 from fjr_mujoco.compiled.jit import ptr as _ptr
@@ -95,6 +99,18 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
     k = int(b[H_K])
     if nbad != int(b[H_BADQACC0]):  # MuJoCo flagged the previous step (and would have reset the data)
         return
+    stages = int(b[H_STAGES])
+    if stages > 1:  # RK4: this step's call number s (0 inside its mj_forward, 1-3 its further stages)
+        s = int(b[H_STAGE])
+        b[H_STAGE] = (s + 1) % stages
+        # each call's time as MuJoCo computes it (t0 + dt C, C = 1/2, 1/2, 1; the next step starts at t0 + dt):
+        # any other time means a call out of the stage order, which this count would misplace
+        want = b[H_LAST_T] + b[H_DT] * (1.0 if s == 0 or s == 3 else 0.5)
+        if (s > 0 or k > 0) and t != want:
+            b[H_STATUS] = STATUS_STAGE_LOST
+            return
+        if s > 0:  # zero-order hold over the stages: ctrl and qfrc_applied keep what call 0 wrote, and the law,
+            return  # its states, the record and the counters move once per step (the Python loop's mj_step)
     n = int(b[H_N])
     p0, s0, i0, r0, pk0, u0, g0, l0, sc0 = (int(b[H_PARAMS]), int(b[H_STATE]), int(b[H_IDX]), int(b[H_REF]),
                                            int(b[H_PEAK]), int(b[H_U]), int(b[H_SIG]), int(b[H_LIM]),

@@ -81,9 +81,6 @@ def kernel_for(controller: Controller) -> Kernel:
 
 def compiled_kernel(robot: RobotModel, controller: Controller, reference: Reference, disturbance) -> Kernel:
     """The controller's Kernel for this run; ConfigError saying why when the run has no compiled form."""
-    if robot.model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
-        raise ConfigError("the RK4 integrator calls the control callback at each of its stages (use Euler or "
-                          "implicit)")
     if disturbance is not None:
         for name in ("f1", "f2"):
             f = getattr(disturbance, name)

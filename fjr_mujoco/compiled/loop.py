@@ -8,7 +8,15 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from fjr_mujoco.compiled.buffer import STATUS_DIVERGED, SimBuffer, make_buffer, outcome, reset_state
+from fjr_mujoco.compiled.buffer import (
+    STAGE_LOST,
+    STATUS_DIVERGED,
+    STATUS_STAGE_LOST,
+    SimBuffer,
+    make_buffer,
+    outcome,
+    reset_state,
+)
 from fjr_mujoco.compiled.codegen import compiled_callback
 from fjr_mujoco.compiled.kernel import CHUNK, Kernel, kernel_for
 from fjr_mujoco.compiled.layout import (
@@ -72,6 +80,8 @@ def run_loop(robot: RobotModel, controller: Controller, reference: Reference, x0
                 buf0, k0 = sb.buf.copy(), sb.steps_done
                 mujoco.mj_step(m, d, nstep=nstep)
                 done += nstep
+                if sb.status == STATUS_STAGE_LOST:
+                    raise SimulationError(f"compiled loop: {STAGE_LOST} (at t = {sb.last_t:.9g} s)")
                 if sb.status == STATUS_DIVERGED:  # the callback kept the warning counters of the stopping step
                     break
                 if badqacc(d).number > badqacc0:
