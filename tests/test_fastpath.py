@@ -331,10 +331,6 @@ def test_python_path_unaffected_by_an_installed_callback(single):
 def test_refusals_name_the_reason(single):
     c = DSCController(1, paper_bounds("a"))
     pb = single.robot
-    with pytest.raises(ConfigError, match="RK4"):
-        rk = pb.with_timestep(1e-3)
-        rk.model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
-        simulate(rk, c, Sinusoid(1), duration=0.01, backend="compiled")
     with pytest.raises(ConfigError, match="disturbance f1 .* is a Python function"):
         simulate(pb, c, Sinusoid(1), duration=0.01, backend="compiled",
                  disturbance=Disturbance(f1=lambda t, q, v: 0.1 * q, description="0.1 q1"))

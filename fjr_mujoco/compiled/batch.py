@@ -151,7 +151,7 @@ def simulate_batch(
                     if sb.status == STATUS_RUNNING and sb.steps_done == done:
                         still.append(i)
                     elif sb.status == STATUS_STAGE_LOST:
-                        raise SimulationError(f"simulate_batch: member {i}: {STAGE_LOST} (at t = {sb.last_t:.9g} s)")
+                        raise SimulationError(f"simulate_batch: member {i}: " + STAGE_LOST.format(t=sb.last_t))
                     elif sb.status == STATUS_DIVERGED:  # the callback kept the stopping step's counters
                         ended[i] = (sb.stop_warnings, False)
                     else:

@@ -33,9 +33,10 @@ NWARNING = len(mujoco.MjData(mujoco.MjModel.from_xml_string("<mujoco/>")).warnin
 UNSIZED = 1 << 31  # nominal length of MuJoCo arrays the callback indexes only at validated indices
 STATUS_RUNNING, STATUS_DIVERGED, STATUS_STAGE_LOST = 0, 1, 2
 #: What STATUS_STAGE_LOST means, for the loops' SimulationError.
-STAGE_LOST = ("the control callback was called out of the RK4 integrator's stage order (a call at a time that is not "
-              "the next stage's: mj_forward called on the running MjData, or MuJoCo reset a bad position or velocity "
-              "before the step), so the held torque may have gone to the wrong stage; nothing after it is kept")
+STAGE_LOST = ("the control callback was called out of the RK4 integrator's stage order in the step from "
+              "t = {t:.9g} s (at a time other than the next stage's: mj_forward called on the running MjData, or "
+              "MuJoCo's reset of a bad position or velocity before the step), so the torque would be held over the "
+              "wrong stages; the run is stopped")
 
 
 @dataclass

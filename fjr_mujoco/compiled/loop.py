@@ -81,7 +81,7 @@ def run_loop(robot: RobotModel, controller: Controller, reference: Reference, x0
                 mujoco.mj_step(m, d, nstep=nstep)
                 done += nstep
                 if sb.status == STATUS_STAGE_LOST:
-                    raise SimulationError(f"compiled loop: {STAGE_LOST} (at t = {sb.last_t:.9g} s)")
+                    raise SimulationError("compiled loop: " + STAGE_LOST.format(t=sb.last_t))
                 if sb.status == STATUS_DIVERGED:  # the callback kept the warning counters of the stopping step
                     break
                 if badqacc(d).number > badqacc0:
