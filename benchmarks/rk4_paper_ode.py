@@ -13,7 +13,7 @@ systems are therefore compared, each against its own DOP853 rtol 1e-12 reference
   B. the sampled-data closed loop the testbed simulates: the law at the start of every 1 ms control period, its
      torque held, its states advanced once per period. The ODE solvers integrate the plant (I, Mgl, K, J, B of
      case a) over each period with the torque held, restarting at each period (the torque jumps there, which a
-     solver must not step across); the law between periods is ode_reference's law in plain floats with
+     solver must not step across); the law at each period's start is ode_reference's, in plain floats, with
      DSCController.advance's update. The testbed runs RK4 with the plant step dt = 1 ms / m (the law every m
      steps). This is the like-for-like comparison of integrators for what the testbed computes.
 
@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import subprocess
 import sys
@@ -53,6 +54,7 @@ RTOL_REF, ATOL_REF = 1e-12, 1e-13  # the DOP853 reference
 RTOL_LSODA, ATOL_LSODA = 1e-8, 1e-10  # as fast_path.md's LSODA rows
 SPEC = LoopSpec(case="a")  # printed bounds, eq. (37) filter start, initial 'reference'
 LINES: list[str] = []
+W_LSODA_CONTINUOUS: list[float] = []  # (wall [s], error [rad]) of LSODA on the continuous loop, from section A
 
 
 def emit(line: str = "") -> None:
@@ -77,6 +79,16 @@ def uptime() -> str:
         return "(uptime not available)"
 
 
+def cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "cpu unknown"
+
+
 def commit() -> str:
     root = Path(__file__).resolve().parents[1]
     try:
@@ -98,7 +110,7 @@ def testbed(dt: float, *, integrator: str = "RK4", backend: str = "compiled", co
 
 
 # ---- B: the sampled-data loop integrated by scipy, period by period ---------------------------------------------
-def sampled_loop(method: str, rtol: float, atol: float, periods: int):
+def sampled_loop(method: str, rtol: float, atol: float, periods: int, max_step: float = math.inf):
     """The sampled-data closed loop: at t_k = k PERIOD the law of ode_reference (plain floats) at the state, its
     torque held over [t_k, t_k+1] while solve_ivp integrates the plant, the filters and theta-hat advanced as
     DSCController.advance does (exact for the held x3*, x4*, Lambda). Returns (t (periods+1,), q1 (periods+1,))."""
@@ -120,7 +132,7 @@ def sampled_loop(method: str, rtol: float, atol: float, periods: int):
         def plant(t, y, u=u):
             return [y[1], (-Mgl * sin(y[0]) - K * (y[0] - y[2])) / I, y[3], (u - B * y[3] - K * (y[2] - y[0])) / J]
 
-        sol = solve_ivp(plant, (t0, t0 + PERIOD), x, method=method, rtol=rtol, atol=atol)
+        sol = solve_ivp(plant, (t0, t0 + PERIOD), x, method=method, rtol=rtol, atol=atol, max_step=max_step)
         x = [float(v) for v in sol.y[:, -1]]
         ctl = [x3s + (ctl[0] - x3s) * e3, x4s + (ctl[1] - x4s) * e4, ctl[2] * dec + lam * (1 - dec) / sigma]
         q1[k + 1] = x[0]
@@ -143,6 +155,7 @@ def section_continuous(repeats: int, dts: tuple[float, ...]) -> None:
                                                atol=ATOL_LSODA, t_eval=t_eval), repeats)
     truth = ref.y[0]
     e_lsoda = err(lsoda.y[0], truth)
+    W_LSODA_CONTINUOUS[:] = [w_lsoda, e_lsoda]
     emit("| integration | wall [s] | max abs q1 error vs DOP853 rtol 1e-12 [rad] |")
     emit("|---|---|---|")
     emit(f"| solve_ivp DOP853 rtol 1e-12 atol 1e-13 (reference; ode_reference's right-hand side) | {w_ref:.2f} | 0 |")
@@ -175,14 +188,14 @@ def section_sampled(repeats: int, ms: tuple[int, ...]) -> None:
     emit()
     periods = int(round(DURATION / PERIOD))
     (t, truth), w_ref = best_of(lambda: sampled_loop("DOP853", RTOL_REF, ATOL_REF, periods), 1)
-    (_, looser), _ = best_of(lambda: sampled_loop("DOP853", 1e-10, 1e-11, periods), 1)
+    (_, finer), _ = best_of(lambda: sampled_loop("DOP853", RTOL_REF, ATOL_REF, periods, PERIOD / 8), 1)
     (_, lsoda), w_lsoda = best_of(lambda: sampled_loop("LSODA", RTOL_LSODA, ATOL_LSODA, periods), 1)
     e_lsoda = err(lsoda, truth)
     emit("| integration | wall [s] | max abs q1 error vs DOP853 rtol 1e-12 of the sampled loop [rad] |")
     emit("|---|---|---|")
     emit(f"| solve_ivp DOP853 rtol 1e-12 atol 1e-13, restarted every period (reference) | {w_ref:.2f} | 0 |")
-    emit(f"| solve_ivp DOP853 rtol 1e-10 atol 1e-11, restarted every period (the reference's resolution) | | "
-         f"{err(looser, truth):.3g} |")
+    emit(f"| solve_ivp DOP853 rtol 1e-12 atol 1e-13, restarted every period, max_step = period / 8 (another step "
+         f"sequence: the reference's resolution) | | {err(finer, truth):.3g} |")
     emit(f"| solve_ivp LSODA rtol 1e-8 atol 1e-10, restarted every period | {w_lsoda:.2f} | {e_lsoda:.3g} |")
     rows = {}
     for m in ms:
@@ -196,16 +209,23 @@ def section_sampled(repeats: int, ms: tuple[int, ...]) -> None:
     emit(f"| testbed compiled, semi-implicit Euler, dt = {PERIOD:g} s | {w_eu:.3f} | "
          f"{err(r_eu['q1'][:, 0], truth):.3g} |")
     emit()
-    r1, w1, e1 = rows[ms[0]]
+    r1 = rows[ms[0]][0]
     same = all(np.array_equal(r1[k], r_py[k]) for k in r1.signals)
     matched = next((m for m in ms if rows[m][2] <= e_lsoda), None)
     emit(f"Compiled and Python RK4 loops at dt = {PERIOD:g} s: {'bit for bit the same record' if same else 'DIFFER'} "
-         "(tests/test_rk4_compiled.py). The RK4 step that matches LSODA rtol 1e-8's error "
-         f"({e_lsoda:.2g} rad): " + (
-             f"dt = {PERIOD / matched:g} s, the largest step tried (a step cannot exceed the 1 ms control period "
-             f"without changing the system), with error {rows[matched][2]:.2g} rad; compiled RK4 there took "
-             f"{rows[matched][1]:.3f} s against LSODA's {w_lsoda:.2f} s ({w_lsoda / rows[matched][1]:.0f}x) on this "
-             "system" if matched is not None else "none of the steps tried") + ".")
+         "(tests/test_rk4_compiled.py). Below dt = 1 ms RK4's error grows with the number of steps: at 1 ms its "
+         "truncation error is already below the rounding of the run (and of the reference, the row with max_step), "
+         "so no smaller step is more accurate. ")
+    if matched is None:
+        emit(f"None of the RK4 steps tried reaches LSODA rtol 1e-8's error ({e_lsoda:.2g} rad).")
+    else:
+        emit(f"RK4 matches LSODA rtol 1e-8's error on this system ({e_lsoda:.2g} rad) already at dt = "
+             f"{PERIOD / matched:g} s, the largest step the system allows (a longer step would move the law's "
+             f"sampling instants), with {rows[matched][2]:.2g} rad; compiled it took {rows[matched][1]:.3f} s against "
+             f"{w_lsoda:.2f} s for LSODA restarted every period ({w_lsoda / rows[matched][1]:.0f}x) and "
+             f"{W_LSODA_CONTINUOUS[0]:.2f} s for LSODA on the continuous loop of section A "
+             f"({W_LSODA_CONTINUOUS[0] / rows[matched][1]:.1f}x; error {W_LSODA_CONTINUOUS[1]:.2g} rad against that "
+             "loop's reference, each error measured against the DOP853 reference of the system integrated).")
     emit()
 
 
@@ -220,9 +240,10 @@ def main(argv=None) -> int:
     testbed(PERIOD, integrator="Euler")()
     emit("# The paper's 20 s single-link run: compiled RK4 against LSODA rtol 1e-8 (benchmarks/rk4_paper_ode.py)")
     emit()
-    emit(f"Command `python benchmarks/rk4_paper_ode.py {' '.join(argv if argv is not None else sys.argv[1:])}`, "
+    command = " ".join(["python benchmarks/rk4_paper_ode.py", *(argv if argv is not None else sys.argv[1:])])
+    emit(f"Command `{command}`, "
          f"commit {commit()}; MuJoCo {mujoco.__version__}, numba {numba.__version__}, SciPy {scipy.__version__}, "
-         f"Python {platform.python_version()}, {platform.machine()}, {platform.processor() or 'cpu ?'}.")
+         f"Python {platform.python_version()}, {platform.machine()}, {cpu()} ({os.cpu_count()} CPUs).")
     emit()
     emit(f"Load at the start: `{load0}`. The cores are shared with other jobs: every wall time is an upper bound "
          "(fastest of the repeats, after a warm-up that compiled the law).")
