@@ -34,8 +34,11 @@ option at a non-default value is refused), :class:`~fjr_mujoco.controllers.backs
 :mod:`fjr_mujoco.compiled.laws.backstepping`),
 with :class:`~fjr_mujoco.bounds.PolynomialBounds` bounding functions, the five model-based baselines on their
 nominal model (:mod:`fjr_mujoco.compiled.laws.baselines`), references :class:`~fjr_mujoco.reference.Sinusoid` and
-:class:`~fjr_mujoco.reference.PointToPoint` (degree 5), the Euler-family
-integrators (RK4 calls the callback at every stage), and disturbances given as
+:class:`~fjr_mujoco.reference.PointToPoint` (degree 5), every MuJoCo integrator (RK4 calls the callback at
+each of its 4 stages: the law runs at the first, inside the step's mj_forward, and the callback returns at the
+others, so the torque and disturbance are held over the step and the law's states advance once per control period,
+as the Python loop's mj_forward + mj_step; a call at a time that is not the next stage's stops the run with
+SimulationError), and disturbances given as
 :class:`~fjr_mujoco.stepping.TorqueTerms` (those of :func:`~fjr_mujoco.perturb.make_disturbance` and the paper's
 case b). The non-ideal sensing wrapper compiles around any of these (:mod:`fjr_mujoco.compiled.laws.nonideal`: its numpy
 noise is drawn in Python between chunks, ``Kernel.before_chunk``; one simulation at a time). A controller class
