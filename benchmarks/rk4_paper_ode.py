@@ -212,14 +212,15 @@ def section_sampled(repeats: int, ms: tuple[int, ...]) -> None:
     r1 = rows[ms[0]][0]
     same = all(np.array_equal(r1[k], r_py[k]) for k in r1.signals)
     matched = next((m for m in ms if rows[m][2] <= e_lsoda), None)
-    emit(f"Compiled and Python RK4 loops at dt = {PERIOD:g} s: {'bit for bit the same record' if same else 'DIFFER'} "
-         "(tests/test_rk4_compiled.py). Below dt = 1 ms RK4's error grows with the number of steps: at 1 ms its "
-         "truncation error is already below the rounding of the run (and of the reference, the row with max_step), "
-         "so no smaller step is more accurate. ")
+    text = (f"Compiled and Python RK4 loops at dt = {PERIOD:g} s: "
+            f"{'bit for bit the same record' if same else 'DIFFER'} (tests/test_rk4_compiled.py). The reference "
+            f"resolves {err(finer, truth):.1g} rad (the row with max_step); RK4's error there grows as the step "
+            "shrinks, with the number of steps: at 1 ms its truncation error is already below the rounding the run "
+            "accumulates, and no smaller step is more accurate. ")
     if matched is None:
-        emit(f"None of the RK4 steps tried reaches LSODA rtol 1e-8's error ({e_lsoda:.2g} rad).")
+        emit(text + f"None of the RK4 steps tried reaches LSODA rtol 1e-8's error ({e_lsoda:.2g} rad).")
     else:
-        emit(f"RK4 matches LSODA rtol 1e-8's error on this system ({e_lsoda:.2g} rad) already at dt = "
+        emit(text + f"RK4 matches LSODA rtol 1e-8's error on this system ({e_lsoda:.2g} rad) already at dt = "
              f"{PERIOD / matched:g} s, the largest step the system allows (a longer step would move the law's "
              f"sampling instants), with {rows[matched][2]:.2g} rad; compiled it took {rows[matched][1]:.3f} s against "
              f"{w_lsoda:.2f} s for LSODA restarted every period ({w_lsoda / rows[matched][1]:.0f}x) and "

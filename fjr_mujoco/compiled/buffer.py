@@ -34,9 +34,8 @@ UNSIZED = 1 << 31  # nominal length of MuJoCo arrays the callback indexes only a
 STATUS_RUNNING, STATUS_DIVERGED, STATUS_STAGE_LOST = 0, 1, 2
 #: What STATUS_STAGE_LOST means, for the loops' SimulationError.
 STAGE_LOST = ("the control callback was called out of the RK4 integrator's stage order in the step from "
-              "t = {t:.9g} s (at a time other than the next stage's: mj_forward called on the running MjData, or "
-              "MuJoCo's reset of a bad position or velocity before the step), so the torque would be held over the "
-              "wrong stages; the run is stopped")
+              "t = {t:.9g} s (at a time other than the next stage's, as when mj_forward is called on the running "
+              "MjData), so the torque would be held over the wrong stages; the run is stopped")
 
 
 @dataclass

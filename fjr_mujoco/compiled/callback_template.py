@@ -103,8 +103,9 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
     if stages > 1:  # RK4: this step's call number s (0 inside its mj_forward, 1-3 its further stages)
         s = int(b[H_STAGE])
         b[H_STAGE] = (s + 1) % stages
-        # each call's time as MuJoCo computes it (t0 + dt C, C = 1/2, 1/2, 1; the next step starts at t0 + dt):
-        # any other time means a call out of the stage order, which this count would misplace
+        # each call's time as MuJoCo computes it (t0 + dt C, C = 1/2, 1/2, 1; the next step starts at t0 + dt,
+        # checked on MuJoCo 4.1.0): any other time means a call out of the stage order, which this count would
+        # misplace
         want = b[H_LAST_T] + b[H_DT] * (1.0 if s == 0 or s == 3 else 0.5)
         if (s > 0 or k > 0) and t != want:
             b[H_STATUS] = STATUS_STAGE_LOST
