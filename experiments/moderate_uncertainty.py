@@ -51,6 +51,7 @@ def one(model: str, controller: str, samples: int, out: Path, fresh: bool) -> di
     from fjr_mujoco.cli.common import load_study_spec
     from fjr_mujoco.errors import FjrError
     from fjr_mujoco.sweep import SweepConfig, run_sweep
+    from fjr_mujoco.sweep.store import load_records
 
     row: dict = {"model": model, "controller": controller, "samples": samples}
     folder = out / f"{model}_{controller}"
@@ -62,7 +63,7 @@ def one(model: str, controller: str, samples: int, out: Path, fresh: bool) -> di
         run_sweep(cfg, samples, folder, workers=WORKERS, progress=False, figures=False, batch=BATCH)
     except FjrError as exc:
         return {**row, "status": "refused", "why": f"{type(exc).__name__}: {exc}"}
-    recs = [json.loads(p.read_text()) for p in sorted((folder / "samples").glob("[0-9]*.json"))]
+    recs = load_records(folder)
     valid = [r for r in recs if r["status"] != "invalid"]
     bounded = sum(r["status"] == "ok" for r in valid)
     err = [r["metrics"]["max_abs_error"] if r["status"] == "ok" else math.inf for r in valid]

@@ -238,11 +238,11 @@ def run_pair(cfg: CompareConfig, model: str, controller: str, out: Path, *, prog
 
 def sample_records(out: Path, model: str, controller: str, samples: int) -> list[dict] | None:
     """The first ``samples`` sample records of a pair's sweep, in index order (None if it ran none)."""
-    sdir = _run_dir(out, model, controller) / "sweep" / "samples"
-    if not sdir.is_dir():
+    from fjr_mujoco.sweep.store import LEGACY_DIR, RECORDS_DIR, load_records
+    sdir = _run_dir(out, model, controller) / "sweep"
+    if not (sdir / RECORDS_DIR).is_dir() and not (sdir / LEGACY_DIR).is_dir():
         return None
-    return [json.loads((sdir / f"{i:06d}.json").read_text()) for i in range(samples)
-            if (sdir / f"{i:06d}.json").is_file()]
+    return [r for r in load_records(sdir) if r["index"] < samples]
 
 
 def _error_or_inf(rec: dict) -> float:

@@ -211,15 +211,40 @@ def _set_tensor(m: mujoco.MjModel, b: int, inertia: np.ndarray) -> None:
     m.body_iquat[b] = q
 
 
-def apply_changes(robot: RobotModel, changes: Mapping[str, float]) -> RobotModel:
+#: The MjModel fields :func:`apply_changes` writes (the constants ``mj_setConst`` derives from them are recomputed
+#: after every change); :func:`reset_changes` restores exactly these. tests/test_sweep_store.py checks that a
+#: reused model equals a fresh copy on every field after any sequence of changes.
+CHANGED_FIELDS = ("tendon_stiffness", "tendon_stiffnesspoly", "dof_frictionloss", "actuator_ctrllimited",
+                  "actuator_forcelimited", "actuator_forcerange", "dof_armature", "dof_damping", "body_mass",
+                  "body_inertia", "body_ipos", "body_iquat")
+
+
+def reset_changes(robot: RobotModel, into: mujoco.MjModel) -> None:
+    """Restore in ``into`` (a copy of ``robot.model``, possibly changed by :func:`apply_changes`) the nominal
+    values of every field :func:`apply_changes` writes."""
+    for name in CHANGED_FIELDS:
+        np.copyto(getattr(into, name), getattr(robot.model, name))
+
+
+def apply_changes(robot: RobotModel, changes: Mapping[str, float], *,
+                  into: mujoco.MjModel | None = None) -> RobotModel:
     """A copy of ``robot`` with the named model parameters set to the given values (the original is untouched).
 
     Changes are applied in a fixed order whatever the order of ``changes``: per-joint drive and link parameters,
     then the rotor bodies, then the payload. The result is checked for physical validity (positive masses,
     principal inertias positive and satisfying the triangle inequality, positive K and rotor inertia);
     a violation raises :class:`ConfigError` naming the parameters involved and their values.
+
+    ``into``: a model of the same structure to write into instead of a fresh copy (a sweep worker reuses a few,
+    saving the copy of the whole model, its textures included, per sample); it is reset to ``robot``'s values
+    first (:func:`reset_changes`), its time step is kept, and the result equals a fresh copy's on every field
+    but the time step.
     """
-    m = copy.deepcopy(robot.model)
+    if into is None:
+        m = copy.deepcopy(robot.model)
+    else:
+        m = into
+        reset_changes(robot, m)
     parsed = []
     for name, value in changes.items():
         i, param = split_name(robot, name)

@@ -825,7 +825,8 @@ def build_run(plan: RunPlan | RunSpec, *, plant=None, disturbance=None, nonideal
     """The controller and plant of one run.
 
     plant: the robot to simulate (default the plan's nominal robot); a perturbed copy is put on the plan's time
-    step. The controller is always built from the nominal plan. disturbance: replaces the paper case's.
+    step (a copy of it; a plant already on that step is used as given). The controller is always built from the
+    nominal plan. disturbance: replaces the paper case's.
     nonideal: a :class:`~fjr_mujoco.controllers.nonideal.NonIdeal` wrapped around the controller (its noise from
     ``rng``); its ``control_every`` sets the control period.
     """
@@ -839,7 +840,12 @@ def build_run(plan: RunPlan | RunSpec, *, plant=None, disturbance=None, nonideal
         controller = NonIdealController(controller, nonideal, rng)
     if nonideal is not None:
         control_every = int(nonideal.control_every) * control_every
-    robot = plan.robot if plant is None else plant.with_timestep(plan.dt)
+    if plant is None:
+        robot = plan.robot
+    elif float(plant.model.opt.timestep) == float(plan.dt):  # already on the plan's step (a sweep's own copy)
+        robot = plant
+    else:
+        robot = plant.with_timestep(plan.dt)
     return Run(plan=plan, robot=robot, controller=controller, reference=plan.reference,
                disturbance=disturbance if disturbance is not None else plan.disturbance,
                control_every=control_every)

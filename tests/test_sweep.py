@@ -191,20 +191,21 @@ def test_same_seed_same_table_and_figures(tmp_path):
 def test_resume_after_sigkill(tmp_path):
     full, cut = tmp_path / "full", tmp_path / "cut"
     subprocess.run(_cli(full), check=True, env=_env(), capture_output=True)
-    # one sample per task: a kill loses at most the tasks in flight, so a task of 16 samples would be all or none
+    # one sample per task (one records file each): a kill loses at most the tasks in flight, so a task of 16
+    # samples would be all or none
     p = subprocess.Popen(_cli(cut, batch=1), env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                          start_new_session=True)
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and len(list((cut / "samples").glob("[0-9]*.json"))) < 3:
+    while time.monotonic() < deadline and len(list((cut / "records").glob("*.jsonl"))) < 3:
         time.sleep(0.02)
     os.killpg(p.pid, signal.SIGKILL)  # the sweep and its worker process, mid-run
     p.wait()
-    n_before = len(list((cut / "samples").glob("[0-9]*.json")))
+    n_before = len(list((cut / "records").glob("*.jsonl")))
     assert 3 <= n_before < 10, n_before  # really interrupted midway
-    first = {f.name: f.read_bytes() for f in (cut / "samples").glob("[0-9]*.json")}
+    first = {f.name: f.read_bytes() for f in (cut / "records").glob("*.jsonl")}
     subprocess.run(_cli(cut), check=True, env=_env(), capture_output=True)
     # nothing run twice: the records written before the kill are untouched (their wall times would differ)
-    assert all((cut / "samples" / k).read_bytes() == v for k, v in first.items())
+    assert all((cut / "records" / k).read_bytes() == v for k, v in first.items())
     assert (cut / "table.csv").read_bytes() == (full / "table.csv").read_bytes()
 
 

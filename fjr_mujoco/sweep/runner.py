@@ -2,19 +2,24 @@
 
 Each sample is one closed-loop run built by :mod:`fjr_mujoco.run` from the sweep's :class:`~fjr_mujoco.run.RunSpec`:
 the controller is designed ONCE on the nominal model (the plan, cached per worker process) and runs on the
-sample's perturbed plant. Reproducibility: sample ``index`` of a sweep with seed ``seed`` draws its parameters, in
-sorted name order, from ``np.random.default_rng([seed, index])`` and its sensor noise from
-``np.random.default_rng([seed, index, 1])``; nothing else is random.
+sample's perturbed plant. A task's perturbed plants are written into model copies each worker keeps (one per
+sample of a task, made once: :class:`ModelPool`) instead of a fresh copy of the whole model per sample.
+Reproducibility: sample ``index`` of a sweep with seed ``seed`` draws its parameters, in sorted name order, from
+``np.random.default_rng([seed, index])`` and its sensor noise from ``np.random.default_rng([seed, index, 1])``;
+nothing else is random.
 
 Output folder (``run_sweep``):
 
 - ``sweep.json``: the resolved spec and settings; a resumed sweep must match it (``samples`` may grow);
-- ``samples/NNNNNN.json``: one record per finished sample, written atomically (temporary file + rename) as it
-  arrives (a task of ``batch`` samples at a time); a restarted sweep skips the indices already there, so an
-  interrupted sweep (Ctrl-C, a killed worker or process) loses at most the tasks in flight and runs nothing twice;
+- ``records/FIRST-LAST.jsonl``: the records of one task (``batch`` samples, contiguous indices), one JSON line per
+  sample, written atomically when the task returns (:mod:`fjr_mujoco.sweep.store`); a restarted sweep skips the
+  indices already there, so an interrupted sweep (Ctrl-C, a killed worker or process) loses at most the tasks in
+  flight and runs nothing twice; a damaged file is set aside (``.damaged``) with a note and its samples run again;
+  an older sweep's ``samples/NNNNNN.json`` (one file per sample) is regrouped into ``records/`` on resume;
 - ``table.csv``: one row per sample in index order (index, status, sampled parameters, metrics, diverged),
-  regenerated from ``samples/`` at the end; it holds no wall time and is byte-identical between an
-  interrupted-and-resumed and an uninterrupted run, and between executors;
+  regenerated from ``records/`` at the end (streamed: memory does not grow with the sample count); it holds no
+  wall time and is byte-identical between an interrupted-and-resumed and an uninterrupted run, and between
+  executors;
 - ``wall_times.csv``: index, wall time per sample [s] (not deterministic, kept out of ``table.csv``);
 - ``summary.json``: success rate, percentiles of max|z1| and peak |u|, worst samples (deterministic);
 - ``figures/``: error distribution, the worst cases' trajectories (re-simulated), error against each parameter.
@@ -25,9 +30,10 @@ from __future__ import annotations
 import json
 import os
 import sys
+import threading
 import time
 from collections.abc import Mapping
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -35,9 +41,9 @@ import numpy as np
 
 from fjr_mujoco.atomic import check_dir_target
 from fjr_mujoco.errors import ConfigError, OutputError
-from fjr_mujoco.result import Result, metrics, write_json, write_text
+from fjr_mujoco.result import Result, metrics, write_json
+from fjr_mujoco.sweep import store
 from fjr_mujoco.sweep.spec import Spec, resolve, sample
-from fjr_mujoco.sweep.tables import records_table, summarize
 
 BOUND_SOURCES = ("design", "paper")
 GAIN_SOURCES = ("printed", "suggested")
@@ -149,8 +155,43 @@ def nominal_plan(cfg: SweepConfig):
     return plan_run(cfg.run_spec())
 
 
-def build_sample(cfg: SweepConfig, values: Mapping[str, float], index: int):
-    """The :class:`~fjr_mujoco.run.Run` of one sample; raises ConfigError/GainError if its values are invalid."""
+class ModelPool:
+    """Copies of a robot's model on a time step, made once per worker and reused by its tasks: slot ``k`` holds
+    the perturbed plant of a task's k-th sample (:func:`fjr_mujoco.perturb.apply_changes` ``into=``), so a task's
+    plants are distinct models (a ``mujoco.batch`` runs each on its own) and no sample copies the whole model."""
+
+    def __init__(self, robot, dt: float):
+        self.robot, self.dt = robot, float(dt)
+        self._models: list = []
+
+    def model(self, k: int):
+        """The k-th reusable model (made on first use: a copy of the nominal on the pool's time step)."""
+        while len(self._models) <= k:
+            self._models.append(self.robot.with_timestep(self.dt).model)
+        return self._models[k]
+
+
+_POOLS = threading.local()  # per thread (threads of one process run tasks side by side): (model, dt) -> pool
+
+
+def model_pool(cfg: SweepConfig) -> ModelPool:
+    """This thread's :class:`ModelPool` for ``cfg``'s nominal plan."""
+    plan = nominal_plan(cfg)
+    pools = _POOLS.__dict__.setdefault("pools", {})
+    key = (id(plan.robot.model), float(plan.dt))
+    pool = pools.get(key)
+    if pool is None or pool.robot.model is not plan.robot.model:
+        if len(pools) > 8:  # a process that runs many different sweeps (tests): keep the newest few
+            pools.clear()
+        pool = pools[key] = ModelPool(plan.robot, plan.dt)
+    return pool
+
+
+def build_sample(cfg: SweepConfig, values: Mapping[str, float], index: int, *, slot: int | None = None):
+    """The :class:`~fjr_mujoco.run.Run` of one sample; raises ConfigError/GainError if its values are invalid.
+
+    ``slot``: write the perturbed plant into this process's reusable model ``slot`` (:class:`ModelPool`; the run
+    is valid until that slot is used again) instead of a fresh copy: the same run either way."""
     from fjr_mujoco.controllers.nonideal import NonIdeal
     from fjr_mujoco.perturb import apply_changes, is_model_parameter, make_disturbance
     from fjr_mujoco.run import apply_overrides, build_run
@@ -164,7 +205,12 @@ def build_sample(cfg: SweepConfig, values: Mapping[str, float], index: int):
     ni_vals = {k.partition(".")[2]: v for k, v in values.items() if k.startswith("nonideal.")}
     if gains:
         plan = replace(plan, gains=apply_overrides(plan.gains, gains, cfg.controller))
-    plant = apply_changes(base, model_vals) if model_vals else None
+    if not model_vals:
+        plant = None
+    elif slot is None:
+        plant = apply_changes(base, model_vals)
+    else:
+        plant = apply_changes(base, model_vals, into=model_pool(cfg).model(slot))
     return build_run(plan, plant=plant, disturbance=make_disturbance(base, dist_vals), nonideal=NonIdeal(**ni_vals),
                      rng=np.random.default_rng([int(cfg.seed), int(index), 1]))
 
@@ -176,7 +222,7 @@ def simulate_sample(cfg: SweepConfig, index: int) -> Result:
 
 
 def _record(cfg: SweepConfig, index: int, values: dict, r: Result | None, error: str | None, wall: float) -> dict:
-    """The record of one sample (``samples/NNNNNN.json``): its values, status, metrics and wall time."""
+    """The record of one sample (one line of a ``records/`` file): its values, status, metrics and wall time."""
     rec: dict = {"index": int(index), "values": values}
     if r is None:
         rec.update(status="invalid", error=error, metrics=None, diverged=None)
@@ -191,7 +237,8 @@ def _record(cfg: SweepConfig, index: int, values: dict, r: Result | None, error:
 
 
 def run_sample(cfg: SweepConfig, index: int) -> dict:
-    """Simulate one sample; the record stored in ``samples/NNNNNN.json``."""
+    """Simulate one sample, the plain way (a fresh model copy; :func:`run_samples` is the sweep's path and
+    gives the same record); the record stored for it in ``records/``."""
     from fjr_mujoco.errors import GainError
     t0 = time.perf_counter()
     values = sample(cfg.spec, cfg.seed, index)
@@ -203,52 +250,65 @@ def run_sample(cfg: SweepConfig, index: int) -> dict:
 
 
 def run_samples(cfg: SweepConfig, indices: list[int]) -> list[dict]:
-    """Simulate several samples together: those whose run compiles (:func:`fjr_mujoco.compiled.compiled_kernel`,
-    not the non-ideal wrapper, which runs compiled one at a time) and share a control period are stepped as one
-    ``mujoco.batch`` (:func:`fjr_mujoco.compiled.batch.simulate_batch`, one
-    thread: parallelism comes from the executor's workers), the others one at a time. Each record equals
-    :func:`run_sample`'s (the batch is bit-identical to lone compiled runs), except its wall time, which is the
-    batch's divided by its members."""
+    """Simulate several samples together (one executor task): each is built once, into this worker's reusable
+    models (:class:`ModelPool`); those whose run compiles (:func:`fjr_mujoco.compiled.compiled_kernel`, not the
+    non-ideal wrapper, which runs compiled one at a time) and share a control period are stepped as one
+    ``mujoco.batch`` (:func:`fjr_mujoco.compiled.batch.simulate_batch`, one thread: parallelism comes from the
+    executor's workers), the others one at a time. Each record equals :func:`run_sample`'s (the batch is
+    bit-identical to lone compiled runs, the reused models to fresh copies), except its wall time, which for a
+    batch is the batch's divided by its members."""
     from fjr_mujoco import compiled
     from fjr_mujoco.compiled import batch
     from fjr_mujoco.errors import GainError
 
     recs: dict[int, dict] = {}
-    runs: dict[int, tuple[dict, object]] = {}
+    runs: dict[int, tuple[dict, object, float]] = {}  # index -> (values, run, build time [s])
     groups: dict[int | None, list[int]] = {}
-    for i in indices:
+    for slot, i in enumerate(indices):
         t0 = time.perf_counter()
         values = sample(cfg.spec, cfg.seed, i)
         try:
-            run = build_sample(cfg, values, i)
+            run = build_sample(cfg, values, i, slot=slot)
         except (ConfigError, GainError) as exc:
             recs[i] = _record(cfg, i, values, None, str(exc), time.perf_counter() - t0)
             continue
-        runs[i] = (values, run)
         fits = run.plan.spec.backend != "python"
         if fits:  # compiles, and may share a batch
             try:
                 fits = compiled.compiled_kernel(run.robot, run.controller, run.reference, run.disturbance).batchable
             except ConfigError:
                 fits = False
+        runs[i] = (values, run, time.perf_counter() - t0)
         groups.setdefault(run.control_every if fits else None, []).append(i)
+
+    def alone(i: int) -> None:  # the run already built, simulated as simulate_sample would
+        values, run, t_build = runs[i]
+        t0 = time.perf_counter()
+        try:
+            r = run.simulate(meta={"sample": i, "values": values})
+        except (ConfigError, GainError) as exc:
+            recs[i] = _record(cfg, i, values, None, str(exc), t_build + time.perf_counter() - t0)
+            return
+        recs[i] = _record(cfg, i, values, r, None, t_build + time.perf_counter() - t0)
+
     for key, idx in groups.items():
         if key is None or len(idx) == 1:
-            recs.update({i: run_sample(cfg, i) for i in idx})
+            for i in idx:
+                alone(i)
             continue
         t0 = time.perf_counter()
         members = [runs[i][1] for i in idx]
         plan = members[0].plan
         try:
             results = batch.simulate_batch([m.robot for m in members], [m.controller for m in members],
-                                              plan.reference,
-                                     duration=plan.spec.duration, initial=plan.initial, control_every=key,
-                                     record_every=plan.record_every, disturbances=[m.disturbance for m in members],
-                                     nthread=1)
+                                           plan.reference, duration=plan.spec.duration, initial=plan.initial,
+                                           control_every=key, record_every=plan.record_every,
+                                           disturbances=[m.disturbance for m in members], nthread=1)
         except (ConfigError, GainError):  # e.g. an initial state that cannot be found for one member: one by one
-            recs.update({i: run_sample(cfg, i) for i in idx})
+            for i in idx:
+                alone(i)
             continue
-        wall = (time.perf_counter() - t0) / len(idx)
+        wall = (time.perf_counter() - t0 + sum(runs[i][2] for i in idx)) / len(idx)
         for i, r in zip(idx, results, strict=True):
             recs[i] = _record(cfg, i, runs[i][0], r, None, wall)
     return [recs[i] for i in indices]
@@ -309,19 +369,25 @@ def die_with_parent(parent: int) -> None:
 
 def run_sweep(cfg: SweepConfig, samples: int, out: str | os.PathLike[str], *, workers: int | None = None,
               scheduler: str | None = None, executor: Executor | None = None, progress: bool = True,
-              figures: bool = True, batch: int = 1) -> dict:
+              figures: bool = True, batch: int = 1, info: dict | None = None) -> dict:
     """Run (or resume) ``samples`` samples into ``out``; returns the summary. See the module docstring.
 
-    ``batch``: samples per executor task, stepped together by :func:`run_samples` (1: one sample per task, the
-    plain path); the records, and so table.csv and summary.json, are the same either way."""
+    ``batch``: samples per executor task (one records file each), stepped together by :func:`run_samples`
+    where their runs compile; the records, and so table.csv and summary.json, are the same for any batch.
+    At most :data:`TASKS_PER_WORKER` tasks per worker are in flight, so memory does not grow with ``samples``.
+    ``info``: if given, filled with this call's counts and timing (not deterministic, so not in the summary):
+    ``ran`` (samples run now), ``reused`` (found done), ``wall_s`` (from start to the last record written, [s]),
+    ``rate`` (samples run per second of ``wall_s``)."""
+    t_start = time.perf_counter()
     if samples < 1:
         raise ConfigError(f"--samples must be >= 1, got {samples}")
     if int(batch) != batch or batch < 1:
         raise ConfigError(f"--batch must be a whole number >= 1, got {batch}")
     out = Path(out)
     check_dir_target(out, what="sweep output folder", files=OUTPUT_FILES)  # before any work
-    if (out / "figures").exists() and not (out / "figures").is_dir():
-        raise OutputError(f"sweep output folder {out}: '{out / 'figures'}' is a file where the figures folder goes")
+    for sub in ("figures", store.RECORDS_DIR):
+        if (out / sub).exists() and not (out / sub).is_dir():
+            raise OutputError(f"sweep output folder {out}: '{out / sub}' is a file where the {sub} folder goes")
     plan = nominal_plan(cfg)  # bad settings are refused here, before anything is written
     cfg = replace(cfg, spec=resolve(cfg.spec, plan.robot, plan.gains, cfg.controller))
     check_fixed(cfg, plan)
@@ -335,53 +401,94 @@ def run_sweep(cfg: SweepConfig, samples: int, out: str | os.PathLike[str], *, wo
                               f"or delete it")
     else:
         write_json(cfg_file, ident)
-    sdir = out / "samples"
-    sdir.mkdir(parents=True, exist_ok=True)
-    done = {int(p.stem) for p in sdir.glob("[0-9]*.json")}
-    todo = [i for i in range(samples) if i not in done]
+    rdir = out / store.RECORDS_DIR
+    rdir.mkdir(parents=True, exist_ok=True)
+    store.migrate_legacy(out)
+    stored = store.scan(out)
+    todo = [i for i in range(samples) if i not in stored.done]
+    tasks = store.chunks(todo, int(batch))
 
     from tqdm import tqdm
     bar = tqdm(total=samples, initial=samples - len(todo), disable=not progress, desc="fjr sweep", unit="sample",
                file=sys.stderr)
     own, client = (None, None) if executor is not None or not todo else _make_executor(workers, scheduler)
     ex = executor if executor is not None else own
-    futures = {}
+    pending: set = set()
     try:
-        if todo:
-            if batch == 1:
-                futures = {ex.submit(run_sample, cfg, i): i for i in todo}
-            else:
-                futures = {ex.submit(run_samples, cfg, todo[k:k + batch]): k for k in range(0, len(todo), batch)}
-            for fut in as_completed(futures):
-                got = fut.result()
-                for rec in got if isinstance(got, list) else [got]:
-                    write_json(sdir / f"{rec['index']:06d}.json", rec)
-                    bar.update(1)
+        if tasks:
+            window = TASKS_PER_WORKER * _worker_count(ex, client, workers)
+            queue = iter(tasks)
+            for task in queue:
+                pending.add(ex.submit(run_samples, cfg, task))
+                if len(pending) >= window:
+                    break
+            while pending:
+                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    recs = fut.result()
+                    store.write_task(rdir, recs)
+                    bar.update(len(recs))
+                for task in queue:  # refill the window
+                    pending.add(ex.submit(run_samples, cfg, task))
+                    if len(pending) >= window:
+                        break
     finally:
         bar.close()
-        for f in futures:
+        for f in pending:
             f.cancel()
         if own is not None:
             own.shutdown(wait=True, **({"cancel_futures": True} if isinstance(own, ProcessPoolExecutor) else {}))
         if client is not None:
             client.close()
+    wall = time.perf_counter() - t_start
+    if info is not None:
+        info.update(ran=len(todo), reused=samples - len(todo), wall_s=wall, rate=len(todo) / wall if wall > 0 else 0.0)
     return finish(cfg, samples, out, figures=figures)
 
 
+#: tasks kept in flight per worker: enough that no worker waits while the parent writes a finished task's file
+TASKS_PER_WORKER = 2
+
+
+def _worker_count(ex, client, workers: int | None) -> int:
+    """How many tasks ``ex`` runs at once: a Dask client's threads, a pool's workers, else the CPU count."""
+    if client is not None:
+        try:
+            return max(1, sum(client.nthreads().values()))
+        except Exception:  # noqa: BLE001 (a scheduler that does not say: the local guess)
+            pass
+    return int(getattr(ex, "_max_workers", None) or workers or os.cpu_count() or 1)
+
+
 def finish(cfg: SweepConfig, samples: int, out: Path, *, figures: bool = True) -> dict:
-    """Regenerate table.csv, wall_times.csv, summary.json and the figures from ``out/samples``."""
-    records = [json.loads((out / "samples" / f"{i:06d}.json").read_text()) for i in range(samples)]
+    """Regenerate table.csv, wall_times.csv, summary.json and the figures from ``out/records`` (streamed: one
+    records file in memory at a time, a few floats per sample kept for the percentiles and figures)."""
+    from fjr_mujoco.atomic import atomic_path
+    from fjr_mujoco.sweep.figures import FigureColumns
+    from fjr_mujoco.sweep.tables import Summary, table_joints, table_rows
+
+    out = Path(out)
+    stored = store.scan(out, check=False)
     names = sorted(cfg.spec.parameters)
-    write_text(out / "table.csv", records_table(records, names))
-    write_text(out / "wall_times.csv", "index,wall_time_s\n" + "".join(
-        f"{r['index']},{r['wall_time_s']!r}\n" for r in records))
-    summary = summarize(records)
-    write_json(out / "summary.json", summary)
+    joints = table_joints(store.iter_records(out, samples, stored))  # reads up to the first record with metrics
+    summary = Summary()
+    cols = FigureColumns(cfg) if figures else None
+    with atomic_path(out / "table.csv") as t_tmp, atomic_path(out / "wall_times.csv") as w_tmp, \
+            open(t_tmp, "w", encoding="utf-8", newline="") as ft, open(w_tmp, "w", encoding="utf-8", newline="") as fw:
+        fw.write("index,wall_time_s\n")
+
+        def feed():
+            for r in store.iter_records(out, samples, stored):
+                summary.add(r)
+                if cols is not None:
+                    cols.add(r)
+                fw.write(f"{r['index']},{r['wall_time_s']!r}\n")
+                yield r
+
+        ft.writelines(table_rows(feed(), names, joints))
+    result = summary.result()
+    write_json(out / "summary.json", result)
     if figures:
         from fjr_mujoco.sweep.figures import plot_sweep
-        plot_sweep(cfg, records, out / "figures", resimulate=simulate_sample)
-    return summary
-
-
-
-
+        plot_sweep(cfg, cols, out / "figures", resimulate=simulate_sample, worst_records=summary.worst())
+    return result
