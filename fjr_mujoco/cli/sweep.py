@@ -85,13 +85,17 @@ def cmd(a: argparse.Namespace) -> int:
 
         from fjr_mujoco.tune import gains_file_spec
         cfg = replace(cfg, gain=gains_file_spec(cfg.run_spec(), a.gains_file).gain)
+    info: dict = {}
     s = run_sweep(cfg, a.samples, a.out, workers=a.workers, scheduler=a.scheduler, progress=not a.no_progress,
-                  figures=not a.no_figures, batch=a.batch)
+                  figures=not a.no_figures, batch=a.batch, info=info)
     err = s["max_abs_error_total"] or {}
+    print(f"fjr sweep: ran {info['ran']} samples in {info['wall_s']:.1f} s ({info['rate']:.1f} samples/s, start-up "
+          f"included; {info['reused']} already done)")
     print(f"fjr sweep: {s['samples']} samples: {s['ok']} ok, {s['diverged']} diverged, {s['invalid']} invalid "
           f"(success rate {s['success_rate']:.3g}); median max|z1| = {err.get('p50', float('nan')):.4g} rad, "
           f"worst {err.get('max', float('nan')):.4g} rad")
-    print(f"  wrote {Path(a.out) / 'table.csv'}, {Path(a.out) / 'summary.json'}, {Path(a.out) / 'figures'}")
+    print(f"  wrote {Path(a.out) / 'table.csv'}, {Path(a.out) / 'summary.json'}, {Path(a.out) / 'figures'} "
+          f"(records: {Path(a.out) / 'records'})")
     if s["invalid"] == s["samples"]:
         first = " ".join(str((s.get("invalid_examples") or ["?"])[0]).split())
         print(f"fjr: error: every one of the {s['samples']} samples is invalid (first: {first})", file=sys.stderr)
