@@ -37,8 +37,8 @@ def _table(out: Path, name: str = "table.csv") -> list[dict]:
 
 
 def _samples(out: Path, controller: str) -> list[dict]:
-    sdir = out / "runs/two_link_paper" / controller / "sweep/samples"
-    return [json.loads(p.read_text()) for p in sorted(sdir.glob("[0-9]*.json"))]
+    from fjr_mujoco.sweep.store import load_records  # the sweep's records, one file per task (records/)
+    return load_records(out / "runs/two_link_paper" / controller / "sweep")
 
 
 def test_every_controller_runs_the_same_samples(compared):
