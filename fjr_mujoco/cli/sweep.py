@@ -21,8 +21,9 @@ from fjr_mujoco.errors import ConfigError
 
 def add_parser(sub) -> None:
     s = sub.add_parser("sweep", help="Monte Carlo / gain study over a perturbation spec", description=(
-        "Run --samples samples of SPEC (TOML, see fjr_mujoco/sweep.py) on MODEL, resumably, and write "
-        "DIR/table.csv, DIR/summary.json, DIR/figures/. Re-running the same command resumes."))
+        "Run --samples samples of SPEC (TOML, see fjr_mujoco/sweep/spec.py) on MODEL, resumably, and write "
+        "DIR/records/ (one JSON-lines file per task), DIR/table.csv, DIR/summary.json, DIR/figures/. Re-running the "
+        "same command resumes."))
     s.add_argument("spec", help="perturbation spec (TOML)")
     s.add_argument("--model", required=True, help="model name (see 'fjr models') or path to an MJCF file")
     s.add_argument("--controller", default="dsc", help=f"controller: {', '.join(controller_names())} (default dsc)")
@@ -57,8 +58,8 @@ def add_parser(sub) -> None:
     s.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask distributed scheduler address (e.g. tcp://host:8786) instead of local processes")
     s.add_argument("--batch", type=int, default=16, metavar="N",
-                   help="samples per worker task, stepped together by mujoco.batch when their runs compile "
-                        "(default 16; 1: one at a time); the results are the same")
+                   help="samples per worker task (one DIR/records file each), stepped together by mujoco.batch "
+                        "when their runs compile (default 16; 1: one at a time); the results are the same")
     s.add_argument("--no-figures", action="store_true", help="skip the figures")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
 
