@@ -156,14 +156,20 @@ def iter_records(out: Path, samples: int, stored: Stored | None = None) -> Itera
 
 
 def load_records(out: Path) -> list[dict]:
-    """Every stored record of a sweep folder in index order (gaps allowed: the records that are there)."""
+    """Every stored record of a sweep folder in index order (gaps allowed: the records that are there), those of
+    an older sweep's per-sample files included; changes nothing on disk (a damaged file raises OutputError)."""
     out = Path(out)
-    migrate_legacy(out)
-    stored = scan(out, check=False)
-    recs = []
-    for first, last, p in stored.files:
-        recs.extend(_read(p, first, last))
-    return recs
+    recs = {}
+    for first, last, p in scan(out, check=False).files:
+        try:
+            recs.update((r["index"], r) for r in _read(p, first, last))
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise OutputError(f"{p}: cannot be read ({exc}); run the sweep again to rerun its samples") from None
+    ldir = out / LEGACY_DIR
+    for p in ldir.glob("[0-9]*.json") if ldir.is_dir() else []:
+        if p.stem.isdigit() and int(p.stem) not in recs:
+            recs[int(p.stem)] = json.loads(p.read_text(encoding="utf-8"))
+    return [recs[i] for i in sorted(recs)]
 
 
 def migrate_legacy(out: Path, *, note=None) -> int:
