@@ -52,8 +52,9 @@ def spec_shown_note() -> str:
             "mujoco.batch")
 
 
-def tree_rss(pid: int) -> tuple[int, int]:
-    """(bytes of resident memory summed over ``pid`` and its descendants, number of processes)."""
+def tree_rss(pid: int) -> tuple[int, int, int]:
+    """(bytes of resident memory summed over ``pid`` and its descendants, number of processes, bytes of ``pid``
+    alone)."""
     children: dict[int, list[int]] = {}
     for d in os.listdir("/proc"):
         if not d.isdigit():
@@ -64,7 +65,7 @@ def tree_rss(pid: int) -> tuple[int, int]:
         except (OSError, IndexError, ValueError):
             continue
         children.setdefault(ppid, []).append(int(d))
-    total, n, stack = 0, 0, [pid]
+    total, n, own, stack = 0, 0, 0, [pid]
     while stack:
         p = stack.pop()
         try:
@@ -75,8 +76,9 @@ def tree_rss(pid: int) -> tuple[int, int]:
         if m:
             total += int(m.group(1)) * 1024
             n += 1
+            own = own or (int(m.group(1)) * 1024 if p == pid else 0)
         stack.extend(children.get(p, []))
-    return total, n
+    return total, n, own
 
 
 def stored(out: Path) -> int:
@@ -96,9 +98,9 @@ def run(cmd: list[str], out: Path, trace: list, t_origin: float, kill_at: int | 
     with tempfile.TemporaryFile("w+") as log:
         p = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.DEVNULL, start_new_session=True)
         while p.poll() is None:
-            rss, n = tree_rss(p.pid)
+            rss, n, own = tree_rss(p.pid)
             done = stored(out)
-            trace.append((time.perf_counter() - t_origin, rss, n, os.getloadavg()[0], done))
+            trace.append((time.perf_counter() - t_origin, rss, n, os.getloadavg()[0], done, own))
             if kill_at is not None and done >= kill_at:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
@@ -119,6 +121,7 @@ def main() -> None:
                          "of examples/specs/moderate_uncertainty.toml (no sensor noise: a task's samples share one "
                          "mujoco.batch), written to a TOML file in the sweep's parent folder")
     ap.add_argument("--kill-at", type=float, default=None, metavar="F", help="kill at this fraction, then resume")
+    ap.add_argument("--results", default=str(OUT), help=f"the page to write (default {OUT.relative_to(ROOT)})")
     ap.add_argument("--out", default=None, help="sweep folder (default: a temporary one, removed at the end)")
     a = ap.parse_args()
     out = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="fjr-sweep-100k-")) / "sweep"
@@ -150,9 +153,11 @@ def main() -> None:
         raise SystemExit(f"the sweep failed with exit status {rc}:\n{text}")
     peak = max(t[1] for t in trace)
     lines = [
-        "# A 100,000-sample sweep: wall time, rate, memory", "",
+        f"# A {a.samples:,}-sample sweep: wall time, rate, memory", "",
         f"Written by `PYTHONPATH=. python benchmarks/sweep_100k.py --samples {a.samples} --duration {a.duration:g} "
-        f"--workers {a.workers} --batch {a.batch}{f' --kill-at {a.kill_at:g}' if kill else ''}` at commit "
+        f"--workers {a.workers} --batch {a.batch}{f' --kill-at {a.kill_at:g}' if kill else ''}"
+        f"{'' if Path(a.results).resolve() == OUT.resolve() else ' --results ' + os.path.relpath(a.results, ROOT)}` "
+        f"at commit "
         f"{commit}, on {os.cpu_count()} cores (shared: the load average is beside every figure; above "
         f"{os.cpu_count()} the times are upper bounds).", "",
         f"Command: `{' '.join(shown)}` ({a.duration:g} s simulated per sample"
@@ -169,14 +174,16 @@ def main() -> None:
     lines += ["", f"Peak resident memory of the process tree (command + workers, VmRSS summed, sampled every "
                   f"{POLL_S:g} s): **{peak / 2**20:.0f} MiB**. Load average over the run: min {min(loads):.2f}, "
                   f"max {max(loads):.2f}.", "",
-              "| t [s] | samples stored | RSS, all processes [MiB] | processes | load (1 min) |",
-              "|---:|---:|---:|---:|---:|"]
+              "| t [s] | samples stored | RSS, all processes [MiB] | of which the command [MiB] | processes | "
+              "load (1 min) |",
+              "|---:|---:|---:|---:|---:|---:|"]
     step = max(1, len(trace) // 40)
-    for t, rss, n, ld, done in trace[::step] + ([trace[-1]] if (len(trace) - 1) % step else []):
-        lines.append(f"| {t:.0f} | {done} | {rss / 2**20:.0f} | {n} | {ld:.2f} |")
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text("\n".join(lines) + "\n")
-    print(f"wrote {OUT}")
+    for t, rss, n, ld, done, own in trace[::step] + ([trace[-1]] if (len(trace) - 1) % step else []):
+        lines.append(f"| {t:.0f} | {done} | {rss / 2**20:.0f} | {own / 2**20:.0f} | {n} | {ld:.2f} |")
+    res = Path(a.results)
+    res.parent.mkdir(parents=True, exist_ok=True)
+    res.write_text("\n".join(lines) + "\n")
+    print(f"wrote {res}")
     if not a.out:
         shutil.rmtree(out.parent)
 
