@@ -1,13 +1,15 @@
 """Sweep throughput against open-loop MuJoCo stepping, and how sweep wall time grows with samples and workers.
 
-Section 1 (the issue-26 figure): ``run_sweep`` of SAMPLES perturbed single-link samples (PLANT_SPEC: the plant part of
+Section 1 (the issue-26 figure): ``run_sweep`` of SAMPLES perturbed single-link samples, DURATION s each, on a pool of
+WORKERS processes, ``--batch`` BATCH, no figures; against ``mujoco.rollout`` stepping the same perturbed models open
+loop (zero torque) on WORKERS threads. Two specs: PLANT_SPEC (the plant part of
 examples/specs/moderate_uncertainty.toml, no sensor noise, so every sample compiles and a task's samples share one
-``mujoco.batch``), DURATION s each, on WORKERS local processes, ``--batch`` BATCH, no figures; against
-``mujoco.rollout`` stepping the same perturbed models open loop (zero torque) on WORKERS threads. Start-up is
-subtracted from the sweep: the wall time of the same sweep with 2 samples of 10 ms (pool start, imports, the nominal
-design, the compiled law's load, the final table) is taken off. A sample that diverges stops early in the sweep, so
-the open-loop time is taken for the steps the sweep really took: (rollout time per member-step) x (sum over samples
-of t_end / dt). Ratio = open-loop time / sweep time: 1 means the sweep costs what bare stepping costs.
+``mujoco.batch``) and moderate_uncertainty.toml itself (noise: each sample runs on its own). Start-up is left out by
+construction: the pool is started and its workers set up (imports, nominal design, compiled law, model copies) by a
+warm-up sweep of the same settings, then the timed sweeps run on the warm pool. A sample that diverges stops early
+in the sweep, so the open-loop time is taken for the steps the sweep really took: (rollout time per member-step) x
+(sum over samples of t_end / dt). Ratio = open-loop time / sweep time: 1 means the sweep costs what bare stepping
+costs.
 
 Section 2: wall time for samples x workers of examples/specs/moderate_uncertainty.toml (sensor noise: those run one at
 a time, compiled) and the parallel efficiency E = T(1 worker) / (W T(W workers)).
@@ -28,6 +30,7 @@ import shutil
 import subprocess
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import mujoco
@@ -93,26 +96,33 @@ def section_throughput(a, lines: list[str], which: str) -> None:
     plan = nominal_plan(cfg)
     cfg_r = SweepConfig(**{**cfg.__dict__, "spec": resolve(cfg.spec, plan.robot, plan.gains)})
     dt = float(plan.dt)
-    short = SweepConfig(**{**cfg.__dict__, "duration": 0.01})
     rows = []
-    for rep in range(a.repeats):
-        l0 = load()
-        t_start, folder = timed_sweep(short, 2, a.workers, 1)
-        shutil.rmtree(folder)
-        l1 = load()
-        t_sweep, folder = timed_sweep(cfg, a.samples, a.workers, a.batch)
-        l2 = load()
-        t_roll_full = rollout_time(cfg_r, a.samples, a.workers, 1)
-        l3 = load()
-        n_steps = steps_taken(folder, dt)
-        shutil.rmtree(folder)
-        per_step = t_roll_full / (a.samples * int(round(a.duration / dt)))
-        t_open = per_step * n_steps
-        ratio = t_open / (t_sweep - t_start)
-        rows.append((t_sweep, t_start, t_roll_full, n_steps, t_open, ratio, (l0, l1, l2, l3)))
-        print(f"{which} repeat {rep}: sweep {t_sweep:.2f} s, start-up {t_start:.2f} s, rollout {t_roll_full:.2f} s "
-              f"({per_step * 1e6:.2f} us per member-step), steps {n_steps}, ratio {ratio:.2f}, "
-              f"load {l0:.2f}/{l1:.2f}/{l2:.2f}/{l3:.2f}")
+    with ProcessPoolExecutor(max_workers=a.workers) as pool:
+        # start-up, paid once and left out: the workers import, design the nominal plan, load the compiled law and
+        # make their model copies on a warm-up sweep of the same settings (one sample per task, 2 per worker)
+        d = tempfile.mkdtemp(prefix="fjr-sweep-bench-")
+        t0 = time.perf_counter()
+        run_sweep(cfg, 2 * a.workers, d, executor=pool, progress=False, figures=False, batch=1)
+        t_warm = time.perf_counter() - t0
+        shutil.rmtree(d)
+        for rep in range(a.repeats):
+            l0 = load()
+            d = Path(tempfile.mkdtemp(prefix="fjr-sweep-bench-"))
+            t0 = time.perf_counter()
+            run_sweep(cfg, a.samples, d, executor=pool, progress=False, figures=False, batch=a.batch)
+            t_sweep = time.perf_counter() - t0
+            l1 = load()
+            t_roll_full = rollout_time(cfg_r, a.samples, a.workers, 1)
+            l2 = load()
+            n_steps = steps_taken(d, dt)
+            shutil.rmtree(d)
+            per_step = t_roll_full / (a.samples * int(round(a.duration / dt)))
+            t_open = per_step * n_steps
+            ratio = t_open / t_sweep
+            rows.append((t_sweep, t_roll_full, n_steps, t_open, ratio, (l0, l1, l2)))
+            print(f"{which} repeat {rep}: sweep {t_sweep:.2f} s (warm-up {t_warm:.2f} s), rollout {t_roll_full:.2f} s "
+                  f"({per_step * 1e6:.2f} us per member-step), steps {n_steps}, ratio {ratio:.2f}, "
+                  f"load {l0:.2f}/{l1:.2f}/{l2:.2f}")
     what = (f"the plant part of `{SPEC.relative_to(ROOT)}` (no sensor noise: every sample compiles and a task's "
             f"{a.batch} samples step as one `mujoco.batch`)" if which == "plant" else
             f"`{SPEC.relative_to(ROOT)}` itself (sensor noise and quantisation: each sample runs compiled on its "
@@ -120,22 +130,24 @@ def section_throughput(a, lines: list[str], which: str) -> None:
     lines += [
         f"## 1{'ab'[which != 'plant']}. Throughput against open-loop stepping, {which} spec ({a.samples} samples, "
         f"{a.duration:g} s, {a.workers} workers)", "",
-        f"`run_sweep` of {a.samples} samples of {what} on `single_link`, "
-        f"{a.duration:g} s each (dt = {dt * 1e3:g} ms), {a.workers} worker processes, no figures; start-up (the same "
-        f"sweep with 2 samples of 10 ms) subtracted. Open loop: `mujoco.rollout` of the same {a.samples} perturbed "
-        f"models, zero torque, {a.workers} threads, over the steps the sweep took (a diverged sample stops early). "
-        f"Ratio = open-loop time / (sweep - start-up). Load: 1-minute load average before the start-up run / before "
-        f"the sweep / after the sweep / after the rollout ({os.cpu_count()} cores; above that the machine was "
-        f"shared and the times are upper bounds).", "",
-        "| repeat | sweep [s] | start-up [s] | rollout, full duration [s] | steps taken | open loop, same steps [s] "
-        "| ratio | samples/s (sweep - start-up) | load |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+        f"`run_sweep` of {a.samples} samples of {what} on `single_link`, {a.duration:g} s each (dt = {dt * 1e3:g} "
+        f"ms), `--batch {a.batch}`, no figures, on a pool of {a.workers} worker processes that a warm-up sweep of the "
+        f"same settings started ({t_warm:.2f} s: imports, nominal design, compiled law, model copies; this is the "
+        f"start-up left out); the timed sweep includes everything else (sampling, building the perturbed plants, "
+        f"stepping, metrics, the records files, table.csv and summary.json). Open loop: `mujoco.rollout` of the same "
+        f"{a.samples} perturbed models, zero torque, {a.workers} threads, persistent pool, over the steps the sweep "
+        f"took (a diverged sample stops early). Ratio = open-loop time / sweep time (1: the sweep costs what bare "
+        f"stepping costs). Load: 1-minute load average before the sweep / after it / after the rollout "
+        f"({os.cpu_count()} cores; above that the machine was shared and the times are upper bounds).", "",
+        "| repeat | sweep [s] | rollout, full duration [s] | steps taken | open loop, same steps [s] | ratio "
+        "| samples/s | load |",
+        "|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
-    for k, (ts, tst, tr, ns, to, ratio, ld) in enumerate(rows):
-        lines.append(f"| {k} | {ts:.2f} | {tst:.2f} | {tr:.2f} | {ns} | {to:.2f} | {ratio:.2f} | "
-                     f"{a.samples / (ts - tst):.1f} | {' / '.join(f'{x:.2f}' for x in ld)} |")
-    best = max(rows, key=lambda r: r[5])
-    lines += ["", f"Best ratio {best[5]:.2f}; median {float(np.median([r[5] for r in rows])):.2f}.", ""]
+    for k, (ts, tr, ns, to, ratio, ld) in enumerate(rows):
+        lines.append(f"| {k} | {ts:.2f} | {tr:.2f} | {ns} | {to:.2f} | {ratio:.2f} | {a.samples / ts:.1f} | "
+                     f"{' / '.join(f'{x:.2f}' for x in ld)} |")
+    ratios = [r[4] for r in rows]
+    lines += ["", f"Ratio: median {float(np.median(ratios)):.2f}, range {min(ratios):.2f} to {max(ratios):.2f}.", ""]
 
 
 def section_scaling(a, lines: list[str]) -> None:
