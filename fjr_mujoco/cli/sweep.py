@@ -21,8 +21,9 @@ from fjr_mujoco.errors import ConfigError
 
 def add_parser(sub) -> None:
     s = sub.add_parser("sweep", help="Monte Carlo / gain study over a perturbation spec", description=(
-        "Run --samples samples of SPEC (TOML, see fjr_mujoco/sweep.py) on MODEL, resumably, and write "
-        "DIR/table.csv, DIR/summary.json, DIR/figures/. Re-running the same command resumes."))
+        "Run --samples samples of SPEC (TOML, see fjr_mujoco/sweep/spec.py) on MODEL, resumably, and write "
+        "DIR/records/ (one JSON-lines file per task), DIR/table.csv, DIR/summary.json, DIR/figures/. Re-running the "
+        "same command resumes."))
     s.add_argument("spec", help="perturbation spec (TOML)")
     s.add_argument("--model", required=True, help="model name (see 'fjr models') or path to an MJCF file")
     s.add_argument("--controller", default="dsc", help=f"controller: {', '.join(controller_names())} (default dsc)")
@@ -57,8 +58,8 @@ def add_parser(sub) -> None:
     s.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask distributed scheduler address (e.g. tcp://host:8786) instead of local processes")
     s.add_argument("--batch", type=int, default=16, metavar="N",
-                   help="samples per worker task, stepped together by mujoco.batch when their runs compile "
-                        "(default 16; 1: one at a time); the results are the same")
+                   help="samples per worker task (one DIR/records file each), stepped together by mujoco.batch "
+                        "when their runs compile (default 16; 1: one at a time); the results are the same")
     s.add_argument("--no-figures", action="store_true", help="skip the figures")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -85,13 +86,17 @@ def cmd(a: argparse.Namespace) -> int:
 
         from fjr_mujoco.tune import gains_file_spec
         cfg = replace(cfg, gain=gains_file_spec(cfg.run_spec(), a.gains_file).gain)
+    info: dict = {}
     s = run_sweep(cfg, a.samples, a.out, workers=a.workers, scheduler=a.scheduler, progress=not a.no_progress,
-                  figures=not a.no_figures, batch=a.batch)
+                  figures=not a.no_figures, batch=a.batch, info=info)
     err = s["max_abs_error_total"] or {}
+    print(f"fjr sweep: ran {info['ran']} samples in {info['wall_s']:.1f} s ({info['rate']:.1f} samples/s, start-up "
+          f"included; {info['reused']} already done)")
     print(f"fjr sweep: {s['samples']} samples: {s['ok']} ok, {s['diverged']} diverged, {s['invalid']} invalid "
           f"(success rate {s['success_rate']:.3g}); median max|z1| = {err.get('p50', float('nan')):.4g} rad, "
           f"worst {err.get('max', float('nan')):.4g} rad")
-    print(f"  wrote {Path(a.out) / 'table.csv'}, {Path(a.out) / 'summary.json'}, {Path(a.out) / 'figures'}")
+    print(f"  wrote {Path(a.out) / 'table.csv'}, {Path(a.out) / 'summary.json'}, {Path(a.out) / 'figures'} "
+          f"(records: {Path(a.out) / 'records'})")
     if s["invalid"] == s["samples"]:
         first = " ".join(str((s.get("invalid_examples") or ["?"])[0]).split())
         print(f"fjr: error: every one of the {s['samples']} samples is invalid (first: {first})", file=sys.stderr)
