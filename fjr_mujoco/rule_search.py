@@ -15,10 +15,10 @@ rating, reference and initial state: a deterministic coordinate search,
 1. link bandwidth on the ladder w_k = w_rate ratio^k, k = 0, 1, ... upward, then k = -1, -2, ... downward, at
    the spec's bias rate, each way stopping two rungs after the best so far or at ``max_rungs``; both ways,
    because the objective is not unimodal (three_link, 10 s: 0.53 rad at w_rate = 89 rad/s, 2.7e-3 at 300,
-   0.46 at 450 saturated; 1.8e-3 at 26). w_rate is the rule's bandwidth for the control period; it is conservative where the rotors
-   differ (the rule sizes the rotor stage for the lightest one: the flexified UR5 at 500 Hz gets 12 rad/s and
-   0.49 rad, 40 rad/s gives 0.011 rad), and the simulation, not the rule, says whether more is stable on the
-   nominal model (it says nothing of the margin under a perturbed one);
+   0.46 at 450 saturated; 1.8e-3 at 26). w_rate is the rule's bandwidth for the control period; it is
+   conservative where the rotors differ (the rule sizes the rotor stage for the lightest one: the flexified UR5
+   at 500 Hz gets 12 rad/s and 0.49 rad, 40 rad/s gives 0.011 rad), and the simulation, not the rule, says
+   whether more is stable on the nominal model (it says nothing of the margin under a perturbed one);
 2. bias rate among ``bias_rates`` at that bandwidth;
 
 each candidate one simulation of ``horizon`` seconds scored by fjr tune's objective

@@ -3,8 +3,8 @@
 On the single link with the arms' derived law (feedforward_scaled, the only laws with a link bandwidth), 1 s
 horizons at dt = 1 ms: seconds in all. The claims: the winner is the best candidate simulated and its score is
 the objective of that spec re-simulated (bit for bit: the same deterministic run); the ladder starts at the
-rule's bandwidth for the rate, on powers of 1.5, going up first and then down; the search is reproducible and its cache returns
-the same choice; bad input is refused with the reason.
+rule's bandwidth for the rate, on powers of 1.5, going up first and then down; the search is reproducible and
+its cache returns the same choice; bad input is refused with the reason.
 """
 
 from __future__ import annotations
