@@ -115,17 +115,22 @@ Reading:
   saturates and peaks at 76 N m against 87 N m. PD + gravity reaches 9.3e-3 rad. The same variant without the
   elements (`--drive-terms none`) commands 440 N m and tracks to 3.9 rad. The backstepping rule still refuses a
   1 ms period (message in the table).
-- **two_link_planar: 7.0e-3 rad, target (0.005) missed.** That is 3 times better than the variant alone.
-  Backstepping diverges at 5.7 s with its command at the rating in every period.
-- **three_link: target missed.** The elements do not help at the rule's link bandwidth (89 rad/s, chosen for the
-  rate, not the rating): 0.53 rad with 23 % of the periods saturated. With `--link-bandwidth 20` the same law
-  reaches 3.0e-3 rad over 4 s (15 rad/s: 4.0e-3, 50 rad/s: 1.7e-2; measured, no saturation). The gain rule
-  does not yet design for the rating.
-- **two_link_paper: the paper family fails.** Its soft springs (K = 5 N m/rad, spring modes near 3 rad/s) need
-  deflections of order a radian against ratings of 20 / 10 N m. The default DSC no longer diverges but saturates
-  in every period (4.5 rad); without the elements it diverges at 2 s, and backstepping diverges at 0.72 s. Link
-  bandwidths of 5-150 rad/s gave 0.012-2.3 rad over 4 s, the best (75 rad/s) with 18 % of the periods saturated;
-  none meets 0.005 rad. PD + gravity (a regulator, no feed-forward) stays at 0.29 rad.
+- **The rule for the rating** (`--link-bandwidth search`, fjr_mujoco/rule_search.py: the DSC rule's link
+  bandwidth and bias rate chosen by simulating the nominal model at the run's rate, rating and task; opt-in, it
+  costs 7-13 simulations the first time and is cached). It meets the target where the rate-based rule misses it,
+  on two_link_planar (7.0e-3 -> 4.0e-3 rad, bias rate 10 rad/s) and three_link (0.53 -> 1.8e-3 rad at 26 rad/s
+  instead of 89, no saturation), and keeps panda_flex's rule choice (3.3e-4 rad). The search reads the whole
+  nominal model at design time, said in metrics.json (`rule_search`); the law itself reads what it read before.
+- **two_link_planar: 7.0e-3 rad by default, target (0.005) missed; met with the search.** Backstepping diverges
+  at 5.7 s with its command at the rating in every period.
+- **three_link: target missed by default, met with the search.** At the rule's link bandwidth (89 rad/s, chosen
+  for the rate, not the rating) the default DSC reaches 0.53 rad with 23 % of the periods saturated.
+- **two_link_paper: the paper family misses the target.** Its soft springs (K = 5 N m/rad, spring modes near
+  3 rad/s) need deflections of order a radian against ratings of 20 / 10 N m. The default DSC saturates in every
+  period (4.5 rad); without the elements it diverges at 2 s, and backstepping diverges at 0.72 s. The search
+  brings the DSC to 0.029 rad at 44 rad/s (0.55 % saturated), 10 times better than PD + gravity (0.29 rad, a
+  regulator without feed-forward) and six times above 0.005 rad: at 66 rad/s the error is 0.017 rad with 3.2 % of
+  the periods saturated, so the rating against the soft springs is what limits it.
 - **Actuator delay** (`--actuator-delay`, MuJoCo's actuator delay; Python loop; measured separately, default
   settings, two_link_planar and three_link 4 s, panda_flex 2 s). Max |z1| for no delay / 1 ms / 2 ms:
   - panda_flex: DSC 2.8e-3 / 2.8e-3 / 0.090 rad; PD + gravity 7.7e-3 / 0.030 / 0.48 rad (peak 1.2e4 N m commanded
@@ -135,7 +140,11 @@ Reading:
 
   On the Panda the DSC law tolerates one control period of delay better than PD + gravity does.
 - "refused": the run builder could not make the run; the message is the builder's. From rest, the default
-  2 s soft start (`--blend`) keeps two_link_planar within its rating (docs/theory/derivations.md).
+  2 s soft start (`--blend`) keeps two_link_planar within its rating (docs/theory/derivations.md). On panda_flex
+  from rest (joint 4 at the end of its range, -0.07 rad, the rest of the arm at 0: 1.6-1.8 rad from the task's
+  centre) the default DSC does not recover: 2.05 rad with the 2 s soft start (370 N m commanded, 1.8 % of the
+  periods saturated; joint 4 reaches its limit) and 1.58 rad with a 5 s one; PD + gravity reaches 0.016 rad with
+  11.5 % of the periods saturated (3 s and 8 s runs).
 """
 
 
