@@ -34,6 +34,9 @@ ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples" / "specs" / "moderate_uncertainty.toml"
 MODELS = ("two_link_planar", "two_link_paper", "three_link", "single_link", "panda_flex")
 CONTROLLERS = ("dsc", "pd_gravity")
+#: a controller name with this suffix: the same controller with the DSC rule's link bandwidth and bias rate chosen by
+#: the nominal-model search at the sweep's horizon (fjr_mujoco/rule_search.py), e.g. "dsc+search"
+SEARCHED = "+search"
 SAMPLES = 50
 SEED = 0
 DURATION = 4.0        # [s] per sample
@@ -58,8 +61,15 @@ def one(model: str, controller: str, samples: int, out: Path, fresh: bool) -> di
     if fresh and folder.exists():
         shutil.rmtree(folder)
     try:
-        cfg = SweepConfig(model=model, spec=load_study_spec(str(SPEC)), seed=SEED, controller=controller,
-                          duration=DURATION)
+        cfg = SweepConfig(model=model, spec=load_study_spec(str(SPEC)), seed=SEED,
+                          controller=controller.removesuffix(SEARCHED), duration=DURATION)
+        if controller.endswith(SEARCHED):  # the rule's bandwidth and bias rate from the nominal-model search
+            from dataclasses import replace
+
+            from fjr_mujoco.rule_search import search
+            found = search(cfg.run_spec())
+            cfg = replace(cfg, link_bandwidth=found.best.link_bandwidth, bias_rate=found.best.bias_rate)
+            row["search"] = found.summary().split(";")[0]
         run_sweep(cfg, samples, folder, workers=WORKERS, progress=False, figures=False, batch=BATCH)
     except FjrError as exc:
         return {**row, "status": "refused", "why": f"{type(exc).__name__}: {exc}"}

@@ -166,6 +166,19 @@ def test_x3_law_reaches_the_nominal_plan_and_the_identity():
     assert sc.identity()["x3_law"] == "scaled" and nominal_plan(sc).bs_options.x3_law == "scaled"
 
 
+def test_rule_knobs_reach_the_nominal_plan_and_the_identity():
+    """The DSC rule's link bandwidth and bias rate (fjr_mujoco/rule_search.py's choice) reach the nominal plan the
+    samples perturb and the identity; a sweep without them keeps its old identity (no such keys)."""
+    from fjr_mujoco.sweep import nominal_plan
+    base = SweepConfig(model="two_link_planar", spec=parse_spec({}), duration=1e-2)
+    assert "link_bandwidth" not in base.identity() and "bias_rate" not in base.identity()
+    knobs = replace(base, link_bandwidth=40.0, bias_rate=10.0)
+    plan = nominal_plan(knobs)
+    assert knobs.identity()["link_bandwidth"] == 40.0 and knobs.identity()["bias_rate"] == 10.0
+    assert plan.suggestion.bandwidth == 40.0 and plan.spec.bias_rate == 10.0
+    assert nominal_plan(base).suggestion.bandwidth != 40.0
+
+
 def _cli(out: Path, seed: int = 0, samples: int = 10, batch: int = 16) -> list[str]:
     return [sys.executable, "-m", "fjr_mujoco.cli", "sweep", str(ROOT / "examples/specs/moderate_uncertainty.toml"),
             "--model", "single_link", "--samples", str(samples), "--seed", str(seed), "--duration", "1.5",

@@ -73,6 +73,8 @@ class SweepConfig:
     control_rate: float | None = None  # [Hz] (fjr_mujoco.run.RunSpec.control_rate; None: the builder's default)
     torque_limit: str | tuple[float, ...] = "rated"  # fjr_mujoco.run.RunSpec.torque_limit
     gain: tuple[tuple[str, float], ...] = ()  # gain overrides (fjr_mujoco.run.RunSpec.gain; e.g. a gains file's)
+    link_bandwidth: float | None = None  # [rad/s] the DSC rule's (RunSpec.link_bandwidth; None: the rate's)
+    bias_rate: float | None = None  # [rad/s] kappa_b of the deflection estimate (RunSpec.bias_rate; None: default)
 
     def __post_init__(self):
         check_seed(self.seed)
@@ -80,7 +82,8 @@ class SweepConfig:
     def identity(self) -> dict:
         """What a resumed sweep must share with the original (JSON-able)."""
         d = asdict(self)
-        for k in ("design_box", "dsc_law", "x3_law"):  # sweeps written before these options resume unchanged
+        for k in ("design_box", "dsc_law", "x3_law", "link_bandwidth", "bias_rate"):  # sweeps written before
+            # these options resume unchanged
             if d[k] is None:
                 del d[k]
         if not d["gain"]:
@@ -97,7 +100,8 @@ class SweepConfig:
                        design_box=self.design_box,
                        theta_bounds=self.theta_bounds, transient=self.transient, dsc_law=self.dsc_law,
                        x3_law=self.x3_law, control_rate=self.control_rate, torque_limit=self.torque_limit,
-                       gain=tuple(self.gain))
+                       gain=tuple(self.gain), link_bandwidth=self.link_bandwidth,
+                       **({} if self.bias_rate is None else {"bias_rate": self.bias_rate}))
 
 
 def check_seed(seed) -> int:
