@@ -210,6 +210,9 @@ def main(argv=None) -> int:
                    help="fewer (or more) seeds on one model, e.g. panda_flex=20")
     p.add_argument("--drives-for", action="append", default=[], metavar="MODEL=D[,D]",
                    help="only these drive terms on one model (compute), e.g. panda_flex=spring_bias")
+    p.add_argument("--search", action="store_true",
+                   help="rated settings at the DSC rule's link bandwidth and bias rate chosen by the nominal-model "
+                        "search (fjr_mujoco/rule_search.py; use its own --out: the records are keyed by setting)")
     p.add_argument("--out", default="out/adaptation", help="folder of the cached records (default out/adaptation)")
     p.add_argument("--page", default=str(ROOT / "docs/results/adaptation.md"), help="the results page to write")
     a = p.parse_args(argv)
@@ -233,6 +236,13 @@ def main(argv=None) -> int:
         for limit in LIMITS.get(model, ("rated",)):
             for drive in drives_for.get(model, DRIVES):
                 spec0 = base_spec(model, limit, drive)
+                searched = ""
+                if a.search and limit == "rated":  # the DSC rule's knobs from the nominal-model search (both laws)
+                    from fjr_mujoco.rule_search import search
+                    found = search(spec0)
+                    spec0 = found.spec
+                    searched = (f" The rule's link bandwidth and bias rate from the nominal-model search "
+                                f"(`--link-bandwidth search`): {found.summary().split(';')[0]}.")
                 pa = plan_run(spec0)
                 pn = plan_run(replace(spec0, controller="dsc_nonadaptive"))
                 diffs = check_identical(pa, pn)
@@ -247,7 +257,7 @@ def main(argv=None) -> int:
                           f"{g0:.4g}, theta_hat0 = {th0:.4g}, sigma = {pa.gains.sigma:g}, c1 = {pa.gains.c1:.4g}, "
                           f"c2 = {pa.gains.c2:.4g}. dsc and dsc_nonadaptive: the same gains (every field but gamma, "
                           "sigma), DSC options, dt, initial state and window (checked). "
-                          f"{seeds} paired seeds.", "",
+                          f"{seeds} paired seeds.{searched}", "",
                           "| theta-hat(0) | gamma | dsc bounded | dsc tracks | frozen bounded | frozen tracks | "
                           "median max\\|z1\\| dsc / frozen [rad] | paired median diff [rad] (95 % CI) | "
                           "rel. diff | theta-hat change (median, range) |",

@@ -21,7 +21,8 @@ rating, reference and initial state: a deterministic coordinate search,
    whether more is stable on the nominal model (it says nothing of the margin under a perturbed one);
 2. bias rate among ``bias_rates`` at that bandwidth;
 
-each candidate one simulation of ``horizon`` seconds scored by fjr tune's objective
+each candidate one simulation of ``horizon`` seconds (10 s by default, whatever the run's duration) scored by
+fjr tune's objective
 (:data:`fjr_mujoco.tune.OBJECTIVE`: max |z1| after the transient, divergence and saturation penalised). The
 winner is a plain :class:`~fjr_mujoco.run.RunSpec` with numbers in ``link_bandwidth`` and ``bias_rate``;
 :func:`~fjr_mujoco.run.plan_run` itself never simulates. What the search reads of the model: all of it, through
@@ -44,7 +45,9 @@ import numpy as np
 from fjr_mujoco.errors import ConfigError, GainError, SimulationError
 
 SEARCH_VERSION = 3  # bump when the search's rule changes: cached results of an older rule are not reused
-DEFAULT_HORIZON = 10.0  # [s] at most; the run's duration when shorter (the issue-23 lesson: 3 s is too short)
+DEFAULT_HORIZON = 10.0  # [s] whatever the run's duration: the knobs of a model and task do not change with how long
+# one runs it, and a short horizon picks others (two_link_planar, 4 s: 148 rad/s and kappa_b 3, 8.1e-3 rad median
+# under moderate uncertainty; 10 s: 222 rad/s and 10); the issue-23 lesson: 3 s is too short
 DEFAULT_RATIO = 1.5
 DEFAULT_MAX_RUNGS = 9  # w_rate 1.5^{+-8} = w_rate x 26 or / 26
 DEFAULT_BIAS_RATES = (1.0, 3.0, 10.0)  # [rad/s] the deflection estimate's pole kappa_b (run.DEFAULT_BIAS_RATE = 3)
@@ -57,7 +60,7 @@ class Candidate:
     link_bandwidth: float  # [rad/s]
     bias_rate: float  # [rad/s]
     score: float  # fjr tune's objective [rad]
-    max_abs_error: float | None  # [rad]
+    max_abs_error: float | None  # [rad]; None when undefined (a diverged run: no window)
     saturation: float | None
     reason: str
 
@@ -153,7 +156,8 @@ def evaluate(spec, link_bandwidth: float, bias_rate: float, horizon: float) -> C
                          f"refused: {str(exc).splitlines()[0]}")
     sc = score_result(r, transient=plan.transient, duration=horizon)
     sat = None if sc.saturation is None or not math.isfinite(float(sc.saturation)) else float(sc.saturation)
-    return Candidate(float(link_bandwidth), float(bias_rate), float(sc.value), sc.max_abs_error, sat, sc.reason)
+    err = sc.max_abs_error if sc.max_abs_error is not None and math.isfinite(sc.max_abs_error) else None
+    return Candidate(float(link_bandwidth), float(bias_rate), float(sc.value), err, sat, sc.reason)
 
 
 def search(spec, *, horizon: float | None = None, ratio: float = DEFAULT_RATIO,
@@ -168,7 +172,7 @@ def search(spec, *, horizon: float | None = None, ratio: float = DEFAULT_RATIO,
     if not (ratio > 1 and math.isfinite(ratio)) or max_rungs < 1 or not bias_rates:
         raise ConfigError(f"rule search: ratio must be > 1, max_rungs >= 1 and bias_rates non-empty, got "
                           f"{ratio!r}, {max_rungs!r}, {bias_rates!r}")
-    horizon = float(min(spec.duration, DEFAULT_HORIZON) if horizon is None else horizon)
+    horizon = float(DEFAULT_HORIZON if horizon is None else horizon)
     base = plan_run(replace(spec, duration=horizon))
     sug = base.suggestion
     if base.dsc_options is None or sug is None or not hasattr(sug, "bandwidth"):

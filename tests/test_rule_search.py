@@ -20,7 +20,7 @@ from fjr_mujoco.rule_search import evaluate, search
 from fjr_mujoco.run import RunSpec
 
 SPEC = RunSpec(model="single_link", dsc_law="feedforward_scaled", duration=1.0)
-SETTINGS = dict(max_rungs=3, bias_rates=(3.0, 10.0))
+SETTINGS = dict(max_rungs=3, bias_rates=(3.0, 10.0), horizon=1.0)  # 1 s: seconds (the default is 10 s)
 
 
 @pytest.fixture
@@ -61,7 +61,7 @@ def test_search_is_reproducible_and_cached(cache):
     redo = search(SPEC, **SETTINGS)
     assert not redo.cached and redo.candidates == first.candidates
     assert json.loads(f.read_text())["link_bandwidth"] == first.best.link_bandwidth
-    other = search(SPEC, max_rungs=2, bias_rates=(3.0,))  # other settings: another key, not the cached answer
+    other = search(SPEC, max_rungs=2, bias_rates=(3.0,), horizon=1.0)  # other settings: another key
     assert not other.cached
 
 

@@ -72,7 +72,7 @@ def add_parser(sub) -> None:
                    help="the DSC variants' link bandwidth w_l [rad/s] for their gain rule, instead of the fastest "
                         "the control period allows; 'search': chosen with the bias rate for the rate and the rating "
                         "by simulating the nominal model (fjr_mujoco/rule_search.py; up to ~12 runs of "
-                        "min(duration, 10 s), cached)")
+                        "10 s whatever --duration, cached)")
     r.add_argument("--x3-law", default=None,
                    help="backstepping first virtual control: printed (eq. 19), feedforward, scaled or "
                         "feedforward_scaled (the DSC variants' derivation for Theorem 1, docs/theory/derivations.md; "
