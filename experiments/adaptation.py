@@ -298,7 +298,7 @@ def main(argv=None) -> int:
                     if tf == THETA0_FACTORS[0]:
                         panels.append((f"{limit}, drive {drive}, theta-hat(0) = {tf:g} x rule", by_gamma))
                 lines.append("")
-        fig = ROOT / f"docs/figures/adaptation_theta_{model}.png"
+        fig = ROOT / f"docs/figures/adaptation_theta_{model}{'_searched' if a.search else ''}.png"
         plot_theta(model, panels, fig)
         lines += [f"![theta-hat of {model}](../figures/{fig.name})", ""]
         walls[model] = time.perf_counter() - t_model
