@@ -13,6 +13,8 @@ filter errors' |rho1|^2/2 + |rho2|^2/2 in U3; W = I for the unweighted laws, doc
     Theorem 2:  c = 2 min(c1, a c2/(k2 w_max), c3, c4/b2, sigma/2, tau3*, tau4*)
                 d = delta1/2 + delta2 sup|qd''|^2/2 + (eps1 + eps2)/2 + (delta3 + delta4)/2 + sigma theta^2/(2 gamma)
 
+(33) as OCR'd sums c_i |z_i|^2 over i = 1..3 and adds + |z4|^2/2; the re-derivation (docs/theory/derivations.md,
+fjr_mujoco/theory.py) has -c4 |z4|^2 there, which gives the c4/b2 term above.
 a = (k1 w_min)^2/m2 (the largest a for which step (41) -> (42) holds, the "consistent" a), theta the text after
 eq. (8) with that a (k2 w_max in place of k2; Theorem 1 takes max(theta, kappa) of Lemma 2's explicit psi's,
 fjr_mujoco.controllers.backstepping.BacksteppingBounds.theta). theta is the design's: it is evaluated from the
