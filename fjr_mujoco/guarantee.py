@@ -326,9 +326,13 @@ def summary(bound: dict) -> str:
     unmet = [c["name"] for c in bound["conditions"] if c["holds"] is False]
     open_ = [c["name"] for c in bound["conditions"] if c["holds"] is None]
     verdict = "vacuous: above pi" if bound["vacuous"] else "not vacuous"
-    return (f"{bound['theorem']} at these gains: ultimately |z1| <= {b:.3g} rad ({verdict}; c = {bound['c']:.3g} 1/s "
-            f"set by {bound['c_set_by']}, sigma theta^2/(2 gamma) = {bound['d_adaptation']:.3g} of d = "
-            f"{bound['d']:.3g}); conditions " + ("all hold" if not unmet and not open_ else
+    if not math.isfinite(b):  # no admissible constants (Theorem 2's tau conditions): no number to state
+        head = f"{bound['theorem']} at these gains: no bound (no tau3*, tau4* > 0 satisfy the tau conditions)"
+    else:
+        head = (f"{bound['theorem']} at these gains: ultimately |z1| <= {b:.3g} rad ({verdict}; c = {bound['c']:.3g} "
+                f"1/s set by {bound['c_set_by']}, sigma theta^2/(2 gamma) = {bound['d_adaptation']:.3g} of d = "
+                f"{bound['d']:.3g})")
+    return (head + "; conditions " + ("all hold" if not unmet and not open_ else
                                                  "; ".join(filter(None, [
                                                      f"not met: {', '.join(unmet)}" if unmet else "",
                                                      f"not established: {', '.join(open_)}" if open_ else ""]))))

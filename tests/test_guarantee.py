@@ -104,3 +104,18 @@ def test_leaving_the_design_box_is_reported():
     b = run_bound(plan, run.controller, r)
     box = [c for c in b["conditions"] if c["name"] == "Assumption 3 on the states visited"]
     assert box and box[0]["holds"] is False and not b["applies"]
+
+
+def test_no_bound_where_the_tau_conditions_cannot_hold():
+    """Theorem 2 needs 1/tau4 > 1 + eps3 b2^2/4 (the conditions after eq. 57): with eps3 = 1e15 (the size the arms'
+    rule gives, three_link at 26 rad/s) no tau4* > 0 exists at any delta4, so there is no bound (inf, c and d
+    undefined) and the condition reads False; the summary says so instead of printing a number."""
+    from fjr_mujoco.controllers.dsc import DSCGains
+    from fjr_mujoco.guarantee import Constants, dsc_bound, summary
+    k = Constants(1.0, 1.0, 5.0, 5.0, 1.0, 34.0, 0.0, 16.0, "case a")
+    ub = dsc_bound(DSCGains(eps3=1e15), k, 0.125, eta1=0.5, eta2=20.0)
+    assert ub.bound_z1 == math.inf and math.isnan(ub.c) and not ub.applies
+    assert [c.holds for c in ub.conditions if c.name.startswith("tau conditions")] == [False]
+    ok = dsc_bound(DSCGains(), k, 0.125, eta1=0.5, eta2=20.0)  # the paper's eps3 = 8.5: room is left
+    assert math.isfinite(ok.bound_z1)
+    assert "no bound" in summary({**ub.as_dict()}) and "no bound" not in summary(ok.as_dict())
