@@ -44,7 +44,7 @@ def _row(label: str, kw: dict, duration: float) -> str:
         r = run.simulate()
     except FjrError as exc:
         return f"| {label} | refused: {str(exc).splitlines()[0][:120]} | | | | | |"
-    b = run_bound(plan, run.controller, r)
+    b = run_bound(plan, r)
     met = metrics(r, t_transient=plan.transient)
     err = "diverged" if r.diverged else f"{met['max_abs_error']:.3g}"
     if b.get("theorem") is None:

@@ -197,11 +197,15 @@ def lyapunov_envelope(ub: UltimateBound, t: np.ndarray, v0: float) -> np.ndarray
 
 # ---- from a run ---------------------------------------------------------------------------------------------------
 
+def _design(plan):
+    """The bound design behind the plan's bounds: the rule's (the feed-forward laws refit phi0) or the plan's."""
+    return getattr(plan.suggestion, "design", None) or plan.design
+
+
 def constants_of(plan) -> Constants | None:
     """The Assumption 2-3 constants behind ``plan``'s bounds: the bound design (the feed-forward laws' refit one
     when the rule made it), or the paper case's; None when the bounds have no stated constants."""
-    sug = getattr(plan, "suggestion", None)
-    design = getattr(sug, "design", None) or plan.design
+    design = _design(plan)
     if design is not None:
         return Constants(design.m1, design.m2, design.k1, design.k2, design.b2, design.theta0, design.theta1,
                          design.theta2, design.source)
@@ -223,7 +227,7 @@ def _sup_rate(result, name: str) -> float:
 
 
 def _box_condition(plan, result) -> Condition:
-    design = getattr(getattr(plan, "suggestion", None), "design", None) or plan.design
+    design = _design(plan)
     if design is None:
         return Condition("Assumption 3 on the states visited", True,
                          "the paper's phi_i bound the single link's f_i everywhere (global)")
@@ -237,7 +241,7 @@ def _box_condition(plan, result) -> Condition:
                      + ("stay inside it" if inside else "leave it (phi_i are not established there)"))
 
 
-def _law_conditions(plan, controller) -> list[Condition]:
+def _law_conditions(plan) -> list[Condition]:
     out = []
     s = plan.spec
     if s.controller == "backstepping":
@@ -272,7 +276,7 @@ def _law_conditions(plan, controller) -> list[Condition]:
     return out
 
 
-def run_bound(plan, controller, result) -> dict:
+def run_bound(plan, result) -> dict:
     """The applicable theorem's bound for a run of ``plan`` (a dict for metrics.json), or a dict saying why none
     applies (a baseline, bounds with no stated constants, a run with no record)."""
     name = plan.spec.controller
@@ -289,7 +293,7 @@ def run_bound(plan, controller, result) -> dict:
     if result.time.size < 2:
         return {"theorem": None, "why": "the run recorded fewer than two samples"}
     sup_ddqd = float(np.max(np.sqrt(np.sum(np.atleast_2d(np.asarray(result["ddqd"], float).T).T ** 2, axis=1))))
-    conds = _law_conditions(plan, controller)
+    conds = _law_conditions(plan)
     conds.append(_box_condition(plan, result))
     sat = result.meta.get("saturated_periods_any")
     conds.append(Condition("applied torque = commanded torque", None if sat is None else sat == 0,

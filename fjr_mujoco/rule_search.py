@@ -110,11 +110,11 @@ def _model_digest(robot) -> str:
 
 def _key(spec, robot, horizon, ratio, max_rungs, bias_rates) -> str:
     from fjr_mujoco import __version__
-    s = asdict(replace(spec, link_bandwidth=None, bias_rate=1.0))
-    s.pop("duration")
+    s = asdict(spec)
+    s.pop("duration")  # the horizon is in the key instead
     ident = {"spec": s, "model": _model_digest(robot), "horizon": horizon, "ratio": ratio,
              "max_rungs": max_rungs, "bias_rates": list(bias_rates), "version": SEARCH_VERSION,
-             "fjr_mujoco": __version__, "mujoco": mujoco.__version__, "bias_rate_start": spec.bias_rate}
+             "fjr_mujoco": __version__, "mujoco": mujoco.__version__}
     return hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:24]
 
 

@@ -231,8 +231,7 @@ def cmd(a: argparse.Namespace) -> int:
             bar.close()
     written: list[Path] = []
     try:
-        a.rule_search = searched.as_dict() if searched is not None else None
-        met = _write_run(a, plan, run, result, out, written)
+        met = _write_run(a, plan, run, result, out, written, searched)
     except KeyboardInterrupt:
         if result.interrupted:
             raise
@@ -259,7 +258,7 @@ def cmd(a: argparse.Namespace) -> int:
 RUN_FILES = ("result.npz", "metrics.json", "tracking.png")
 
 
-def _write_run(a: argparse.Namespace, plan, run, result, out: Path, written: list[Path]) -> dict:
+def _write_run(a: argparse.Namespace, plan, run, result, out: Path, written: list[Path], searched=None) -> dict:
     """Write ``fjr run``'s result, metrics and figure (appending each path to ``written``); returns the metrics."""
     from fjr_mujoco.guarantee import run_bound
     from fjr_mujoco.plots import plot_tracking
@@ -268,9 +267,9 @@ def _write_run(a: argparse.Namespace, plan, run, result, out: Path, written: lis
     written.append(result.save(out / "result.npz"))
     met = metrics(result, t_transient=plan.transient)
     met["controller"] = run.controller.describe().get("name", plan.spec.controller)
-    met["theorem_bound"] = run_bound(plan, run.controller, result)
-    if getattr(a, "rule_search", None) is not None:
-        met["rule_search"] = a.rule_search  # what the search simulated and what it reads of the model
+    met["theorem_bound"] = run_bound(plan, result)
+    if searched is not None:  # what the rule search simulated and what it reads of the model
+        met["rule_search"] = searched.as_dict()
     if a.check_dt is not None and not result.interrupted:
         met.update(_check_dt(a, plan, result))
     written.append(write_json(out / "metrics.json", met))
