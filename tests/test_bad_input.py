@@ -391,7 +391,8 @@ def test_unwritable_compile_cache_runs_compiled_and_says_so_once(tmp_path, capsy
     monkeypatch.setenv("FJR_CACHE_DIR", str(blocker / "cache"))
     monkeypatch.setattr(codegen, "_FALLBACK", None)
     monkeypatch.setattr(codegen, "_CALLBACKS", {})  # as a new process: nothing compiled or imported yet
-    for name in [m for m in sys.modules if m.startswith("fjr_cb_")]:
+    monkeypatch.setattr(codegen, "_ENTRIES", {})
+    for name in [m for m in sys.modules if m.startswith(("fjr_cb_", "fjr_law_"))]:
         monkeypatch.delitem(sys.modules, name)
     code, out, err = fjr(capsys, "run", "single_link", "--duration", "0.05", "--out", str(tmp_path / "run"))
     assert code == 0, err

@@ -7,9 +7,12 @@ does: reference, control law every ``control_every`` steps (with the exact zero-
 controller's states), the divergence test (same limits, non-finite values), the per-joint peak |u|, one record row
 every ``record_every`` steps (and the row at which a run stops), then ``ctrl``. Python steps ``mj_step(m, d,
 nstep=chunk)`` and looks at the outcome between chunks (divergence, MuJoCo's bad-acceleration counter, Ctrl-C).
-The step, the reference and the built-in laws are inlined into the callback (numba's ``inline="always"``), so
-one step is one function: a call that passes numpy arrays costs about 40 ns in numba. Only the generated
-dynamics stay calls. A registered law without that flag works too, as one call.
+The step and the reference are inlined into the callback (numba's ``inline="always"``): a call that passes numpy
+arrays costs about 40 ns in numba. The callback is compiled once for every law (it is most of the compile time);
+the law runs as one call through the address of its *entry*, held in the sim buffer: a cfunc taking the buffer's
+address and t, compiled per law (``law_entry_template.py``), which makes the law's views of the buffer and inlines
+the law and its helpers. Only the generated dynamics stay calls inside a law. A registered law without the inline
+flag works too, as one more call.
 
 Per-simulation state. Everything the callback reads or writes lives in a float64 buffer of the simulation (the
 *sim buffer*: header, law parameters, controller states, held torque and signals, reference parameters, peak |u|)

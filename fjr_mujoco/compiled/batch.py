@@ -29,7 +29,7 @@ from fjr_mujoco.compiled.buffer import (
     outcome,
     reset_state,
 )
-from fjr_mujoco.compiled.codegen import compiled_callback
+from fjr_mujoco.compiled.codegen import compiled_callback, law_entry
 from fjr_mujoco.compiled.kernel import compiled_kernel
 from fjr_mujoco.compiled.layout import counts_by_name, data_layout, verify_layout, warning_numbers, with_userdata
 from fjr_mujoco.compiled.loop import installed, replay_to_stop
@@ -112,11 +112,7 @@ def simulate_batch(
     scratch = mujoco.MjData(models[0])  # reused: each MjData holds MuJoCo's arena (sizes are the members')
     x0s = [initial_state(rb, reference, mode, c, data=scratch) if isinstance(mode, str) else mode
            for rb, c, mode in zip(robots, controllers, inits, strict=True)]
-    callbacks = {k.key: compiled_callback(k, layout) for k in kernels}
-    if len(callbacks) != 1:
-        raise ConfigError(f"simulate_batch: one control law per batch (one process-wide callback); got "
-                          f"{sorted(callbacks)}")
-    callback = next(iter(callbacks.values()))
+    callback = compiled_callback(None, layout)  # one callback; each member's buffer names its own law's entry
 
     batch = mujoco.batch.Batch(models[0], nsim=N, nthread=nthread, persistent=True)
     batch.set_models(models)
@@ -128,7 +124,8 @@ def simulate_batch(
         initial_data(rb, x0, m, data=d)
         state = reset_state(rb.with_model(m), c, reference, k, d, scratch)
         sb = make_buffer(rb, k, reference, state, steps=steps, control_every=control_every,
-                                  record_every=record_every, limits=limits, badqacc0=0, disturbance=dists[i])
+                         record_every=record_every, limits=limits, badqacc0=0, disturbance=dists[i],
+                         law=law_entry(k).address)
         sb.attach(d)
         for name, arr in fields.items():
             arr[i] = np.reshape(getattr(d, name), arr[i].shape)

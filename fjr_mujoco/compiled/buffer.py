@@ -23,8 +23,8 @@ from fjr_mujoco.stepping import BASE_SIGNALS, LoopOutcome, check_row, qacc_diver
 # header words
 (H_STATUS, H_K, H_J, H_ROWS, H_REC_EVERY, H_CTRL_EVERY, H_N, H_BADQACC0, H_LAST_T, H_DT_CTRL, H_REC_ADDR, H_WIDTH,
  H_PARAMS, H_STATE, H_IDX, H_REF, H_PEAK, H_U, H_SIG, H_NSIG, H_LIM, H_SCRATCH, H_SIZE, H_JERK, H_STEPS,
- H_DIST, H_WARN, H_CLAMP, H_PEAK_APPLIED, H_SAT, H_PERIODS, H_SAT_ANY, H_STAGES, H_STAGE, H_DT) = range(35)
-HEADER = 35
+ H_DIST, H_WARN, H_CLAMP, H_PEAK_APPLIED, H_SAT, H_PERIODS, H_SAT_ANY, H_STAGES, H_STAGE, H_DT, H_LAW) = range(36)
+HEADER = 36
 #: Control-callback calls per physics step: MuJoCo's RK4 calls it at each of its 4 stages (once inside the step's
 #: mj_forward, then once per further stage with the stage's time and the sensors of the step's start, which it does
 #: not recompute); every other integrator once. ``H_STAGE`` counts the calls within the current step.
@@ -116,8 +116,10 @@ def _dist_params(disturbance, n: int) -> np.ndarray:
 
 
 def make_buffer(robot: RobotModel, kernel: Kernel, reference: Reference, state: np.ndarray, *, steps: int,
-                control_every: int, record_every: int, limits, badqacc0: int, disturbance=None) -> SimBuffer:
-    """The sim buffer of one run, with room for every record row (steps / record_every + 1)."""
+                control_every: int, record_every: int, limits, badqacc0: int, law: int,
+                disturbance=None) -> SimBuffer:
+    """The sim buffer of one run, with room for every record row (steps / record_every + 1); ``law``: the address
+    of the kernel's compiled law entry (:func:`fjr_mujoco.compiled.codegen.law_entry`), which the callback calls."""
     n = robot.n
     dt = float(robot.model.opt.timestep)
     rp = ref_params(reference)
@@ -152,8 +154,9 @@ def make_buffer(robot: RobotModel, kernel: Kernel, reference: Reference, state: 
         STATUS_RUNNING, 0, 0, rows, record_every, control_every, n, badqacc0, np.nan, control_every * dt, width,
         kernel.nsig, size, 2.0 if kernel.needs_snap else float(kernel.needs_jerk), steps, stages, 0, dt]
     buf[H_REC_ADDR] = float(rec.ctypes.data)
-    if int(buf[H_REC_ADDR]) != rec.ctypes.data or int(buf[H_SIZE]) != size:
-        raise LayoutError("record address not representable in the sim buffer")
+    buf[H_LAW] = float(law)
+    if int(buf[H_REC_ADDR]) != rec.ctypes.data or int(buf[H_SIZE]) != size or int(buf[H_LAW]) != law or not law:
+        raise LayoutError("record or law address not representable in the sim buffer")
     return SimBuffer(buf, rec, kernel, n)
 
 

@@ -1,8 +1,10 @@
 """Template of the compiled control callback (see :func:`fjr_mujoco.compiled.codegen._make_callback`).
 
-codegen writes a copy of this file with the two marked lines replaced (the law and the mjData offsets) and
-imports it; numba caches the compiled copy on disk. As it stands (the DSC law, offsets 0) the file is importable
-for linting and reading, and must never be installed: its offsets are not a verified layout.
+codegen writes a copy of this file with the marked line replaced (the mjData offsets) and imports it; numba caches
+the compiled copy on disk. It is one callback for every law: the law runs through the address the sim buffer holds
+(``H_LAW``: the law's entry, compiled on its own from ``law_entry_template.py``), so a new law compiles only its own
+code, not this loop (about 20 s of numba typing and LLVM saved per law). As it stands (offsets 0) the file is
+importable for linting and reading, and must never be installed: its offsets are not a verified layout.
 """
 # ruff: noqa: E501
 import math
@@ -16,16 +18,15 @@ from fjr_mujoco.compiled.buffer import (
     H_CTRL_EVERY,
     H_DIST,
     H_DT,
-    H_DT_CTRL,
     H_IDX,
     H_J,
     H_JERK,
     H_K,
     H_LAST_T,
+    H_LAW,
     H_LIM,
     H_N,
     H_NSIG,
-    H_PARAMS,
     H_PEAK,
     H_PEAK_APPLIED,
     H_PERIODS,
@@ -40,7 +41,6 @@ from fjr_mujoco.compiled.buffer import (
     H_SIZE,
     H_STAGE,
     H_STAGES,
-    H_STATE,
     H_STATUS,
     H_U,
     H_WARN,
@@ -51,8 +51,8 @@ from fjr_mujoco.compiled.buffer import (
     STATUS_STAGE_LOST,
     UNSIZED,
 )
+from fjr_mujoco.compiled.jit import call_law
 from fjr_mujoco.compiled.jit import ptr as _ptr
-from fjr_mujoco.compiled.laws.dsc import dsc_law as law  # @LAW
 from fjr_mujoco.compiled.layout import MAGIC
 from fjr_mujoco.compiled.reference import ref_eval, ref_eval_order4
 from fjr_mujoco.robot import USERDATA_WORDS
@@ -88,9 +88,11 @@ def applied(b, c0, n, i, x):
     return x
 
 
-# inline="always" here, on the reference evaluation and on every built-in law and its helpers (numba IR inlining): the
-# callback is one function, with no calls that pass arrays (each cost about 40 ns, measured: the step went from 140
-# to 74 ns for the single link's PD law); only the generated dynamics (dyn0, dyn1, pieces) stay calls. The numpy error
+# inline="always" here and on the reference evaluation (numba IR inlining): the callback is one function, with no
+# calls that pass arrays (each cost about 40 ns, measured when the law was inlined here: the step went from 140 to
+# 74 ns for the single link's PD law); the law is one call through a raw address, with the buffer's address and t
+# only (its entry makes its own views, and inlines the law and its helpers); the generated dynamics (dyn0, dyn1,
+# pieces) stay calls. The numpy error
 # model (a division by zero gives inf/nan, as numpy does in the Python reference) applies to all the inlined code.
 @njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
 def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
@@ -113,9 +115,8 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
         if s > 0:  # zero-order hold over the stages: ctrl and qfrc_applied keep what call 0 wrote, and the law,
             return  # its states, the record and the counters move once per step (the Python loop's mj_step)
     n = int(b[H_N])
-    p0, s0, i0, r0, pk0, u0, g0, l0, sc0 = (int(b[H_PARAMS]), int(b[H_STATE]), int(b[H_IDX]), int(b[H_REF]),
-                                           int(b[H_PEAK]), int(b[H_U]), int(b[H_SIG]), int(b[H_LIM]),
-                                           int(b[H_SCRATCH]))
+    i0, r0, pk0, u0, g0, l0, sc0 = (int(b[H_IDX]), int(b[H_REF]), int(b[H_PEAK]), int(b[H_U]), int(b[H_SIG]),
+                                    int(b[H_LIM]), int(b[H_SCRATCH]))
     nsig = int(b[H_NSIG])
     meas = carray(_ptr(b.ctypes.data + 8 * sc0), (4, n), np.float64)  # views into the scratch words (no reshape)
     ref = carray(_ptr(b.ctypes.data + 8 * (sc0 + 4 * n)), (5, n), np.float64)
@@ -130,7 +131,7 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
     u = b[u0:u0 + n]
     sig = b[g0:g0 + nsig]
     if k % int(b[H_CTRL_EVERY]) == 0:
-        law(t, meas, ref, b[p0:s0], b[s0:i0], u, sig, b[H_DT_CTRL])
+        call_law(np.int64(b[H_LAW]), b.ctypes.data, t)  # the law on meas, ref and the buffer's sections
     lim_a, lim_r, lim_u = b[l0], b[l0 + 1], b[l0 + 2]
     ok = True
     for i in range(n):  # as the Python loop: |x| <= limit fails for NaN

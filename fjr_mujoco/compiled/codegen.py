@@ -166,13 +166,12 @@ def cached_module(text: str, prefix: str, subfolder: str, key: tuple[str, ...] =
     return module
 
 
-def _make_callback(law: Callable, layout: DataLayout, announce: str | None = None):
-    """A cfunc void(mjModel*, mjData*) running ``law`` on the sim buffer found through userdata.
+def _make_callback(layout: DataLayout):
+    """The cfunc void(mjModel*, mjData*) running the law of the sim buffer found through userdata.
 
-    The cfunc is :mod:`fjr_mujoco.compiled.callback_template` with the law and the layout's offsets filled in,
-    compiled with numba's on-disk cache under a name hashed from that text, :func:`source_digest` and the law's own
-    source file (a law registered from outside this subpackage): a later process loads it instead of compiling it
-    again (numba's cache does not follow changes in called functions, hence the hash).
+    The cfunc is :mod:`fjr_mujoco.compiled.callback_template` with the layout's offsets filled in, compiled with
+    numba's on-disk cache under a name hashed from that text and :func:`source_digest`: one callback for every law
+    (the buffer holds the address of the law's entry, :func:`law_entry`), compiled once per code version.
     """
     if (layout.time % 8 or any(getattr(layout, f) % 8 for f in DataLayout.POINTERS) or layout.badqacc_number % 4
             or layout.warning % 4):
@@ -180,32 +179,56 @@ def _make_callback(law: Callable, layout: DataLayout, announce: str | None = Non
     TIME, NUM, WARN = layout.time // 8, layout.badqacc_number // 4, layout.warning // 4
     CTRL, QFRC, UD, SENS = (getattr(layout, f) // 8 for f in DataLayout.POINTERS)
     words = max(TIME, CTRL, QFRC, UD, SENS, NUM // 2, (WARN + 2 * NWARNING) // 2) + 1
+    text = _fill((_PACKAGE / "callback_template.py").read_text(),  # read, never imported: cfuncs compile eagerly
+                 "# @LAYOUT", f"TIME, NUM, CTRL, QFRC, UD, SENS, WORDS, WARN, NW = {TIME}, {NUM}, {CTRL}, {QFRC}, "
+                 f"{UD}, {SENS}, {words}, {WARN}, {NWARNING}  # @LAYOUT")
+    return cached_module(text, "fjr_cb", "callbacks", announce="the control loop").callback
+
+
+def _fill(src: str, mark: str, line: str) -> str:
+    """``src`` with its one line ending in ``mark`` replaced by ``line``."""
+    lines = src.splitlines()
+    at = [i for i, x in enumerate(lines) if x.endswith(mark)]
+    if len(at) != 1:
+        raise LayoutError(f"template: {len(at)} lines end with {mark!r}, expected 1")
+    lines[at[0]] = line
+    return "\n".join(lines) + "\n"
+
+
+def _make_entry(law: Callable, announce: str):
+    """The cfunc void(double *buffer, double t) running ``law`` on the buffer's sections:
+    :mod:`fjr_mujoco.compiled.law_entry_template` with the law filled in, compiled with numba's on-disk cache under a
+    name hashed from that text, :func:`source_digest` and the law's own source file (a law registered from outside
+    this subpackage, or a generated one): a later process loads it instead of compiling it again (numba's cache
+    does not follow changes in called functions, hence the hash)."""
     mod, name = law.py_func.__module__, law.py_func.__name__
-    src = (_PACKAGE / "callback_template.py").read_text()  # read, never imported: cfuncs compile eagerly
-    lines = []
-    for line in src.splitlines():
-        if line.endswith("# @LAW"):
-            line = f"from {mod} import {name} as law  # @LAW"
-        elif line.endswith("# @LAYOUT"):
-            line = (f"TIME, NUM, CTRL, QFRC, UD, SENS, WORDS, WARN, NW = {TIME}, {NUM}, {CTRL}, {QFRC}, {UD}, "
-                    f"{SENS}, {words}, {WARN}, {NWARNING}  # @LAYOUT")
-        lines.append(line)
-    text = "\n".join(lines) + "\n"
+    text = _fill((_PACKAGE / "law_entry_template.py").read_text(), "# @LAW",
+                 f"from {mod} import {name} as law  # @LAW")
     key = (Path(inspect.getsourcefile(law.py_func)).read_text(),)
-    return cached_module(text, f"fjr_cb_{name}", "callbacks", key, announce=announce or f"the control law {name}"
-                         ).callback
+    return cached_module(text, f"fjr_law_{name}", "callbacks", key, announce=announce).entry
 
 
-_CALLBACKS: dict[tuple[str, DataLayout], object] = {}
+_CALLBACKS: dict[DataLayout, object] = {}
+_ENTRIES: dict[str, object] = {}
 
 
-def compiled_callback(kernel: Kernel, layout: DataLayout | None = None):
-    """The process's cfunc for this kernel's law (compiled on first use)."""
+def compiled_callback(kernel: Kernel | None = None, layout: DataLayout | None = None):
+    """The process's control callback for this mjData layout (compiled on first use), the same for every kernel;
+    ``kernel``: when given, its law's entry is compiled too (:func:`law_entry`)."""
     layout = layout or data_layout()
-    key = (kernel.key, layout)
-    if key not in _CALLBACKS:
-        _CALLBACKS[key] = _make_callback(kernel.law, layout, f"the control law '{kernel.key}'")
-    return _CALLBACKS[key]
+    if layout not in _CALLBACKS:
+        _CALLBACKS[layout] = _make_callback(layout)
+    if kernel is not None:
+        law_entry(kernel)
+    return _CALLBACKS[layout]
+
+
+def law_entry(kernel: Kernel):
+    """The process's compiled entry of this kernel's law (compiled on first use); its ``.address`` goes into the
+    sim buffer (``make_buffer(law=...)``)."""
+    if kernel.key not in _ENTRIES:
+        _ENTRIES[kernel.key] = _make_entry(kernel.law, f"the control law '{kernel.key}'")
+    return _ENTRIES[kernel.key]
 
 
 def cache_info() -> dict:

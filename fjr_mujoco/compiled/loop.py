@@ -17,7 +17,7 @@ from fjr_mujoco.compiled.buffer import (
     outcome,
     reset_state,
 )
-from fjr_mujoco.compiled.codegen import compiled_callback
+from fjr_mujoco.compiled.codegen import compiled_callback, law_entry
 from fjr_mujoco.compiled.kernel import CHUNK, Kernel, kernel_for
 from fjr_mujoco.compiled.layout import (
     badqacc,
@@ -65,7 +65,8 @@ def run_loop(robot: RobotModel, controller: Controller, reference: Reference, x0
     state = reset_state(robot.with_model(m), controller, reference, kernel, d)
     badqacc0 = int(badqacc(d).number)
     sb = make_buffer(robot, kernel, reference, state, steps=steps, control_every=control_every,
-                     record_every=record_every, limits=limits, badqacc0=badqacc0, disturbance=disturbance)
+                     record_every=record_every, limits=limits, badqacc0=badqacc0, disturbance=disturbance,
+                     law=law_entry(kernel).address)
     sb.attach(d)
     interrupted = False
     saved = mujoco.MjData(m)

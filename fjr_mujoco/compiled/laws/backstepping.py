@@ -189,7 +189,7 @@ N, OFF_FLAT, AT, OFF_X, NX = {n}, {flat}, {at}, {x0}, {nx}
 
 {numba_source(f, "pieces")}
 
-@njit(inline="always")  # no on-disk cache: inlined into the control callback, whose key covers what it calls
+@njit(inline="always")  # no on-disk cache: inlined into the law's entry, whose key covers what it calls
 def bs_law(t, meas, ref, p, st, u, sig, dt):
     X = p[OFF_X:OFF_X + NX]
     for r in range(4):

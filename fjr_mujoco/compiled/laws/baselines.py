@@ -44,8 +44,8 @@ Parameter vector of every kernel: ``[n, constants_at, X0_at, Y0_at, X1_at, Y1_at
 X0, Y0, X1, Y1, scratch]``: X and Y are the generated functions' inputs and outputs (each X's CasADi inputs end with
 the model's symbol values, which the glue never writes; a paired function's second-point inputs follow them), the
 scratch holds the vectors a law writes every call: a law
-allocates nothing. The glue is jitted without numba's on-disk cache: it is inlined into the control callback,
-whose cache key covers this module (numba's own cache would not notice a change in it).
+allocates nothing. The glue is jitted without numba's on-disk cache: it is inlined into the law's entry
+(``codegen.law_entry``), whose cache key covers this module (numba's own cache would not notice a change in it).
 """
 
 from __future__ import annotations
@@ -375,7 +375,7 @@ def _law_source(law: str) -> str:
     head = f"def {law}_glue(dyn0, dyn1, t, meas, ref, p, st, u, sig, dt):"
     if head not in src:
         raise ConfigError(f"fast_baselines: {law}_glue's signature is not {head!r}")
-    return src.replace(head, "def law(t, meas, ref, p, st, u, sig, dt):  # no on-disk cache: inlined into the callback")
+    return src.replace(head, "def law(t, meas, ref, p, st, u, sig, dt):  # no on-disk cache: inlined into the entry")
 
 
 def generated(law: str, nominal):

@@ -55,7 +55,7 @@ from fjr_mujoco.compiled.jit import ptr as _ptr
 from {module} import {name} as inner
 
 
-@njit(error_model="numpy", boundscheck=False, inline="always")  # inlined into the callback, as every built-in law
+@njit(error_model="numpy", boundscheck=False, inline="always")  # inlined into the law's entry, as every built-in law
 def law(t, meas, ref, p, st, u, sig, dt):
     n = int(p[{P_N}])
     delay = int(p[{P_DELAY}])
@@ -109,7 +109,7 @@ _MODULES: dict[str, object] = {}
 
 def _wrapper_module(inner_law):
     """The generated module holding ``law``, the wrapper around ``inner_law`` (called by name, inlined). Its name
-    carries a hash of the inner law's source file: the callback's cache key covers the wrapper's file only."""
+    carries a hash of the inner law's source file: the entry's cache key covers the wrapper's file only."""
     module, name = inner_law.py_func.__module__, inner_law.py_func.__name__
     digest = hashlib.sha256(Path(inspect.getsourcefile(inner_law.py_func)).read_bytes()).hexdigest()[:16]
     key = f"{module}.{name}.{digest}"
