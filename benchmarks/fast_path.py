@@ -103,7 +103,7 @@ def _baselines(name: str) -> list:
     n = load_robot(name).n
     adaptive = () if n == 1 else ("dsc", "backstepping")
     for c in (*adaptive, *BASELINES):
-        plan = plan_run(RunSpec(model=name, controller=c, duration=1.0, **IDEAL_DRIVE))
+        plan = plan_run(RunSpec.from_options(model=name, controller=c, duration=1.0, **IDEAL_DRIVE))
         out.append((f"{c} (run builder)", plan.robot, lambda plan=plan: build_run(plan).controller, plan.reference,
                     plan.initial))
     return out
@@ -123,7 +123,7 @@ def _nonideal(name: str) -> tuple:
     if name == "single_link":
         robot, ctrls, ref, init = _setup(name)
         return (label, robot, lambda: NonIdealController(ctrls["dsc"](), spec, np.random.default_rng(0)), ref, init)
-    plan = plan_run(RunSpec(model=name, controller="dsc", duration=1.0, **IDEAL_DRIVE))
+    plan = plan_run(RunSpec.from_options(model=name, controller="dsc", duration=1.0, **IDEAL_DRIVE))
     return (label + " (run builder)", plan.robot,
             lambda: build_run(plan, nonideal=spec, rng=np.random.default_rng(0)).controller, plan.reference,
             plan.initial)

@@ -48,7 +48,8 @@ def main() -> None:
         name = scene.parent.name
         # the defaults of `fjr run`: the rule's gains and time step on arms, the printed gains on the single link
         # the Python loop (the readable reference; benchmarks/fast_path.py measures the compiled one)
-        plan = plan_run(RunSpec(model=name, duration=1.0, initial="consistent", max_steps=math.inf, backend="python"))
+        plan = plan_run(RunSpec.from_options(name, duration=1.0, initial="consistent", max_steps=math.inf,
+                                             backend="python"))
         plan = plan_run(replace(plan.spec, duration=a.steps * plan.dt))
         cost = {}
         for every in (1, 100):

@@ -37,6 +37,7 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
+from fjr_mujoco.run import RunSpec
 from fjr_mujoco.sweep import SweepConfig, build_sample, load_spec, nominal_plan, parse_spec, resolve, run_sweep, sample
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,7 +93,7 @@ def rollout_time(cfg: SweepConfig, n: int, threads: int, repeats: int) -> float:
 
 def section_throughput(a, lines: list[str], which: str) -> None:
     spec = parse_spec(PLANT_SPEC, "PLANT_SPEC") if which == "plant" else load_spec(SPEC)
-    cfg = SweepConfig(model="single_link", spec=spec, seed=0, duration=a.duration, transient=1.0)
+    cfg = SweepConfig(run=RunSpec(model="single_link", duration=a.duration, transient=1.0), spec=spec, seed=0)
     plan = nominal_plan(cfg)
     cfg_r = SweepConfig(**{**cfg.__dict__, "spec": resolve(cfg.spec, plan.robot, plan.gains)})
     dt = float(plan.dt)
@@ -151,7 +152,8 @@ def section_throughput(a, lines: list[str], which: str) -> None:
 
 
 def section_scaling(a, lines: list[str]) -> None:
-    cfg = SweepConfig(model="single_link", spec=load_spec(SPEC), seed=0, duration=a.duration, transient=1.0)
+    cfg = SweepConfig(run=RunSpec(model="single_link", duration=a.duration, transient=1.0), spec=load_spec(SPEC),
+                      seed=0)
     times: dict[tuple[int, int], tuple[float, float]] = {}
     for n in a.scaling_samples:
         for w in a.scaling_workers:

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import mujoco
 
+from fjr_mujoco.run import RunSpec
 from fjr_mujoco.sweep import SweepConfig, load_spec, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,7 +51,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=2)
     a = ap.parse_args()
-    cfg = SweepConfig(model="single_link", spec=load_spec(SPEC), seed=0, duration=0.01, transient=0.0)
+    cfg = SweepConfig(run=RunSpec(model="single_link", duration=0.01, transient=0.0), spec=load_spec(SPEC), seed=0)
     rows = []
     executors = [("process pool", lambda: {"workers": a.workers}, None)]
     try:

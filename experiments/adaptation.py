@@ -75,7 +75,7 @@ def uncertainty(robot):
 
 
 def base_spec(model: str, limit: str, drive: str) -> RunSpec:
-    return RunSpec(model=model, duration=DURATION.get(model, 20.0), torque_limit=limit, drive_terms=drive)
+    return RunSpec.from_options(model=model, duration=DURATION.get(model, 20.0), torque_limit=limit, drive_terms=drive)
 
 
 def check_identical(pa, pn) -> list[str]:

@@ -41,7 +41,7 @@ CHECK_FACTOR = 0.5             # --check-dt's default
 
 def _spec(model: str, duration: float, **kw):
     from fjr_mujoco.run import RunSpec
-    return RunSpec(model=model, controller="backstepping", duration=duration, **kw)
+    return RunSpec.from_options(model=model, controller="backstepping", duration=duration, **kw)
 
 
 def _measure(plan, *, check: bool = False) -> dict:

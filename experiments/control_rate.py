@@ -5,7 +5,7 @@ Every run is built by the run builder as ``fjr run MODEL --controller C --contro
 initial state ("reference"), the default soft start, the default metrics window (min(5 s, duration / 4)), the
 motors' rating enforced by MuJoCo (``torque_limit="rated"``), the physics step chosen by the builder for the spring
 modes and dividing the control period. Controllers (the laws and gain rules unchanged; measure, do not tune):
-  dsc              the DSC variant with its default real-drive elements (RunSpec.drive_terms None: spring_bias)
+  dsc              the DSC variant with its default real-drive elements (RunSpec.dsc.drive_terms None: spring_bias)
   dsc (no drive)   the same with drive_terms="none" (the variant as derived for the ideal drive)
   backstepping     Theorem 1's variant with tuning.suggest_backstepping at the control period
   pd_gravity       PD + nominal gravity compensation (the reference baseline)
@@ -54,8 +54,8 @@ def measure(model: str, controller: str, extra: dict, rate: float, duration: flo
 
     row = {"model": model, "controller": controller, **extra, "rate": rate, "duration": duration}
     try:
-        plan = plan_run(RunSpec(model=model, controller=controller, duration=duration, control_rate=rate,
-                                backend="compiled", **extra))
+        plan = plan_run(RunSpec.from_options(model=model, controller=controller, duration=duration, control_rate=rate,
+                                             backend="compiled", **extra))
     except FjrError as exc:
         return {**row, "status": "refused", "why": f"{type(exc).__name__}: {exc}"}
     t0 = time.perf_counter()

@@ -53,6 +53,7 @@ def one(model: str, controller: str, samples: int, out: Path, fresh: bool) -> di
     from fjr_mujoco import stats
     from fjr_mujoco.cli.common import load_study_spec
     from fjr_mujoco.errors import FjrError
+    from fjr_mujoco.run import RunSpec
     from fjr_mujoco.sweep import SweepConfig, run_sweep
     from fjr_mujoco.sweep.store import load_records
 
@@ -61,14 +62,12 @@ def one(model: str, controller: str, samples: int, out: Path, fresh: bool) -> di
     if fresh and folder.exists():
         shutil.rmtree(folder)
     try:
-        cfg = SweepConfig(model=model, spec=load_study_spec(str(SPEC)), seed=SEED,
-                          controller=controller.removesuffix(SEARCHED), duration=DURATION)
+        run = RunSpec.from_options(model, controller=controller.removesuffix(SEARCHED), duration=DURATION)
+        cfg = SweepConfig(run=run, spec=load_study_spec(str(SPEC)), seed=SEED)
         if controller.endswith(SEARCHED):  # the rule's bandwidth and bias rate from the nominal-model search
-            from dataclasses import replace
-
             from fjr_mujoco.rule_search import search
-            found = search(cfg.run_spec())
-            cfg = replace(cfg, link_bandwidth=found.best.link_bandwidth, bias_rate=found.best.bias_rate)
+            found = search(cfg.run)
+            cfg = cfg.with_run(link_bandwidth=found.best.link_bandwidth, bias_rate=found.best.bias_rate)
             row["search"] = found.summary().split(";")[0]
         run_sweep(cfg, samples, folder, workers=WORKERS, progress=False, figures=False, batch=BATCH)
     except FjrError as exc:
@@ -112,7 +111,7 @@ def sensing_check(model: str) -> list[dict]:
     from fjr_mujoco.run import RunSpec, build_run, plan_run
     from fjr_mujoco.sweep.spec import resolve, sample
 
-    plan = plan_run(RunSpec(model=model, duration=DURATION, backend="compiled"))
+    plan = plan_run(RunSpec.from_options(model=model, duration=DURATION, backend="compiled"))
     values = sample(resolve(load_study_spec(str(SPEC)), plan.robot, plan.gains, "dsc"), SEED, 0)
     ni = {k.partition(".")[2]: v for k, v in values.items() if k.startswith("nonideal.")}
     rows = []

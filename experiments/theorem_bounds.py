@@ -39,7 +39,7 @@ ROWS = (
 
 def _row(label: str, kw: dict, duration: float) -> str:
     try:
-        plan = plan_run(RunSpec(duration=duration, **kw))
+        plan = plan_run(RunSpec.from_options(duration=duration, **kw))
         run = build_run(plan)
         r = run.simulate()
     except FjrError as exc:

@@ -26,7 +26,6 @@ import argparse
 import math
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import matplotlib
@@ -59,9 +58,9 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     name = Path(a.model).stem
     out = Path(a.out or f"out/theta_drift/{name}")
-    spec = RunSpec(model=a.model, gains="suggested", initial="consistent", duration=a.duration,
+    spec = RunSpec.from_options(model=a.model, gains="suggested", initial="consistent", duration=a.duration,
                    design_box=Q_RANGE.get(a.model), reference=ReferenceSpec(amplitude=AMPLITUDE, omega=OMEGA),
-                   transient=min(20.0, 0.5 * a.duration), record_rate=1000.0, max_steps=math.inf)
+                                transient=min(20.0, 0.5 * a.duration), record_rate=1000.0, max_steps=math.inf)
     plan = plan_run(spec)
     sug, dt = plan.suggestion, plan.dt
     lo, hi = sug.theta_projection
@@ -69,7 +68,7 @@ def main(argv=None) -> int:
     runs, table = {}, {}
     for label, bounds in (("printed adaptation", None), ("projection", (lo, hi))):
         t0 = time.perf_counter()
-        p_run = plan_run(replace(spec, theta_bounds=bounds))
+        p_run = plan_run(spec.with_options(theta_bounds=bounds))
         r = build_run(p_run).simulate(meta={"config": label})
         met = metrics(r, t_transient=p_run.transient)
         met.update(wall_s=time.perf_counter() - t0, theta_bounds=bounds, dt=dt)

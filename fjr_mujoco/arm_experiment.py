@@ -68,7 +68,7 @@ def _main(setup: Setup, argv=None) -> int:
     # full rate; the divergence test and the peak torque still see every step
     common = {"model": setup.model, "design_box": setup.design_q_range, "record_rate": 1e5,
               "max_steps": math.inf}
-    tuned = plan_run(RunSpec(**common, gains="suggested", duration=1.0))
+    tuned = plan_run(RunSpec.from_options(**common, gains="suggested", duration=1.0))
     design, sug = tuned.design, tuned.suggestion
     configs = {"printed": {"gains": "printed", "initial": "reference"},
                "tuned": {"gains": "suggested", "initial": "consistent"}}
@@ -79,8 +79,8 @@ def _main(setup: Setup, argv=None) -> int:
         for cname, cfg in configs.items():
             key = f"{rname}_{cname}"
             duration = a.duration if cname == "printed" else (a.tuned_duration or a.duration)
-            plan = plan_run(RunSpec(**common, **cfg, duration=duration, reference=ref,
-                                    transient=min(setup.transient, 0.5 * duration)))
+            plan = plan_run(RunSpec.from_options(**common, **cfg, duration=duration, reference=ref,
+                                                 transient=min(setup.transient, 0.5 * duration)))
             dt = plan.dt
             if cname != "printed" and plan.steps > setup.tuned_max_steps:
                 table[key] = {"skipped": f"needs dt <= {dt:.3g} s: {plan.steps:.3g} steps for {duration:g} s"}
@@ -90,7 +90,7 @@ def _main(setup: Setup, argv=None) -> int:
             run = build_run(plan)
             r = run.simulate(meta={"config": cname, "reference_name": rname})
             met = metrics(r, t_transient=plan.transient)
-            met.update(dt=dt, initial=plan.initial, duration=duration, theta_bounds=plan.spec.theta_bounds,
+            met.update(dt=dt, initial=plan.initial, duration=duration, theta_bounds=plan.spec.dsc.theta_bounds,
                        wall_s=time.perf_counter() - t0, t_end=float(r.time[-1]),
                        divergence=r.divergence)
             table[key] = met

@@ -98,8 +98,8 @@ class CompareConfig:
     seed: int = 0
     max_steps: float = 2e7
     workers: int | None = None
-    control_rate: float | None = None  # [Hz] every run's (fjr_mujoco.run.RunSpec.control_rate; None: its default)
-    torque_limit: str | tuple[float, ...] = "rated"  # fjr_mujoco.run.RunSpec.torque_limit
+    control_rate: float | None = None  # [Hz] every run's (fjr_mujoco.run.LoopSpec.control_rate; None: its default)
+    torque_limit: str | tuple[float, ...] = "rated"  # fjr_mujoco.run.DriveSpec.torque_limit
     gains_files: tuple[tuple[str, str], ...] = ()
     pairs: tuple[tuple[str, str], ...] | None = None
     batch: int = 16  # samples per sweep task (fjr_mujoco.sweep.run_sweep; the records do not depend on it)
@@ -175,8 +175,8 @@ def pair_spec(cfg: CompareConfig, model: str, controller: str):
     :func:`fjr_mujoco.tune.load_gains_file`, as ``fjr run --gains-file``; a gain the controller does not have is
     refused naming the file and the gain)."""
     from fjr_mujoco.run import RunSpec
-    spec = RunSpec(model=model, controller=controller, duration=cfg.duration, max_steps=math.inf,
-                   control_rate=cfg.control_rate, torque_limit=cfg.torque_limit)
+    spec = RunSpec.from_options(model, controller=controller, duration=cfg.duration, max_steps=math.inf,
+                                control_rate=cfg.control_rate, torque_limit=cfg.torque_limit)
     path = dict(cfg.gains_files).get(controller)
     if path is None:
         return spec
@@ -222,12 +222,14 @@ def run_pair(cfg: CompareConfig, model: str, controller: str, out: Path, *, prog
     else:
         rec.update(status="ok", note="")
     if cfg.spec_path is not None:  # every controller runs the samples, whatever its nominal run did: paired
+        from fjr_mujoco.run import RunSpec
         from fjr_mujoco.sweep import SweepConfig, load_spec, run_sweep
         s = plan.spec
-        sweep = SweepConfig(model=model, spec=load_spec(cfg.spec_path), seed=cfg.seed, controller=controller,
-                            duration=cfg.duration, initial=plan.initial, transient=plan.transient,
-                            gains=s.gains, dsc_law=plan.dsc_options.law if plan.dsc_options else None,
-                            control_rate=cfg.control_rate, torque_limit=cfg.torque_limit, gain=s.gain)
+        run = RunSpec.from_options(model, controller=controller, duration=cfg.duration, initial=plan.initial,
+                                   transient=plan.transient, gains=s.gains,
+                                   dsc_law=plan.dsc_options.law if plan.dsc_options else None,
+                                   control_rate=cfg.control_rate, torque_limit=cfg.torque_limit, gain=s.gain)
+        sweep = SweepConfig(run=run, spec=load_spec(cfg.spec_path), seed=cfg.seed)
         summary = run_sweep(sweep, cfg.samples, rdir / "sweep", workers=cfg.workers, progress=progress,
                             figures=False, batch=cfg.batch)
         rec["perturbed"] = {"success_rate": summary["success_rate"], "samples": summary["samples"],

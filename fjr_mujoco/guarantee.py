@@ -245,7 +245,7 @@ def _law_conditions(plan) -> list[Condition]:
     out = []
     s = plan.spec
     if s.controller == "backstepping":
-        law = s.law
+        law = s.backstepping.law
         proved = "the re-derived Theorem 1 (docs/theory/derivations.md)"
         out.append(Condition("the law the proof is for", law == "corrected",
                              f"law '{law}': " + (proved if law == "corrected" else "not the law the proof covers")))

@@ -110,7 +110,7 @@ def _model_digest(robot) -> str:
 
 def _key(spec, robot, horizon, ratio, max_rungs, bias_rates) -> str:
     from fjr_mujoco import __version__
-    s = asdict(spec)
+    s = spec.flat()
     s.pop("duration")  # the horizon is in the key instead
     ident = {"spec": s, "model": _model_digest(robot), "horizon": horizon, "ratio": ratio,
              "max_rungs": max_rungs, "bias_rates": list(bias_rates), "version": SEARCH_VERSION,
@@ -130,7 +130,7 @@ def _load(path, spec, horizon, rate_bw) -> SearchResult | None:
     except (OSError, ValueError, KeyError, TypeError):
         return None  # absent or damaged: searched again (and rewritten)
     best = min(cands, key=lambda c: c.score)
-    return SearchResult(replace(spec, link_bandwidth=best.link_bandwidth, bias_rate=best.bias_rate), cands,
+    return SearchResult(spec.with_options(link_bandwidth=best.link_bandwidth, bias_rate=best.bias_rate), cands,
                         horizon, rate_bw, cached=True)
 
 
@@ -148,8 +148,8 @@ def evaluate(spec, link_bandwidth: float, bias_rate: float, horizon: float) -> C
     from fjr_mujoco.run import build_run, plan_run
     from fjr_mujoco.tune import REFUSED_SCORE, score_result
     try:
-        plan = plan_run(replace(spec, duration=horizon, link_bandwidth=float(link_bandwidth),
-                                bias_rate=float(bias_rate)))
+        plan = plan_run(spec.with_options(duration=horizon, link_bandwidth=float(link_bandwidth),
+                                         bias_rate=float(bias_rate)))
         r = build_run(plan).simulate()
     except (GainError, ConfigError, SimulationError) as exc:
         return Candidate(float(link_bandwidth), float(bias_rate), REFUSED_SCORE, None, None,
@@ -166,9 +166,9 @@ def search(spec, *, horizon: float | None = None, ratio: float = DEFAULT_RATIO,
     """The search of the module docstring for a DSC-family ``spec`` whose law is a derived variant (the rule's
     bandwidth exists only there). ``progress(candidate)`` is called after each simulation."""
     from fjr_mujoco.run import plan_run
-    if spec.link_bandwidth is not None:
+    if spec.dsc.first.link_bandwidth is not None:
         raise ConfigError("rule search: the spec already fixes link_bandwidth "
-                          f"({spec.link_bandwidth:g} rad/s); the search chooses it")
+                          f"({spec.dsc.first.link_bandwidth:g} rad/s); the search chooses it")
     if not (ratio > 1 and math.isfinite(ratio)) or max_rungs < 1 or not bias_rates:
         raise ConfigError(f"rule search: ratio must be > 1, max_rungs >= 1 and bias_rates non-empty, got "
                           f"{ratio!r}, {max_rungs!r}, {bias_rates!r}")
@@ -194,11 +194,11 @@ def search(spec, *, horizon: float | None = None, ratio: float = DEFAULT_RATIO,
             progress(c)
         return c
 
-    best = run(rate_bw, spec.bias_rate)
+    best = run(rate_bw, spec.dsc.kappa_b)
     for direction in (ratio, 1 / ratio):  # both ways: the objective is not unimodal in the bandwidth (three_link)
         since = 0
         for k in range(1, max_rungs):
-            c = run(rate_bw * direction**k, spec.bias_rate)
+            c = run(rate_bw * direction**k, spec.dsc.kappa_b)
             if c.score < best.score:
                 best, since = c, 0
             else:
@@ -206,11 +206,11 @@ def search(spec, *, horizon: float | None = None, ratio: float = DEFAULT_RATIO,
                 if since >= 2:
                     break
     for br in bias_rates if base.dsc_options.adapts_bias else ():  # no deflection estimate: no bias rate to choose
-        if br != spec.bias_rate:
+        if br != spec.dsc.kappa_b:
             c = run(best.link_bandwidth, br)
             if c.score < best.score:
                 best = c
-    out = SearchResult(replace(spec, link_bandwidth=best.link_bandwidth, bias_rate=best.bias_rate), tuple(cands),
+    out = SearchResult(spec.with_options(link_bandwidth=best.link_bandwidth, bias_rate=best.bias_rate), tuple(cands),
                        horizon, rate_bw)
     if use_cache:
         _store(path, out)

@@ -16,16 +16,23 @@ Two stages, so that a study designs once and perturbs many times:
     the controller (built from the nominal design: it never sees the perturbed plant) and the plant to
     simulate (``plant``: a perturbed copy of the nominal robot, at the plan's time step).
 
-Controllers are looked up in :data:`CONTROLLERS` (name -> :class:`ControllerEntry`); an entry says how to get
-its default gains from a plan and how to build the controller.
+A ``RunSpec`` is made of typed parts, each validated in its own ``__post_init__``: :class:`LoopSpec` (physics step,
+control rate, record, backend), :class:`DriveSpec` (torque limit, actuator delay), :class:`ReferenceSpec`, and the
+controller families' options :class:`DSCSpec` and :class:`BacksteppingSpec`, which share one definition of the
+first virtual control (:class:`FirstControlSpec`). The command line's flat option names (:data:`RUN_OPTIONS`) map
+onto the parts in one place: :meth:`RunSpec.from_options` / :meth:`RunSpec.with_options`.
+
+Controllers are looked up in :data:`CONTROLLERS` (name -> :class:`ControllerEntry`); an entry owns its planning
+(``plan``: its law, its gain rule and the time step that rule needs, on a :class:`Planning`), says how to get its
+default gains from a plan and how to build the controller.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, fields, replace
-from functools import lru_cache
+from dataclasses import asdict, dataclass, field, fields, replace
+from functools import lru_cache, partial
 
 import numpy as np
 
@@ -36,7 +43,7 @@ DEFAULT_TRANSIENT = 5.0  # [s] metrics window start of runs longer than 4 * DEFA
 GAIN_CHOICES = ("printed", "suggested")
 CASE_BOUNDS = ("printed", "assumption3")  # with --case: the paper's printed phi, or phi satisfying Assumption 3
 MODEL_BOUNDS = ("design", "paper")  # without --case: designed from the model, or the paper's single-link phi
-#: The DSC variants' real-drive elements (RunSpec.drive_terms; docs/theory/derivations.md, "Real-drive elements"):
+#: The DSC variants' real-drive elements (RunSpec.dsc.drive_terms; docs/theory/derivations.md, "Real-drive elements"):
 #: "none" the variant as derived for the ideal drive; "spring_bias" the spring-torque feed-forward K^ (x3 - x1) in
 #: u (reads K), the per-joint deflection estimate b-hat in x3* and, with a rated drive, no adaptation in a period
 #: whose command reaches the rating; "spring_bias_gravity" adds the nominal gravity feed-forward K^-1 h(qd) in x3*
@@ -94,79 +101,36 @@ class ReferenceSpec:
 
 
 @dataclass(frozen=True)
-class RunSpec:
-    """A closed-loop run as the user describes it; None means "the documented default" (see :func:`plan_run`).
+class LoopSpec:
+    """How the closed loop is stepped and recorded (``RunSpec.loop``); None means "the documented default".
 
-    model: a name under ``models/`` or a path to an MJCF file. controller: a key of :data:`CONTROLLERS`.
-    case: the paper's single-link case ("a", "b"), single-joint models only. duration [s]; dt [s]: the physics
-    step (None: at a control rate, min(the model's, :func:`affordable_dt`), shortened so the control period is a
-    whole number of steps; else the model's, lowered to what the gain rule needs).
+    dt [s]: the physics step (None: at a control rate, min(the model's, :func:`affordable_dt`), shortened so the
+    control period is a whole number of steps; else the model's, lowered to what the gain rule needs).
     control_rate [Hz]: how often the controller runs (zero-order hold in between), separate from the physics step;
     inf: every physics step; None: the model's published rate (``<custom><numeric name="control_rate">``, e.g.
     Franka's 1 kHz), else :data:`DEFAULT_ARM_RATE` on a multi-joint arm, else every step (the single link keeps the
     paper's setting). The control period must be a whole number of physics steps (refused otherwise).
     control_every: instead of control_rate, the period as a number of physics steps (the older setting).
     Every gain rule designs for the control period, not the physics step.
-    torque_limit: "rated" (the motors' rating in the model, which MuJoCo enforces: ``actuator_forcerange``),
-    "none", or values [N m] (one for every motor or one per motor) that replace the rating.
-    gains: "printed" (the paper's Sec. 5 values) or "suggested"
-    (the DSC gain rule, :mod:`fjr_mujoco.tuning`; for backstepping :func:`fjr_mujoco.tuning.suggest_backstepping`).
-    gain: overrides as (name, value) pairs. bounds: with a case
-    "printed" | "assumption3", else "design" | "paper". design_box: (lo, hi) [rad] workspace of the bound design.
-    initial: "reference" | "rest" | "consistent". transient [s]: start of the metrics window.
-    law: backstepping's law ("corrected" | "printed" | "knownB"). dsc_law: the first virtual control of the DSC
-    law (:data:`fjr_mujoco.controllers.dsc.LAWS`; None: "printed" on one joint, with a case or with explicit
-    ``gains``, else :data:`fjr_mujoco.tuning.ARM_LAW`), whose variants take their gains from
-    :func:`fjr_mujoco.tuning.suggest_law` at the run's step; x3_law: the same variants of backstepping's first
-    virtual control (:data:`fjr_mujoco.controllers.backstepping.X3_LAWS`; None: "printed", eq. 19, on one joint,
-    with a case or with explicit ``gains``, else :data:`fjr_mujoco.tuning.ARM_LAW`), whose gains then come from
-    :func:`fjr_mujoco.tuning.suggest_backstepping` at the run's step; link_weight: "per-joint" or "scalar" weight
-    of the scaled variants (both controllers).
     record_every: one record row every that many physics steps; record_rate [Hz]: instead, about that many rows per
     simulated second (inf: every step); neither: min(the control rate, 1 kHz), so a record's size does not grow
-    with 1/dt. The divergence test and the peak torque see every step either way. backend: "auto" (the compiled
-    loop of :mod:`fjr_mujoco.compiled` when it supports the run, else the Python loop, said in the result's
-    ``backend_notes``), "python" or "compiled" (refused, with the reason, when it cannot).
+    with 1/dt. The divergence test and the peak torque see every step either way.
+    backend: "auto" (the compiled loop of :mod:`fjr_mujoco.compiled` when it supports the run, else the Python
+    loop, said in the result's ``backend_notes``), "python" or "compiled" (refused, with the reason, when it
+    cannot). allow_large_dt: run even if dt is too large for the springs. max_steps: refuse runs of more physics
+    steps than this (inf: no limit).
     """
 
-    model: str
-    controller: str = "dsc"
-    case: str | None = None
-    duration: float = 20.0
     dt: float | None = None
-    control_every: int | None = None
     control_rate: float | None = None
-    torque_limit: str | tuple[float, ...] = "rated"
-    initial: str | None = None
-    gains: str | None = None
-    gain: tuple[tuple[str, float], ...] = ()
-    bounds: str | None = None
-    design_box: tuple[float, float] | None = None
-    filter_init: str = "eq37"
-    theta_bounds: tuple[float, float] | None = None
-    law: str = "corrected"
-    cancel_a2: bool = False
-    dsc_law: str | None = None
-    x3_law: str | None = None
-    link_weight: str = "per-joint"
-    reference: ReferenceSpec = field(default_factory=ReferenceSpec)
-    transient: float | None = None
+    control_every: int | None = None
     record_every: int | None = None
     record_rate: float | None = None
     backend: str = "auto"
     allow_large_dt: bool = False
     max_steps: float = 2e7
-    drive_terms: str | None = None
-    bias_rate: float = DEFAULT_BIAS_RATE
-    link_bandwidth: float | None = None
-    blend: float | None = None
-    actuator_delay: float = 0.0
 
     def __post_init__(self):
-        if self.controller not in CONTROLLERS:
-            raise ConfigError(f"controller '{self.controller}' is unknown; choose one of {', '.join(CONTROLLERS)}")
-        if not (math.isfinite(self.duration) and self.duration > 0):
-            raise ConfigError(f"duration must be > 0 s and finite, got {self.duration}")
         if self.dt is not None and not (math.isfinite(self.dt) and self.dt > 0):
             raise ConfigError(f"dt must be > 0 s and finite, got {self.dt}")
         if self.control_every is not None and (int(self.control_every) != self.control_every
@@ -179,15 +143,6 @@ class RunSpec:
                                   f"{self.control_rate}")
             if self.control_every is not None:
                 raise ConfigError("give control_rate (--control-rate) or control_every (--control-every), not both")
-        if isinstance(self.torque_limit, str):
-            if self.torque_limit not in ("rated", "none"):
-                raise ConfigError(f"torque_limit (--torque-limit) '{self.torque_limit}' is unknown; choose rated, "
-                                  "none or VALUE[,VALUE...] [N m]")
-        else:
-            vals = tuple(float(v) for v in self.torque_limit)
-            if not vals or any(not (v > 0) for v in vals):
-                raise ConfigError(f"torque_limit (--torque-limit) values must be > 0 N m, got {list(vals)}")
-            object.__setattr__(self, "torque_limit", vals)
         if self.record_every is not None and (int(self.record_every) != self.record_every or self.record_every < 1):
             raise ConfigError(f"record_every (--record-every) must be a whole number >= 1 of physics steps, got "
                               f"{self.record_every}")
@@ -199,6 +154,190 @@ class RunSpec:
                                   f"{self.record_rate}")
             if self.record_every is not None:
                 raise ConfigError("give record_every (--record-every) or record_rate (--record-rate), not both")
+        if not self.max_steps > 0:  # inf: no limit
+            raise ConfigError(f"max_steps (--max-steps) must be > 0 (inf: no limit), got {self.max_steps}")
+
+
+@dataclass(frozen=True)
+class DriveSpec:
+    """The motors (``RunSpec.drive``).
+
+    torque_limit: "rated" (the motors' rating in the model, which MuJoCo enforces: ``actuator_forcerange``),
+    "none", or values [N m] (one for every motor or one per motor) that replace the rating.
+    actuator_delay [s]: every motor applies its command this late (MuJoCo's actuator delay; the Python loop).
+    """
+
+    torque_limit: str | tuple[float, ...] = "rated"
+    actuator_delay: float = 0.0
+
+    def __post_init__(self):
+        if isinstance(self.torque_limit, str):
+            if self.torque_limit not in ("rated", "none"):
+                raise ConfigError(f"torque_limit (--torque-limit) '{self.torque_limit}' is unknown; choose rated, "
+                                  "none or VALUE[,VALUE...] [N m]")
+        else:
+            vals = tuple(float(v) for v in self.torque_limit)
+            if not vals or any(not (v > 0) for v in vals):
+                raise ConfigError(f"torque_limit (--torque-limit) values must be > 0 N m, got {list(vals)}")
+            object.__setattr__(self, "torque_limit", vals)
+        if not (math.isfinite(self.actuator_delay) and self.actuator_delay >= 0):
+            raise ConfigError(f"actuator_delay (--actuator-delay) must be >= 0 s and finite, got {self.actuator_delay}")
+
+
+@dataclass(frozen=True)
+class FirstControlSpec:
+    """The first virtual control of Theorem 2's DSC law (x2*) and of Theorem 1's backstepping law (x3*): one
+    definition for both families (:mod:`fjr_mujoco.controllers.virtual_control`).
+
+    law: one of :data:`fjr_mujoco.controllers.virtual_control.LAWS` (None: "printed" on one joint, with a case or
+    with explicit ``gains``, else :data:`fjr_mujoco.tuning.ARM_LAW`); the derived variants take their gains from
+    their rule at the run's control period (:func:`fjr_mujoco.tuning.suggest_law`,
+    :func:`fjr_mujoco.tuning.suggest_backstepping`). link_weight: "per-joint" or "scalar" weight of the scaled
+    variants. link_bandwidth [rad/s]: the DSC rule's link bandwidth, instead of the fastest the control period
+    allows (None).
+    """
+
+    law: str | None = None
+    link_weight: str = "per-joint"
+    link_bandwidth: float | None = None
+
+    def __post_init__(self):
+        if self.link_weight not in ("per-joint", "scalar"):
+            raise ConfigError(f"link weight '{self.link_weight}' (--link-weight) is unknown; choose per-joint or "
+                              "scalar")
+        if self.link_bandwidth is not None and not (math.isfinite(self.link_bandwidth) and self.link_bandwidth > 0):
+            raise ConfigError(f"link_bandwidth (--link-bandwidth) must be > 0 rad/s and finite, got "
+                              f"{self.link_bandwidth}")
+
+
+@dataclass(frozen=True)
+class DSCSpec:
+    """The DSC family's options (``RunSpec.dsc``; controllers ``dsc`` and ``dsc_nonadaptive``).
+
+    first: the first virtual control (its law is ``--dsc-law``). filter_init: the filters' initial values,
+    "eq37" or "printed". theta_bounds: (lo, hi) projection of theta-hat (a robustification, not the printed law).
+    drive_terms: the derived variants' real-drive elements, one of :data:`DRIVE_TERMS` (None: "spring_bias" on a
+    real drive, else "none"). bias_rate [rad/s]: kappa_b of the deflection estimate (None:
+    :data:`DEFAULT_BIAS_RATE`).
+    """
+
+    first: FirstControlSpec = field(default_factory=FirstControlSpec)
+    filter_init: str = "eq37"
+    theta_bounds: tuple[float, float] | None = None
+    drive_terms: str | None = None
+    bias_rate: float | None = None
+
+    def __post_init__(self):
+        from fjr_mujoco.controllers.dsc import LAWS
+        if self.first.law is not None and self.first.law not in LAWS:
+            raise ConfigError(f"dsc law '{self.first.law}' (--dsc-law) is unknown; choose one of {', '.join(LAWS)}")
+        if self.drive_terms is not None and self.drive_terms not in DRIVE_TERMS:
+            raise ConfigError(f"drive terms '{self.drive_terms}' (--drive-terms) are unknown; choose one of "
+                              f"{', '.join(DRIVE_TERMS)}")
+        if self.bias_rate is not None and not (math.isfinite(self.bias_rate) and self.bias_rate > 0):
+            raise ConfigError(f"bias_rate (--bias-rate) must be > 0 rad/s and finite, got {self.bias_rate}")
+
+    @property
+    def kappa_b(self) -> float:
+        """[rad/s] the bias rate in force (:data:`DEFAULT_BIAS_RATE` when none is given)."""
+        return DEFAULT_BIAS_RATE if self.bias_rate is None else self.bias_rate
+
+
+@dataclass(frozen=True)
+class BacksteppingSpec:
+    """The backstepping controller's options (``RunSpec.backstepping``).
+
+    first: the first virtual control x3* (its law is ``--x3-law``; printed = eq. 19). law: the step-4 law,
+    "corrected" | "printed" | "knownB". cancel_a2: cancel the known part A2 of x3*' in x4* instead of dominating
+    it (a departure). theta_bounds: (lo, hi) projection of theta-hat.
+    """
+
+    first: FirstControlSpec = field(default_factory=FirstControlSpec)
+    law: str = "corrected"
+    cancel_a2: bool = False
+    theta_bounds: tuple[float, float] | None = None
+
+    def __post_init__(self):
+        from fjr_mujoco.controllers.backstepping import X3_LAWS
+        if self.first.law is not None and self.first.law not in X3_LAWS:
+            raise ConfigError(f"x3 law '{self.first.law}' (--x3-law) is unknown; choose one of {', '.join(X3_LAWS)}")
+
+
+#: The flat option names of a run (the command line's, ``fjr tune --set``'s and :meth:`RunSpec.from_options`'s),
+#: in their historical order, each with where it lives in a :class:`RunSpec`: a top-level field (a path of one
+#: name) or a field of a part; an option shared by both controller families goes to both.
+RUN_OPTIONS: dict[str, tuple[tuple[str, ...], ...]] = {
+    "model": (("model",),), "controller": (("controller",),), "case": (("case",),),
+    "duration": (("duration",),), "dt": (("loop", "dt"),), "control_every": (("loop", "control_every"),),
+    "control_rate": (("loop", "control_rate"),), "torque_limit": (("drive", "torque_limit"),),
+    "initial": (("initial",),), "gains": (("gains",),), "gain": (("gain",),), "bounds": (("bounds",),),
+    "design_box": (("design_box",),), "filter_init": (("dsc", "filter_init"),),
+    "theta_bounds": (("dsc", "theta_bounds"), ("backstepping", "theta_bounds")),
+    "law": (("backstepping", "law"),), "cancel_a2": (("backstepping", "cancel_a2"),),
+    "dsc_law": (("dsc", "first", "law"),), "x3_law": (("backstepping", "first", "law"),),
+    "link_weight": (("dsc", "first", "link_weight"), ("backstepping", "first", "link_weight")),
+    "reference": (("reference",),), "transient": (("transient",),),
+    "record_every": (("loop", "record_every"),), "record_rate": (("loop", "record_rate"),),
+    "backend": (("loop", "backend"),), "allow_large_dt": (("loop", "allow_large_dt"),),
+    "max_steps": (("loop", "max_steps"),), "drive_terms": (("dsc", "drive_terms"),),
+    "bias_rate": (("dsc", "bias_rate"),),
+    "link_bandwidth": (("dsc", "first", "link_bandwidth"), ("backstepping", "first", "link_bandwidth")),
+    "blend": (("blend",),), "actuator_delay": (("drive", "actuator_delay"),),
+}
+_PARTS = ("loop", "drive", "reference", "dsc", "backstepping")
+
+
+def _merged(part, changes: dict):
+    """``part`` with ``changes`` (nested dicts for nested parts) replaced; each part validates itself."""
+    return replace(part, **{k: _merged(getattr(part, k), v) if isinstance(v, dict) else v
+                            for k, v in changes.items()})
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """A closed-loop run as the user describes it; None means "the documented default" (see :func:`plan_run`).
+
+    Top level: model: a name under ``models/`` or a path to an MJCF file. controller: a key of
+    :data:`CONTROLLERS`. case: the paper's single-link case ("a", "b"), single-joint models only. duration [s].
+    initial: "reference" | "rest" | "consistent". blend [s]: the soft start, the reference blended in from the
+    initial link angles (None: 2 s from rest on an arm, else 0). transient [s]: start of the metrics window.
+    gains: "printed" (the paper's Sec. 5 values) or "suggested" (the DSC gain rule, :mod:`fjr_mujoco.tuning`; for
+    backstepping :func:`fjr_mujoco.tuning.suggest_backstepping`). gain: overrides as (name, value) pairs.
+    bounds: with a case "printed" | "assumption3", else "design" | "paper". design_box: (lo, hi) [rad] workspace
+    of the bound design.
+
+    Typed parts, each validated on its own: ``loop`` (:class:`LoopSpec`: physics step, control rate, record,
+    backend), ``drive`` (:class:`DriveSpec`: torque limit, actuator delay), ``reference``
+    (:class:`ReferenceSpec`), and the controller families' options ``dsc`` (:class:`DSCSpec`) and
+    ``backstepping`` (:class:`BacksteppingSpec`), which share one definition of the first virtual control
+    (:class:`FirstControlSpec`). A family's options are read only by its controllers.
+
+    ``RunSpec.from_options(model, dt=..., dsc_law=...)`` builds one from the flat option names of the command line
+    (:data:`RUN_OPTIONS`); :meth:`with_options` replaces options the same way; :meth:`flat` is the flat view.
+    """
+
+    model: str
+    controller: str = "dsc"
+    case: str | None = None
+    duration: float = 20.0
+    initial: str | None = None
+    blend: float | None = None
+    transient: float | None = None
+    gains: str | None = None
+    gain: tuple[tuple[str, float], ...] = ()
+    bounds: str | None = None
+    design_box: tuple[float, float] | None = None
+    reference: ReferenceSpec = field(default_factory=ReferenceSpec)
+    loop: LoopSpec = field(default_factory=LoopSpec)
+    drive: DriveSpec = field(default_factory=DriveSpec)
+    dsc: DSCSpec = field(default_factory=DSCSpec)
+    backstepping: BacksteppingSpec = field(default_factory=BacksteppingSpec)
+
+    def __post_init__(self):  # the checks across parts (each part checks itself)
+        if self.controller not in CONTROLLERS:
+            raise ConfigError(f"controller '{self.controller}' is unknown; choose one of {', '.join(CONTROLLERS)}")
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise ConfigError(f"duration must be > 0 s and finite, got {self.duration}")
         if self.gains is not None and self.gains not in GAIN_CHOICES:
             raise ConfigError(f"gains '{self.gains}' is unknown; choose one of {', '.join(GAIN_CHOICES)}")
         if self.transient is not None and not (math.isfinite(self.transient) and self.transient >= 0):
@@ -226,35 +365,63 @@ class RunSpec:
         elif self.bounds is not None and self.bounds not in MODEL_BOUNDS:
             raise ConfigError(f"bounds '{self.bounds}' is unknown without a paper case; choose one of "
                               f"{', '.join(MODEL_BOUNDS)} ({', '.join(CASE_BOUNDS)} go with a case)")
-        from fjr_mujoco.controllers.dsc import LAWS
-        if self.dsc_law is not None and self.dsc_law not in LAWS:
-            raise ConfigError(f"dsc law '{self.dsc_law}' (--dsc-law) is unknown; choose one of {', '.join(LAWS)}")
-        from fjr_mujoco.controllers.backstepping import X3_LAWS
-        if self.x3_law is not None and self.x3_law not in X3_LAWS:
-            raise ConfigError(f"x3 law '{self.x3_law}' (--x3-law) is unknown; choose one of {', '.join(X3_LAWS)}")
-        if self.x3_law is not None and self.controller != "backstepping":
+        if self.backstepping.first.law is not None and self.controller != "backstepping":
             raise ConfigError(f"x3 law (--x3-law) applies to the backstepping controller, not to '{self.controller}' "
                               "(the DSC's variants: --dsc-law)")
-        if self.link_weight not in ("per-joint", "scalar"):
-            raise ConfigError(f"link weight '{self.link_weight}' (--link-weight) is unknown; choose per-joint or "
-                              "scalar")
-        if self.drive_terms is not None and self.drive_terms not in DRIVE_TERMS:
-            raise ConfigError(f"drive terms '{self.drive_terms}' (--drive-terms) are unknown; choose one of "
-                              f"{', '.join(DRIVE_TERMS)}")
-        if not (math.isfinite(self.bias_rate) and self.bias_rate > 0):
-            raise ConfigError(f"bias_rate (--bias-rate) must be > 0 rad/s and finite, got {self.bias_rate}")
-        if self.link_bandwidth is not None and not (math.isfinite(self.link_bandwidth) and self.link_bandwidth > 0):
-            raise ConfigError(f"link_bandwidth (--link-bandwidth) must be > 0 rad/s and finite, got "
-                              f"{self.link_bandwidth}")
-        if not (math.isfinite(self.actuator_delay) and self.actuator_delay >= 0):
-            raise ConfigError(f"actuator_delay (--actuator-delay) must be >= 0 s and finite, got {self.actuator_delay}")
-        if self.actuator_delay > 0 and self.case is not None:
+        if self.drive.actuator_delay > 0 and self.case is not None:
             raise ConfigError("actuator_delay (--actuator-delay) recompiles the model from its file; it is not "
                               "available with a paper case (--case)")
         if self.blend is not None and not (math.isfinite(self.blend) and self.blend >= 0):
             raise ConfigError(f"blend (--blend) must be >= 0 s and finite (0: no soft start), got {self.blend}")
-        if not self.max_steps > 0:  # inf: no limit
-            raise ConfigError(f"max_steps (--max-steps) must be > 0 (inf: no limit), got {self.max_steps}")
+
+    @classmethod
+    def from_options(cls, model: str, **options) -> RunSpec:
+        """The spec of ``model`` with flat options (:data:`RUN_OPTIONS`: the command line's names, e.g.
+        ``dt``, ``control_rate``, ``dsc_law``, ``torque_limit``), each put in its part; a part may also be given
+        whole (``loop=LoopSpec(...)``), the flat options of that part then replacing its fields."""
+        return cls(model=model).with_options(**options)
+
+    def with_options(self, **options) -> RunSpec:
+        """This spec with flat options (:data:`RUN_OPTIONS`) or whole parts replaced."""
+        unknown = [k for k in options if k not in RUN_OPTIONS and k not in _PARTS]
+        if unknown:
+            raise ConfigError(f"unknown run option(s) {', '.join(unknown)}; choose from {', '.join(RUN_OPTIONS)} "
+                              f"(or a whole part: {', '.join(_PARTS)})")
+        top: dict = {k: v for k, v in options.items() if k in _PARTS}
+        changes: dict = {}
+        for name, value in options.items():
+            for path in RUN_OPTIONS.get(name, ()) if name not in _PARTS else ():
+                if len(path) == 1:
+                    top[path[0]] = value
+                    continue
+                node = changes.setdefault(path[0], {})
+                for key in path[1:-1]:
+                    node = node.setdefault(key, {})
+                node[path[-1]] = value
+        for part, change in changes.items():
+            top[part] = _merged(top.get(part, getattr(self, part)), change)
+        return replace(self, **top)
+
+    def flat(self) -> dict:
+        """The spec as one flat dict of :data:`RUN_OPTIONS` (JSON-able but for tuples): the provenance written with
+        every run (``RunPlan.describe``), a cache key's source. The options shared by both families are read from
+        the controller's own family."""
+        fam = self.backstepping if self.controller == "backstepping" else self.dsc
+        return {"model": self.model, "controller": self.controller, "case": self.case, "duration": self.duration,
+                "dt": self.loop.dt, "control_every": self.loop.control_every,
+                "control_rate": self.loop.control_rate, "torque_limit": self.drive.torque_limit,
+                "initial": self.initial, "gains": self.gains, "gain": self.gain, "bounds": self.bounds,
+                "design_box": self.design_box, "filter_init": self.dsc.filter_init,
+                "theta_bounds": fam.theta_bounds, "law": self.backstepping.law,
+                "cancel_a2": self.backstepping.cancel_a2, "dsc_law": self.dsc.first.law,
+                "x3_law": self.backstepping.first.law, "link_weight": fam.first.link_weight,
+                "reference": asdict(self.reference), "transient": self.transient,
+                "record_every": self.loop.record_every, "record_rate": self.loop.record_rate,
+                "backend": self.loop.backend, "allow_large_dt": self.loop.allow_large_dt,
+                "max_steps": self.loop.max_steps, "drive_terms": self.dsc.drive_terms,
+                "bias_rate": DEFAULT_BIAS_RATE if self.dsc.bias_rate is None else self.dsc.bias_rate,
+                "link_bandwidth": fam.first.link_bandwidth, "blend": self.blend,
+                "actuator_delay": self.drive.actuator_delay}
 
     def with_gains(self, overrides: Mapping[str, float]) -> RunSpec:
         """This spec with more gain overrides (later values win)."""
@@ -332,8 +499,7 @@ class RunPlan:
 
     def describe(self) -> dict:
         """JSON-able provenance: the spec and what was decided."""
-        from dataclasses import asdict
-        return {"spec": asdict(self.spec), "dt": self.dt, "control_every": self.control_every,
+        return {"spec": self.spec.flat(), "dt": self.dt, "control_every": self.control_every,
                 "control_period": self.control_period,
                 "torque_limit": [float(v) if np.isfinite(v) else None for v in self.robot.torque_limit],
                 "initial": self.initial, "transient": self.transient, "record_every": self.record_every,
@@ -356,16 +522,52 @@ class Run:
         return simulate(self.robot, self.controller, self.reference, duration=self.plan.spec.duration,
                         initial=self.plan.initial, control_every=self.control_every,
                         record_every=self.plan.record_every, disturbance=self.disturbance,
-                        backend=self.plan.spec.backend,
+                        backend=self.plan.spec.loop.backend,
                         meta={"run": self.plan.describe(), **(meta or {})}, progress=progress)
 
 
 # ---- controllers ----------------------------------------------------------------------------------------------
+@dataclass
+class Planning:
+    """What :func:`plan_run` has decided when a controller entry plans its law and gains (``ControllerEntry.plan``
+    reads the spec and the nominal robot, and sets the fields below it owns; mutable while the plan is made)."""
+
+    spec: RunSpec
+    robot: object  # RobotModel, the paper case applied, on the model's own step
+    notes: list[str]
+    design: object | None  # BoundDesign, when the bounds were designed
+    bounds: object | None  # BoundingFunctions (a law's rule may replace them)
+    period: float | None  # [s] the control period, when a control rate sets it (control_timing)
+    dt: float | None  # [s] the physics step decided so far (None: the model's, or the law's rule decides)
+    control_every: int  # physics steps per control period
+    suggestion: object | None = None  # the gain rule's suggestion, when one is used
+    dsc_options: object | None = None  # DSCOptions of the DSC family
+    bs_options: object | None = None  # BacksteppingOptions of a backstepping x3* variant
+    derived_dsc: bool = False  # a derived DSC variant: its real-drive elements apply (RunSpec.dsc.drive_terms)
+    rule_gains: bool = False  # the printed DSC law with its gain rule's gains (initial state default "consistent")
+
+    @property
+    def rule_dt(self) -> float:
+        """[s] the control period a gain rule designs for (the physics step must be decided)."""
+        return self.period if self.period is not None else self.control_every * self.dt
+
+
+def first_law(first: FirstControlSpec, spec: RunSpec, robot) -> str:
+    """The first virtual control's law in force: the given one, else "printed" on one joint, with a case or with
+    explicit gains (printed: the paper's; suggested: the printed law's rule), else :data:`ARM_LAW`."""
+    return first.law or ("printed" if spec.case is not None or robot.n == 1 or spec.gains is not None else ARM_LAW)
+
+
 @dataclass(frozen=True)
 class ControllerEntry:
     """How the builder makes one kind of controller.
 
-    default_gains(plan_parts) -> gains dataclass (before overrides); build(plan, gains) -> Controller.
+    default_gains(plan_parts) -> gains dataclass (before overrides); build(plan) -> Controller.
+    plan(planning) -> None: the controller's law and gain decisions on the nominal model (:class:`Planning`: a
+    rule's gains, time step and bounds, the family's options, their notes); the default: the DSC family's planning
+    with ``uses_gain_rule``, else the stated gains (the DSC gain rule refused). design_law(spec, robot) -> how the
+    bound design's note names the derived law it is designed for, None when the law is not a derived variant (its
+    bounds then cover the joint ranges).
     model_based: the controller uses the nominal model (M, C, h from Pinocchio): every output says so.
     """
 
@@ -373,8 +575,133 @@ class ControllerEntry:
     default_gains: Callable[[dict], object]
     build: Callable[[RunPlan], object]
     model_based: bool = False
-    uses_gain_rule: bool = False  # its default gains on a multi-joint model come from the DSC gain rule
+    uses_gain_rule: bool = False  # the DSC family: its law and gains planned by the DSC's rules (RunSpec.dsc)
     uses_bounds: bool = True  # it needs the bounding functions phi0, phi1, phi2 (the adaptive laws)
+    plan: Callable[[Planning], None] | None = None  # None: the DSC family's with uses_gain_rule, else stated gains
+    design_law: Callable[[RunSpec, object], str | None] | None = None  # None: likewise
+
+    def __post_init__(self):
+        if self.plan is None:
+            object.__setattr__(self, "plan", _plan_dsc if self.uses_gain_rule else _plan_stated)
+        if self.design_law is None:
+            object.__setattr__(self, "design_law", _dsc_design_law if self.uses_gain_rule else _no_design_law)
+
+
+def _refuse_dsc_law(s: RunSpec) -> None:
+    if s.dsc.first.law is not None:
+        raise ConfigError(f"dsc law (--dsc-law) applies to the DSC controllers, not to '{s.controller}'")
+
+
+def _plan_stated(p: Planning) -> None:
+    """A controller with its stated gains (the paper's, or its ``XGains.for_robot``): no gain rule of its own."""
+    s = p.spec
+    _refuse_dsc_law(s)
+    if s.gains == "suggested":
+        raise ConfigError(f"gains 'suggested' (the DSC gain rule) is not available for controller '{s.controller}'")
+
+
+def _afford(p: Planning, what: str, tail: str) -> None:
+    """The physics step a derived law's rule starts from, when none is decided yet (:func:`affordable_dt`)."""
+    if p.dt is None:
+        robot = p.robot
+        p.dt = affordable_dt(robot)
+        p.notes.append(f"dt = {p.dt:g} s for the {what}: min(the model's {robot.model.opt.timestep:g} s, "
+                       f"0.01 / omega_max = {0.01 / robot.fastest_mode():.3g} s on the 1-2-5 scale){tail}")
+
+
+def _plan_dsc(p: Planning, *, printed_gains_note: bool = False) -> None:
+    """Theorem 2's family: a derived variant of the first virtual control with its rule's gains at the control
+    period (:func:`fjr_mujoco.tuning.suggest_law`), or the printed eq. (41) with the paper's or the rule's gains."""
+    s, robot, notes, o = p.spec, p.robot, p.notes, p.spec.dsc
+    law = first_law(o.first, s, robot)
+    if law != "printed":
+        # a derived variant of Theorem 2 (docs/theory/derivations.md): its gains come from the rule that starts from
+        # the affordable step, never the paper's
+        if s.gains is not None:
+            raise ConfigError(f"dsc law '{law}' takes its gains from its own rule (tuning.suggest_law); gains "
+                              f"'{s.gains}' go with the printed law (--dsc-law printed)")
+        if p.design is None:
+            raise ConfigError(f"dsc law '{law}' needs the designed bounds (bounds 'design')")
+        from fjr_mujoco.tuning import suggest_law
+        _afford(p, f"{law} law", "; set dt to trade error for speed (docs/results/law_tradeoff.md)")
+        rule_dt = p.rule_dt
+        per_joint = o.first.link_weight == "per-joint"
+        if o.first.link_bandwidth is not None:
+            sug = suggest_law(robot, p.design, law=law, bandwidth=o.first.link_bandwidth, per_joint=per_joint)
+            if sug.dt < rule_dt * (1 - 1e-9):
+                notes.append(f"link bandwidth {o.first.link_bandwidth:g} rad/s (--link-bandwidth): the rule asks "
+                             f"for a control period <= {sug.dt:.3g} s; this run's is {rule_dt:g} s (kept)")
+        else:
+            sug = suggest_law(robot, p.design, law=law, dt=rule_dt, per_joint=per_joint)
+        p.suggestion, p.bounds, p.derived_dsc = sug, sug.bounds, True
+        notes.append(f"law: {law}, a derived variant of Theorem 2 (not the printed eq. 41; --dsc-law printed "
+                     f"for the paper's): {sug.summary()}")
+        p.dsc_options = replace(sug.options, filter_init=o.filter_init, theta_bounds=o.theta_bounds)
+        return
+    gains_choice = s.gains or ("printed" if s.case is not None or robot.n == 1 else "suggested")
+    from fjr_mujoco.controllers import DSCOptions
+    p.dsc_options = DSCOptions(filter_init=o.filter_init, theta_bounds=o.theta_bounds)
+    if robot.n > 1 and s.case is None:
+        notes.append("law: the printed eq. (41) (the arms' default is the derived variant "
+                     f"{ARM_LAW}: --dsc-law {ARM_LAW})")
+    if gains_choice == "suggested":
+        if p.design is None:
+            raise ConfigError("gains 'suggested' needs the designed bounds (bounds 'design')")
+        from fjr_mujoco.tuning import suggest_gains
+        p.suggestion = sug = suggest_gains(p.design)
+        p.rule_gains = True
+        notes.append(sug.summary())
+        if p.period is not None and sug.dt_max < p.period:
+            notes.append(f"the suggested gains need a control period <= {sug.dt_max:.3g} s; this run's is "
+                         f"{p.period:g} s (the control rate is kept: the sampled loop may diverge)")
+        elif p.dt is None and sug.dt_max < robot.model.opt.timestep:
+            p.dt = sug.dt_max
+            notes.append(f"dt lowered from the model's {robot.model.opt.timestep:g} s to {p.dt:.3g} s for the "
+                         "suggested gains (set dt to override)")
+    elif printed_gains_note:
+        notes.append("gains: the paper's printed Sec. 5 values (DSCGains defaults)")
+
+
+def _plan_backstepping(p: Planning) -> None:
+    """Theorem 1: a derived variant of x3* (docs/theory/derivations.md, "Theorem 1 variants"), or the printed x3*
+    (19) with explicitly suggested gains, takes the gains of tuning.suggest_backstepping at the control period;
+    else the paper's gains."""
+    s, robot, notes, o = p.spec, p.robot, p.notes, p.spec.backstepping
+    _refuse_dsc_law(s)
+    law = first_law(o.first, s, robot)
+    if law == "printed" and s.gains != "suggested":
+        if robot.n > 1 and s.case is None:
+            notes.append("law: backstepping with the printed x3* (19) and the paper's gains (the arms' default is "
+                         f"the derived variant {ARM_LAW} with its rule's gains: --x3-law {ARM_LAW})")
+        return
+    if s.gains == "printed":
+        raise ConfigError(f"x3 law '{law}' takes its gains from its own rule (tuning.suggest_backstepping); "
+                          "gains 'printed' go with the printed law (--x3-law printed)")
+    if p.design is None:
+        raise ConfigError(f"backstepping x3 law '{law}' with the rule's gains needs the designed bounds "
+                          "(bounds 'design')")
+    from fjr_mujoco.tuning import suggest_backstepping
+    _afford(p, f"backstepping {law} x3 law", ", as the DSC variants; set dt to trade error for speed")
+    sug = suggest_backstepping(robot, p.design, dt=p.rule_dt, x3_law=law,
+                               per_joint=o.first.link_weight == "per-joint", cancel_a2=o.cancel_a2)
+    p.suggestion, p.bounds, p.bs_options = sug, sug.bounds, sug.options
+    what = ("a derived variant of Theorem 1 (not the printed eq. 19; --x3-law printed for the paper's)"
+            if law != "printed" else "the printed eq. (19)")
+    notes.append(f"law: {law}, {what}: {sug.summary()}")
+
+
+def _dsc_design_law(s: RunSpec, robot) -> str | None:
+    law = first_law(s.dsc.first, s, robot)
+    return None if law == "printed" else f"the {law} law's"
+
+
+def _no_design_law(s: RunSpec, robot) -> None:
+    return None
+
+
+def _bs_design_law(s: RunSpec, robot) -> str | None:
+    law = first_law(s.backstepping.first, s, robot)
+    return None if law == "printed" else f"the backstepping {law} x3 law's"
 
 
 def _dsc_gains(parts: dict):
@@ -413,9 +740,10 @@ def _backstepping(plan: RunPlan):
     s, robot = plan.spec, plan.robot
     constants = paper_case_constants(s.case) if s.case else BacksteppingBounds(b2=float(max(robot.rotor_inertia)))
     base = plan.bs_options if plan.bs_options is not None else BacksteppingOptions()
-    options = replace(base, cancel_a2=s.cancel_a2, theta_bounds=s.theta_bounds,
+    o = s.backstepping
+    options = replace(base, cancel_a2=o.cancel_a2, theta_bounds=o.theta_bounds,
                       rotor_inertia=tuple(float(b) for b in robot.rotor_inertia))
-    return BacksteppingController(robot.n, plan.bounds, constants, plan.gains, law=s.law, options=options)
+    return BacksteppingController(robot.n, plan.bounds, constants, plan.gains, law=o.law, options=options)
 
 
 def _dsc_frozen_gains(parts: dict):
@@ -447,8 +775,9 @@ def _baseline(name: str, description: str) -> ControllerEntry:
 
 CONTROLLERS: dict[str, ControllerEntry] = {
     "dsc": ControllerEntry("adaptive dynamic surface control, Theorem 2 (eq. 54)", _dsc_gains, _dsc,
-                           uses_gain_rule=True),
-    "backstepping": ControllerEntry("adaptive backstepping, Theorem 1 (eq. 32)", _bs_gains, _backstepping),
+                           uses_gain_rule=True, plan=partial(_plan_dsc, printed_gains_note=True)),
+    "backstepping": ControllerEntry("adaptive backstepping, Theorem 1 (eq. 32)", _bs_gains, _backstepping,
+                                    plan=_plan_backstepping, design_law=_bs_design_law),
     "dsc_nonadaptive": ControllerEntry("the paper's DSC with theta-hat frozen at theta-hat(0)", _dsc_frozen_gains,
                                        _dsc_frozen, uses_gain_rule=True),
 }
@@ -503,8 +832,9 @@ def control_timing(spec: RunSpec, robot, notes: list[str]) -> tuple[float | None
     the period; a spec dt that does not divide the period is refused. Otherwise (rate inf, control_every given, or
     one joint without a rate: the paper's control at every step) the period is None (control_every steps of the dt
     decided later) and dt the spec's (None: decided by the caller, as before)."""
-    rate = spec.control_rate
-    if rate is None and spec.control_every is None:
+    loop = spec.loop
+    rate = loop.control_rate
+    if rate is None and loop.control_every is None:
         rate = robot.control_rate
         if rate is not None:
             notes.append(f"control rate: {rate:g} Hz, the model's published rate (--control-rate to change)")
@@ -513,15 +843,15 @@ def control_timing(spec: RunSpec, robot, notes: list[str]) -> tuple[float | None
             notes.append(f"control rate: {rate:g} Hz (the default on arms whose model publishes none; "
                          "--control-rate to change)")
     if rate is None or not math.isfinite(rate):
-        return None, spec.dt, int(spec.control_every or 1)
+        return None, loop.dt, int(loop.control_every or 1)
     period = 1.0 / rate
-    if spec.dt is not None:
-        k = period / spec.dt
+    if loop.dt is not None:
+        k = period / loop.dt
         if round(k) < 1 or abs(k - round(k)) > 1e-9 * k:
             raise ConfigError(f"{robot.source}: the control period 1 / {rate:g} Hz = {period:g} s is not a whole "
-                              f"number of physics steps dt = {spec.dt:g} s (ratio {k:.6g}); choose dt = period / k "
+                              f"number of physics steps dt = {loop.dt:g} s (ratio {k:.6g}); choose dt = period / k "
                               f"for a whole k (e.g. {period / max(1, math.ceil(k - 1e-9)):.6g} s), or another rate")
-        return period, float(spec.dt), int(round(k))
+        return period, float(loop.dt), int(round(k))
     target = min(float(robot.model.opt.timestep), affordable_dt(robot))
     k = max(1, math.ceil(period / target * (1 - 1e-12)))
     dt = period / k
@@ -532,7 +862,7 @@ def control_timing(spec: RunSpec, robot, notes: list[str]) -> tuple[float | None
 
 
 def apply_torque_limit(robot, limit, notes: list[str]):
-    """The robot with the run's motor torque limit (``RunSpec.torque_limit``) as MuJoCo actuator limits."""
+    """The robot with the run's motor torque limit (``RunSpec.drive.torque_limit``) as MuJoCo actuator limits."""
     if limit == "rated":
         rated = robot.torque_limit
         if np.all(np.isinf(rated)):
@@ -558,32 +888,32 @@ def reference_centre(robot) -> tuple[np.ndarray, str]:
 
 
 def _drive_terms(s: RunSpec, robot, derived_dsc: bool, options, gains, control_every: int, notes: list[str]):
-    """The DSC options with the real-drive elements of ``s.drive_terms`` (None: "spring_bias" for a derived DSC
+    """The DSC options with the real-drive elements of ``s.dsc.drive_terms`` (None: "spring_bias" for a derived DSC
     variant on a real drive, a control period longer than the physics step or a rated motor, else "none")."""
     if not derived_dsc:
-        if s.drive_terms not in (None, "none"):
-            raise ConfigError(f"drive terms '{s.drive_terms}' (--drive-terms) apply to the derived DSC variants "
+        if s.dsc.drive_terms not in (None, "none"):
+            raise ConfigError(f"drive terms '{s.dsc.drive_terms}' (--drive-terms) apply to the derived DSC variants "
                               f"(--dsc-law {ARM_LAW} and the others), not to controller '{s.controller}' with "
                               f"this law")
         return options
     rated = bool(np.any(np.isfinite(robot.torque_limit)))
     real = control_every > 1 or rated
-    drive = s.drive_terms or ("spring_bias" if real else "none")
+    drive = s.dsc.drive_terms or ("spring_bias" if real else "none")
     if drive == "none":
-        if s.drive_terms is None:
+        if s.dsc.drive_terms is None:
             notes.append("drive terms: none (an ideal drive: control every physics step, no rating; --drive-terms "
                          "spring_bias for the real-drive elements)")
         return options
-    gamma_b = s.bias_rate / (gains.c1 + 1)
+    gamma_b = s.dsc.kappa_b / (gains.c1 + 1)
     K, lim = robot.stiffness, robot.torque_limit
     # |b-hat_i| <= max_j rating_j / K_j: a deflection the rated motors cannot hold is not learnt (derivations.md)
     bound = float(np.max((lim / K)[np.isfinite(lim)])) if rated else None
     out = replace(options, spring_feedforward=tuple(float(k) for k in K), bias_gain=gamma_b, bias_bound=bound,
                    saturation_freeze=tuple(float(x) for x in lim) if rated else None,
                    gravity_feedforward=drive == "spring_bias_gravity")
-    why = "" if s.drive_terms else " (the default on a real drive; --drive-terms none for the variant alone)"
+    why = "" if s.dsc.drive_terms else " (the default on a real drive; --drive-terms none for the variant alone)"
     notes.append(f"drive terms: {drive}{why}: u += K^ (x3 - x1) with the model's K; x3* += b-hat, b-hat' = "
-                 f"-gamma_b z2, gamma_b = {s.bias_rate:g} / (c1 + 1) = {gamma_b:.4g}"
+                 f"-gamma_b z2, gamma_b = {s.dsc.kappa_b:g} / (c1 + 1) = {gamma_b:.4g}"
                  + (f", |b-hat| <= max(rating / K) = {bound:.3g} rad" if rated else "")
                  + ("; theta-hat and b-hat held in a period whose command reaches the rating" if rated else "")
                  + ("; x3* += K^-1 h(qd) of the nominal model (model-based)" if drive == "spring_bias_gravity"
@@ -619,13 +949,7 @@ def plan_run(spec: RunSpec) -> RunPlan:
         centre, where = reference_centre(robot)
         if np.any(centre != 0) or robot.n > 1:
             notes.append(f"reference: {s.reference.kind} about {where} (q = {np.round(centre, 4).tolist()})")
-    dsc_family = entry.uses_gain_rule
-    # explicit gains (printed: the paper's; suggested: the printed law's rule) mean the printed law
-    dsc_law = s.dsc_law or ("printed" if s.case is not None or robot.n == 1 or s.gains is not None else ARM_LAW)
-    bs = s.controller == "backstepping"  # Theorem 1: the same variants of the first virtual control (x3_law)
-    x3_law = s.x3_law or ("printed" if s.case is not None or robot.n == 1 or s.gains is not None else ARM_LAW)
-    derived = (dsc_family and dsc_law != "printed") or (bs and x3_law != "printed")
-    derived_name = f"the {dsc_law} law's" if dsc_family else f"the backstepping {x3_law} x3 law's"
+    derived_name = entry.design_law(s, robot)  # the derived law the bounds are designed for, if any
     if s.case is not None:
         from fjr_mujoco.paper import paper_bounds, paper_case
         if robot.n != 1:
@@ -648,7 +972,7 @@ def plan_run(spec: RunSpec) -> RunPlan:
     else:
         from fjr_mujoco.design import design_bounds
         q_range = s.design_box
-        if q_range is None and derived:
+        if q_range is None and derived_name is not None:
             q_range = s.reference.visited_box(centre)
             notes.append(f"bounds designed on the box the reference visits, widened by {BOX_MARGIN:g} rad: q in "
                          f"[{q_range[0]:.3g}, {q_range[1]:.3g}] rad ({derived_name} default; --design-box to "
@@ -656,115 +980,32 @@ def plan_run(spec: RunSpec) -> RunPlan:
         design = design_bounds(robot, q_range=q_range)
         bounds = design.bounding_functions()
         notes.append(design.summary())
-    if not dsc_family and s.dsc_law is not None:
-        raise ConfigError(f"dsc law (--dsc-law) applies to the DSC controllers, not to '{s.controller}'")
-    suggestion = None
     period, dt, control_every = control_timing(s, robot, notes)
-    dsc_options = None
-    bs_options = None
-    if dsc_family and dsc_law != "printed":
-        # a derived variant of Theorem 2 (docs/theory/derivations.md): its gains come from the rule that starts from
-        # the affordable step, never the paper's
-        if s.gains is not None:
-            raise ConfigError(f"dsc law '{dsc_law}' takes its gains from its own rule (tuning.suggest_law); gains "
-                              f"'{s.gains}' go with the printed law (--dsc-law printed)")
-        if design is None:
-            raise ConfigError(f"dsc law '{dsc_law}' needs the designed bounds (bounds 'design')")
-        from fjr_mujoco.tuning import suggest_law
-        if dt is None:
-            dt = affordable_dt(robot)
-            notes.append(f"dt = {dt:g} s for the {dsc_law} law: min(the model's {robot.model.opt.timestep:g} s, "
-                         f"0.01 / omega_max = {0.01 / robot.fastest_mode():.3g} s on the 1-2-5 scale); set dt "
-                         "to trade error for speed (docs/results/law_tradeoff.md)")
-        rule_dt = period if period is not None else control_every * dt  # the rule designs for the control period
-        if s.link_bandwidth is not None:
-            suggestion = suggest_law(robot, design, law=dsc_law, bandwidth=s.link_bandwidth,
-                                     per_joint=s.link_weight == "per-joint")
-            if suggestion.dt < rule_dt * (1 - 1e-9):
-                notes.append(f"link bandwidth {s.link_bandwidth:g} rad/s (--link-bandwidth): the rule asks for a "
-                             f"control period <= {suggestion.dt:.3g} s; this run's is {rule_dt:g} s (kept)")
-        else:
-            suggestion = suggest_law(robot, design, law=dsc_law, dt=rule_dt, per_joint=s.link_weight == "per-joint")
-        bounds = suggestion.bounds
-        notes.append(f"law: {dsc_law}, a derived variant of Theorem 2 (not the printed eq. 41; --dsc-law printed "
-                     f"for the paper's): {suggestion.summary()}")
-        dsc_options = replace(suggestion.options, filter_init=s.filter_init, theta_bounds=s.theta_bounds)
-        gains_choice = "suggested"
-    elif bs and (x3_law != "printed" or s.gains == "suggested"):
-        # a derived variant of Theorem 1 (docs/theory/derivations.md, "Theorem 1 variants"), or the printed x3* (19)
-        # with explicitly suggested gains: the gains of tuning.suggest_backstepping at the run's step
-        if s.gains == "printed":
-            raise ConfigError(f"x3 law '{x3_law}' takes its gains from its own rule (tuning.suggest_backstepping); "
-                              "gains 'printed' go with the printed law (--x3-law printed)")
-        if design is None:
-            raise ConfigError(f"backstepping x3 law '{x3_law}' with the rule's gains needs the designed bounds "
-                              "(bounds 'design')")
-        from fjr_mujoco.tuning import suggest_backstepping
-        if dt is None:
-            dt = affordable_dt(robot)
-            notes.append(f"dt = {dt:g} s for the backstepping {x3_law} x3 law: min(the model's "
-                         f"{robot.model.opt.timestep:g} s, 0.01 / omega_max = {0.01 / robot.fastest_mode():.3g} s on "
-                         "the 1-2-5 scale), as the DSC variants; set dt to trade error for speed")
-        rule_dt = period if period is not None else control_every * dt  # the rule designs for the control period
-        suggestion = suggest_backstepping(robot, design, dt=rule_dt, x3_law=x3_law,
-                                          per_joint=s.link_weight == "per-joint", cancel_a2=s.cancel_a2)
-        bounds = suggestion.bounds
-        what = ("a derived variant of Theorem 1 (not the printed eq. 19; --x3-law printed for the paper's)"
-                if x3_law != "printed" else "the printed eq. (19)")
-        notes.append(f"law: {x3_law}, {what}: {suggestion.summary()}")
-        bs_options = suggestion.options
-        gains_choice = "suggested"
-    else:
-        gains_choice = s.gains or ("printed" if s.case is not None or robot.n == 1 or not dsc_family
-                                   else "suggested")
-        if bs and robot.n > 1 and s.case is None:
-            notes.append("law: backstepping with the printed x3* (19) and the paper's gains (the arms' default is "
-                         f"the derived variant {ARM_LAW} with its rule's gains: --x3-law {ARM_LAW})")
-    if dsc_family and dsc_law == "printed":
-        from fjr_mujoco.controllers import DSCOptions
-        dsc_options = DSCOptions(filter_init=s.filter_init, theta_bounds=s.theta_bounds)
-        if robot.n > 1 and s.case is None:
-            notes.append("law: the printed eq. (41) (the arms' default is the derived variant "
-                         f"{ARM_LAW}: --dsc-law {ARM_LAW})")
-    if gains_choice == "suggested" and suggestion is None:
-        if not dsc_family:
-            raise ConfigError(f"gains 'suggested' (the DSC gain rule) is not available for controller "
-                              f"'{s.controller}'")
-        if design is None:
-            raise ConfigError("gains 'suggested' needs the designed bounds (bounds 'design')")
-        from fjr_mujoco.tuning import suggest_gains
-        suggestion = suggest_gains(design)
-        notes.append(suggestion.summary())
-        if period is not None and suggestion.dt_max < period:
-            notes.append(f"the suggested gains need a control period <= {suggestion.dt_max:.3g} s; this run's is "
-                         f"{period:g} s (the control rate is kept: the sampled loop may diverge)")
-        elif dt is None and suggestion.dt_max < robot.model.opt.timestep:
-            dt = suggestion.dt_max
-            notes.append(f"dt lowered from the model's {robot.model.opt.timestep:g} s to {dt:.3g} s for the "
-                         "suggested gains (set dt to override)")
-    elif gains_choice == "printed" and s.controller == "dsc":
-        notes.append("gains: the paper's printed Sec. 5 values (DSCGains defaults)")
+    planning = Planning(spec=s, robot=robot, notes=notes, design=design, bounds=bounds, period=period, dt=dt,
+                        control_every=control_every)
+    entry.plan(planning)  # the controller's law and gains: its rule's (with the step it needs) or the stated ones
+    bounds, suggestion, dt = planning.bounds, planning.suggestion, planning.dt
     if entry.model_based:
         notes.append(f"controller {s.controller} is model-based: it uses the nominal model of {robot.source} (M, C, g "
                      "from Pinocchio, K, J, B from the MJCF) and keeps it under a perturbed plant")
     parts = {"robot": robot, "design": design, "suggestion": suggestion}
     gains = apply_overrides(entry.default_gains(parts), dict(s.gain), s.controller)
-    robot = apply_torque_limit(robot, s.torque_limit, notes)
-    dsc_options = _drive_terms(s, robot, dsc_family and dsc_law != "printed", dsc_options, gains, control_every,
-                               notes)
+    robot = apply_torque_limit(robot, s.drive.torque_limit, notes)
+    dsc_options = _drive_terms(s, robot, planning.derived_dsc, planning.dsc_options, gains, control_every, notes)
     if dt is not None:
         robot = robot.with_timestep(dt)
-    if s.actuator_delay > 0:
-        robot = robot.with_actuator_delay(s.actuator_delay)
-        steps_late = s.actuator_delay / float(robot.model.opt.timestep)
-        notes.append(f"actuator delay: every motor applies its command {s.actuator_delay:g} s late (MuJoCo's "
+    delay = s.drive.actuator_delay
+    if delay > 0:
+        robot = robot.with_actuator_delay(delay)
+        steps_late = delay / float(robot.model.opt.timestep)
+        notes.append(f"actuator delay: every motor applies its command {delay:g} s late (MuJoCo's "
                      f"actuator delay, {steps_late:.3g} physics steps; the Python loop runs it)")
-    if not s.allow_large_dt:
+    if not s.loop.allow_large_dt:
         check_timestep(robot)
     dt = float(robot.model.opt.timestep)
     reference = s.reference.build(robot.n, centre)
     robot.check_reference_in_ranges(reference, s.duration)  # refused, naming the joint and its range
-    rule_gains = dsc_family and suggestion is not None and dsc_law == "printed"
+    rule_gains = planning.rule_gains
     initial = s.initial or ("consistent" if rule_gains else "reference")
     if s.initial is None:
         notes.append(f"initial state: {initial} (the default " + ("with the printed law's gain rule)" if rule_gains
@@ -793,21 +1034,22 @@ def plan_run(spec: RunSpec) -> RunPlan:
         transient = float(s.transient)
     steps = int(round(s.duration / dt))
     from fjr_mujoco.simulate import resolve_record_every
-    record_every = resolve_record_every(dt, control_every, s.record_every, s.record_rate)
-    if s.record_every is None and s.record_rate is None and record_every > 1:
+    record_every = resolve_record_every(dt, control_every, s.loop.record_every, s.loop.record_rate)
+    if s.loop.record_every is None and s.loop.record_rate is None and record_every > 1:
         notes.append(f"record: one row every {record_every} steps, at min(the control rate, 1 kHz) (the divergence "
                      "test and the peak torque still see every step)")
     plan = RunPlan(spec=s, robot=robot, bounds=bounds, design=design, suggestion=suggestion, gains=gains,
                    reference=reference, disturbance=disturbance, initial=initial, transient=transient,
                    dsc_options=dsc_options, record_every=record_every, steps=steps, notes=tuple(notes),
-                   bs_options=bs_options, control_every=control_every)
-    if steps > s.max_steps:
+                   bs_options=planning.bs_options, control_every=control_every)
+    if steps > s.loop.max_steps:
         cost = measured_step_cost(plan)
         estimate = (f"about {steps * cost / 3600:.3g} h at the {cost * 1e6:.3g} us/step measured on this machine"
                     if math.isfinite(cost) else "its speed could not be measured: the loop diverges within 5000 steps")
         raise ConfigError(
             f"{robot.source}: {s.duration:g} s at dt = {dt:.3g} s is {steps:.3g} physics steps (more than the "
-            f"limit of {s.max_steps:.3g}; {estimate}); shorten the duration, or raise the step limit (--max-steps)")
+            f"limit of {s.loop.max_steps:.3g}; {estimate}); shorten the duration, or raise the step limit "
+            "(--max-steps)")
     return plan
 
 
@@ -816,7 +1058,7 @@ def measured_step_cost(plan: RunPlan, steps: int = 5000) -> float:
     :func:`fjr_mujoco.simulate.estimate_step_cost`), NaN when it diverges within ``steps``."""
     from fjr_mujoco.simulate import estimate_step_cost
     run = build_run(plan)
-    return estimate_step_cost(run.robot, run.controller, run.reference, steps=steps, backend=plan.spec.backend,
+    return estimate_step_cost(run.robot, run.controller, run.reference, steps=steps, backend=plan.spec.loop.backend,
                               initial=plan.initial)
 
 
@@ -853,6 +1095,7 @@ def build_run(plan: RunPlan | RunSpec, *, plant=None, disturbance=None, nonideal
 
 _register_baselines()
 
-__all__ = ["CONTROLLERS", "DEFAULT_ARM_RATE", "ControllerEntry", "ReferenceSpec", "Run", "RunPlan", "RunSpec",
-           "apply_overrides", "apply_torque_limit", "build_run", "control_timing",
+__all__ = ["CONTROLLERS", "DEFAULT_ARM_RATE", "RUN_OPTIONS", "BacksteppingSpec", "ControllerEntry", "DSCSpec",
+           "DriveSpec", "FirstControlSpec", "LoopSpec", "Planning", "ReferenceSpec", "Run", "RunPlan", "RunSpec",
+           "apply_overrides", "apply_torque_limit", "build_run", "control_timing", "first_law",
            "plan_run", "reference_centre", "register_controller"]

@@ -197,7 +197,7 @@ class TuneConfig:
 
     def identity(self) -> dict:
         """What names the study (everything but the budget), JSON-able."""
-        return {"spec": _jsonable(asdict(self.spec)), "seed": int(self.seed), "sampler": self.sampler,
+        return {"spec": _jsonable(self.spec.flat()), "seed": int(self.seed), "sampler": self.sampler,
                 "spread": float(self.spread), "params": list(self.params) if self.params else None,
                 "n_startup_trials": int(self.n_startup_trials), "objective": OBJECTIVE}
 
@@ -462,7 +462,7 @@ def tune(cfg: TuneConfig, storage_path: str | os.PathLike[str], *, workers: int 
         "sampler": cfg.sampler, "trials": {"complete": len(complete),
                                            "failed": sum(t.state == TrialState.FAIL for t in trials)},
         "search_space": [asdict(p) for p in space],
-        "spec": _jsonable(asdict(spec)), "dt": base.dt, "transient": base.transient, "study": cfg.study_name(),
+        "spec": _jsonable(spec.flat()), "dt": base.dt, "transient": base.transient, "study": cfg.study_name(),
         "storage": str(storage_path),
     }
     return TuneOutcome(record, len(complete), record["trials"]["failed"], time.perf_counter() - t0, notes)

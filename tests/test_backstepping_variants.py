@@ -189,12 +189,12 @@ def test_rule_and_builder_refuse_with_the_option_named(arm):
         tuning.suggest_backstepping(robot, d, dt=DT, stage3=0.0)
     from fjr_mujoco.run import RunSpec, plan_run
     with pytest.raises(ConfigError, match=r"x3 law 'fast' \(--x3-law\) is unknown"):
-        RunSpec(**IDEAL_DRIVE, model="two_link_planar", controller="backstepping", x3_law="fast")
+        RunSpec.from_options(**IDEAL_DRIVE, model="two_link_planar", controller="backstepping", x3_law="fast")
     with pytest.raises(ConfigError, match=r"x3 law \(--x3-law\) applies to the backstepping controller"):
-        RunSpec(**IDEAL_DRIVE, model="two_link_planar", controller="dsc", x3_law="feedforward")
+        RunSpec.from_options(**IDEAL_DRIVE, model="two_link_planar", controller="dsc", x3_law="feedforward")
     with pytest.raises(ConfigError, match="takes its gains from its own rule"):
-        plan_run(RunSpec(**IDEAL_DRIVE, model="two_link_planar", controller="backstepping", x3_law="feedforward_scaled",
-                         gains="printed", duration=0.1))
+        plan_run(RunSpec.from_options(**IDEAL_DRIVE, model="two_link_planar", controller="backstepping",
+                                      x3_law="feedforward_scaled", gains="printed", duration=0.1))
 
 
 # ---- along trajectories -------------------------------------------------------------------------------------------
@@ -360,16 +360,16 @@ def test_compiled_catches_a_mutated_variant(arm):
 # ---- the run builder: defaults on arms, tracking -------------------------------------------------------------------
 def test_run_builder_defaults(arm):
     from fjr_mujoco.run import RunSpec, plan_run
-    p = plan_run(RunSpec(**IDEAL_DRIVE, model="two_link_planar", controller="backstepping", duration=0.1))
+    p = plan_run(RunSpec.from_options(**IDEAL_DRIVE, model="two_link_planar", controller="backstepping", duration=0.1))
     assert p.bs_options.x3_law == tuning.ARM_LAW and isinstance(p.bs_options.link_weight, tuple)
     assert p.dt == DT and p.initial == "reference"
     assert p.gains.c4 == pytest.approx(p.design.b1 / DT) and p.gains.nu == 1e8
     assert any("a derived variant of Theorem 1" in n for n in p.notes)
-    printed = plan_run(RunSpec(**IDEAL_DRIVE, model="two_link_planar", controller="backstepping", x3_law="printed",
-                               duration=0.1))
+    printed = plan_run(RunSpec.from_options(**IDEAL_DRIVE, model="two_link_planar", controller="backstepping",
+                                            x3_law="printed", duration=0.1))
     assert printed.bs_options is None and printed.gains == BacksteppingGains()
     assert any("--x3-law feedforward_scaled" in n for n in printed.notes)
-    single = plan_run(RunSpec(**IDEAL_DRIVE, model="single_link", controller="backstepping", duration=0.1))
+    single = plan_run(RunSpec.from_options(**IDEAL_DRIVE, model="single_link", controller="backstepping", duration=0.1))
     assert single.bs_options is None and single.gains == BacksteppingGains()  # the paper's setting, unchanged
 
 
@@ -380,7 +380,7 @@ def test_default_backstepping_tracks_the_arms(model, window):
     (two_link_planar
     5e-4 s, three_link 1e-4 s: dt >= 1e-4 s as the target asks)."""
     from fjr_mujoco.run import RunSpec, build_run, plan_run
-    p = plan_run(RunSpec(**IDEAL_DRIVE, model=model, controller="backstepping", duration=2.0))
+    p = plan_run(RunSpec.from_options(**IDEAL_DRIVE, model=model, controller="backstepping", duration=2.0))
     assert p.dt >= 1e-4
     r = build_run(p).simulate()
     assert not r.diverged

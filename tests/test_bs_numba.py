@@ -96,8 +96,8 @@ def test_panda_backstepping_compiled_matches_python():
     from fjr_mujoco.run import RunSpec, build_run, plan_run
     runs = {}
     for backend in ("python", "compiled"):
-        plan = plan_run(RunSpec(**IDEAL_DRIVE, model="panda_flex", controller="backstepping", duration=2000 * 1e-5,
-                                backend=backend, record_rate=float("inf")))
+        plan = plan_run(RunSpec.from_options(**IDEAL_DRIVE, model="panda_flex", controller="backstepping",
+                                             duration=2000 * 1e-5, backend=backend, record_rate=float("inf")))
         assert plan.dt == 1e-5 and plan.bs_options.x3_law == "feedforward_scaled"
         runs[backend] = build_run(plan).simulate()
     a, b = runs["python"], runs["compiled"]

@@ -53,11 +53,11 @@ def test_a_changed_run_changes_its_digest():
     """The check can fail: the same single-link DSC run with one gain changed by 1e-6 relative (c1) has another
     digest and moves max |z1| by more than the cross-CPU tolerance."""
     from fjr_mujoco.run import RunSpec, build_run, plan_run
-    base = plan_run(RunSpec(model="single_link", controller="dsc", duration=digests.MODELS["single_link"],
-                            backend="compiled"))
+    base = plan_run(RunSpec.from_options(model="single_link", controller="dsc", duration=digests.MODELS["single_link"],
+                                         backend="compiled"))
     c1 = base.gains.c1
-    plan = plan_run(RunSpec(model="single_link", controller="dsc", duration=digests.MODELS["single_link"],
-                            backend="compiled", gain=(("c1", c1 * (1 + 1e-6)),)))
+    plan = plan_run(RunSpec.from_options(model="single_link", controller="dsc", duration=digests.MODELS["single_link"],
+                                         backend="compiled", gain=(("c1", c1 * (1 + 1e-6)),)))
     got = digests.digest(build_run(plan).simulate())
     want = STORED["cases"]["single_link/dsc"]
     assert got["sha256"] != want["sha256"]

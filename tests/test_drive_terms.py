@@ -28,7 +28,7 @@ MODEL = "two_link_planar"
 
 def _plan(**kw):
     kw.setdefault("duration", 0.3)
-    return plan_run(RunSpec(model=MODEL, controller="dsc", **kw))
+    return plan_run(RunSpec.from_options(model=MODEL, controller="dsc", **kw))
 
 
 def _state(n, seed=0):
@@ -59,12 +59,12 @@ def test_default_on_a_real_drive_and_off_on_the_ideal_one():
 ])
 def test_bad_drive_settings_are_refused(bad, msg):
     with pytest.raises(ConfigError, match=msg):
-        RunSpec(model=MODEL, **bad)
+        RunSpec.from_options(model=MODEL, **bad)
 
 
 def test_drive_terms_refused_where_they_do_not_apply():
     with pytest.raises(ConfigError, match="apply to the derived DSC variants"):
-        plan_run(RunSpec(model=MODEL, controller="pd_gravity", drive_terms="spring_bias", duration=0.1))
+        plan_run(RunSpec.from_options(model=MODEL, controller="pd_gravity", drive_terms="spring_bias", duration=0.1))
     for bad in (dict(spring_feedforward=(-1.0,)), dict(bias_gain=-0.1), dict(bias_leakage=1.0),
                 dict(saturation_freeze=(0.0,)), dict(gravity_feedforward=1)):
         with pytest.raises(GainError):
@@ -142,7 +142,7 @@ def test_adaptation_is_held_while_the_command_is_at_the_rating():
     """From rest without the soft start (a start-up that reaches the rating), theta-hat and b-hat do not change
     over a period whose command reached the rating (the row is flagged adaptation_frozen) and do change over most
     other periods; a law that keeps adapting (the freeze off) changes them in the flagged periods."""
-    plan = plan_run(RunSpec(model="three_link", controller="dsc", duration=0.3, initial="rest", blend=0.0,
+    plan = plan_run(RunSpec.from_options(model="three_link", controller="dsc", duration=0.3, initial="rest", blend=0.0,
                             record_rate=1000.0, backend="python"))  # no soft start: 29 % of the periods rated
     r = build_run(plan).simulate()
     frozen = np.asarray(r["adaptation_frozen"]) > 0.5
@@ -281,7 +281,7 @@ def test_actuator_delay_applies_the_command_late():
     for wrong in (k - 1, k + 1):
         assert np.max(np.abs(ua[wrong:] - np.clip(u[:-wrong], -lim, lim))) > 1e-3
     with pytest.raises(ConfigError, match="paper case"):
-        RunSpec(model="single_link", case="a", actuator_delay=0.001)
+        RunSpec.from_options(model="single_link", case="a", actuator_delay=0.001)
 
 
 def test_panda_at_franka_rate_and_rating_tracks_without_a_burst():
@@ -292,7 +292,7 @@ def test_panda_at_franka_rate_and_rating_tracks_without_a_burst():
     t in [1, 2] s is below 2e-3 rad (measured 4.7e-4; 0.01 rad is the issue's target, 2e-3 leaves a factor 4 for a
     CPU's rounding while staying far below what the variant alone gives). The same variant without the elements
     (--drive-terms none, the mutated law) commands 440 N m and is off by more than 0.5 rad."""
-    plan = plan_run(RunSpec(model="panda_flex", controller="dsc", duration=2.0))
+    plan = plan_run(RunSpec.from_options(model="panda_flex", controller="dsc", duration=2.0))
     assert plan.control_every == 100 and plan.dsc_options.adds_drive_terms
     r = build_run(plan).simulate()
     lim = plan.robot.torque_limit
@@ -300,7 +300,7 @@ def test_panda_at_franka_rate_and_rating_tracks_without_a_burst():
     assert np.all(np.asarray(r.meta["peak_abs_u"]) < lim)
     late = r.time >= 1.0
     assert np.max(np.abs(r["z1"][late])) < 2e-3
-    bare = build_run(plan_run(RunSpec(model="panda_flex", controller="dsc", duration=2.0,
-                                      drive_terms="none"))).simulate()
+    bare = build_run(plan_run(RunSpec.from_options(model="panda_flex", controller="dsc", duration=2.0,
+                                                   drive_terms="none"))).simulate()
     assert np.max(np.abs(bare["z1"][bare.time >= 1.0])) > 0.5
     assert np.any(np.asarray(bare.meta["peak_abs_u"]) > lim)

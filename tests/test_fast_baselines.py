@@ -31,7 +31,6 @@ reason), which is what a diverging run is asserted to be.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -58,8 +57,8 @@ PANDA_STEPS = 4000
 
 def _pair(spec: RunSpec):
     """(Python run, compiled run) of one spec through the run builder; the compiled one as 'auto' picks it."""
-    a = build_run(plan_run(replace(spec, backend="python"))).simulate()
-    b = build_run(plan_run(replace(spec, backend="auto"))).simulate()
+    a = build_run(plan_run(spec.with_options(backend="python"))).simulate()
+    b = build_run(plan_run(spec.with_options(backend="auto"))).simulate()
     assert a.meta["backend"] == "python" and b.meta["backend"] == "compiled", b.meta["backend_notes"]
     return a, b
 
@@ -116,8 +115,8 @@ def test_compiled_matches_python(model, controller):
     record thinning), 2 s (panda_flex: PANDA_STEPS steps, see the module docstring)."""
     duration = 2.0
     if model == "panda_flex":
-        duration = PANDA_STEPS * plan_run(RunSpec(model=model, controller=controller, duration=1.0)).dt
-    a, b = _pair(RunSpec(model=model, controller=controller, duration=duration))
+        duration = PANDA_STEPS * plan_run(RunSpec.from_options(model=model, controller=controller, duration=1.0)).dt
+    a, b = _pair(RunSpec.from_options(model=model, controller=controller, duration=duration))
     assert not a.diverged
     assert_same(a, b)
 
@@ -127,8 +126,8 @@ def test_point_to_point_and_control_every(controller):
     """A rest-to-rest move that starts and ends inside the run (the snap path before, during and after the move,
     where its higher derivatives jump) and a control period of 3 steps (command-filtered's exact filter map and
     decays at that period)."""
-    spec = RunSpec(model="two_link_paper", controller=controller, duration=2.0, control_every=3,
-                   reference=ReferenceSpec(kind="point_to_point", t0=0.3, move=0.4, move_duration=1.0))
+    spec = RunSpec.from_options(model="two_link_paper", controller=controller, duration=2.0, control_every=3,
+                                reference=ReferenceSpec(kind="point_to_point", t0=0.3, move=0.4, move_duration=1.0))
     a, b = _pair(spec)
     assert not a.diverged
     assert_same(a, b)
@@ -141,7 +140,7 @@ def test_point_to_point_and_control_every(controller):
 ])
 def test_same_divergence(model, controller, gain, signal):
     """A run that diverges stops at the same step, on the same signal and joint, in both backends."""
-    a, b = _pair(RunSpec(**IDEAL_DRIVE, model=model, controller=controller, duration=2.0, gain=gain))
+    a, b = _pair(RunSpec.from_options(**IDEAL_DRIVE, model=model, controller=controller, duration=2.0, gain=gain))
     assert a.diverged and a.divergence.signal == signal
     assert_same(a, b)
 
@@ -181,7 +180,7 @@ def _stiffness(p, c):
 def test_wrong_nominal_parameter_is_caught(monkeypatch, cls, real, edit, controller):
     """The comparison can fail: a kernel whose nominal model has one parameter off by 1e-6 relative."""
     monkeypatch.setitem(compiled.kernel._REGISTRY, cls, _mutated(real, edit))
-    a, b = _pair(RunSpec(model="two_link_planar", controller=controller, duration=2.0))
+    a, b = _pair(RunSpec.from_options(model="two_link_planar", controller=controller, duration=2.0))
     with pytest.raises(AssertionError):
         assert_same(a, b)
 
@@ -204,7 +203,7 @@ def test_reference_to_the_snap_is_python_arithmetic():
 def test_point_to_point_of_higher_degree_is_refused():
     """Degree 7 and 9 moves have no compiled form (the compiled reference is the quintic): refused, not
     silently replaced."""
-    plan = plan_run(RunSpec(model="two_link_planar", controller="feedback_linearization", duration=1.0))
+    plan = plan_run(RunSpec.from_options(model="two_link_planar", controller="feedback_linearization", duration=1.0))
     run = build_run(plan)
     ref = PointToPoint([0.0, 0.0], [0.3, 0.3], degree=9)
     assert "degree 9" in compiled.unsupported(run.robot, run.controller, ref, None)
@@ -216,7 +215,7 @@ def test_batch_of_perturbed_plants_matches_lone_runs():
     from fjr_mujoco.compiled.batch import simulate_batch
     from fjr_mujoco.perturb import apply_changes
     from fjr_mujoco.simulate import simulate
-    plan = plan_run(RunSpec(model="two_link_paper", controller="command_filtered", duration=0.5))
+    plan = plan_run(RunSpec.from_options(model="two_link_paper", controller="command_filtered", duration=0.5))
     k1 = float(plan.robot.stiffness[0])
     plants = [apply_changes(plan.robot, {"joint1.stiffness": f * k1}) for f in (0.9, 1.1)]
     plants = [p.with_timestep(plan.dt) for p in plants]

@@ -90,7 +90,7 @@ def test_arm_controllers_match_python(controller):
     spec = NonIdeal(noise_q1=1e-5, noise_dq1=1e-4, quant_q2=1e-5, delay=1, torque_limit=200.0, control_every=2)
     runs = []
     for backend in ("python", "compiled"):
-        plan = plan_run(RunSpec(model="two_link_paper", controller=controller, duration=0.5, backend=backend))
+        plan = plan_run(RunSpec.from_options("two_link_paper", controller=controller, duration=0.5, backend=backend))
         runs.append(build_run(plan, nonideal=spec, rng=np.random.default_rng(3)).simulate())
     a, b = runs
     assert b.meta["backend"] == "compiled", b.meta["backend_notes"]

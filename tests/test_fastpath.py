@@ -210,7 +210,7 @@ def test_arm_default_law_matches_python(name, controller):
     and step: fjr_mujoco.run) and the frozen-theta-hat baseline, compiled against Python, 2000 steps each: the
     same elementwise arithmetic in the same order, so the same tolerance as the printed law."""
     from fjr_mujoco.run import RunSpec, build_run, plan_run
-    plan = plan_run(RunSpec(**IDEAL_DRIVE, model=name, controller=controller, duration=1.0))
+    plan = plan_run(RunSpec.from_options(**IDEAL_DRIVE, model=name, controller=controller, duration=1.0))
     assert plan.dsc_options.law == "feedforward_scaled"
     run = build_run(plan)
     a, b = both(run.robot, lambda: build_run(plan).controller, run.reference, duration=2000 * plan.dt,

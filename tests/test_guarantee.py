@@ -27,14 +27,14 @@ def test_paper_case_a_constants_by_hand():
     sigma theta^2/(2 gamma) = 4e-4 * 625 / 1.1e-3 = 227.27...; the bound sqrt(2 d/c) >= sqrt(2 * 227.27/4e-4)
     = 1066 rad: vacuous. Backstepping: theta = max(25, kappa = 3 max(k2^2, theta0, theta1)/m1^2 = 102) = 102.
     Rounding only (1e-12 relative)."""
-    plan, run, r = _run(RunSpec(model="single_link", case="a", duration=2.0))
+    plan, run, r = _run(RunSpec.from_options(model="single_link", case="a", duration=2.0))
     b = run_bound(plan, r)
     assert b["theorem"].startswith("Theorem 2")
     assert b["a"] == pytest.approx(25.0, rel=1e-12) and b["theta"] == pytest.approx(25.0, rel=1e-12)
     assert b["c"] == pytest.approx(4e-4, rel=1e-12) and b["c_set_by"] == "sigma/2"
     assert b["d_adaptation"] == pytest.approx(4e-4 * 625 / 1.1e-3, rel=1e-12)
     assert b["bound_z1"] >= math.sqrt(2 * 227.27 / 4e-4) and b["vacuous"]
-    plan, run, r = _run(RunSpec(model="single_link", case="a", controller="backstepping", duration=0.2))
+    plan, run, r = _run(RunSpec.from_options(model="single_link", case="a", controller="backstepping", duration=0.2))
     b = run_bound(plan, r)
     assert b["theorem"].startswith("Theorem 1") and b["theta"] == pytest.approx(102.0, rel=1e-12)
     assert b["d_adaptation"] == pytest.approx(4e-4 * 102**2 / 1.1e-3, rel=1e-12)
@@ -42,7 +42,7 @@ def test_paper_case_a_constants_by_hand():
 
 def test_no_bound_for_baselines_and_the_frozen_law():
     for name in ("pd_gravity", "dsc_nonadaptive"):
-        plan, run, r = _run(RunSpec(model="single_link", case="a", controller=name, duration=0.2))
+        plan, run, r = _run(RunSpec.from_options(model="single_link", case="a", controller=name, duration=0.2))
         b = run_bound(plan, r)
         assert b["theorem"] is None and b["why"]
 
@@ -77,7 +77,7 @@ def test_nonvacuous_bound_holds_along_the_run_and_rejects_a_flipped_law():
     record, the true K = 5, B = J = 1 and the design's theta = 25 (a slack of 1e-9 relative: U3 is a sum of
     rounded squares), and |z1| <= the bound after it (measured max |z1| 2.5e-3 rad). The same check, at the same
     gains, fails for the law with its torque flipped (theta-hat escapes within 2 ms): the check can fail."""
-    spec = RunSpec(model="single_link", case="a", duration=10.0, dt=1e-4, gain=NONVACUOUS)
+    spec = RunSpec.from_options(model="single_link", case="a", duration=10.0, dt=1e-4, gain=NONVACUOUS)
     plan, run, r = _run(spec)
     b = run_bound(plan, r)
     assert not r.diverged and b["bound_z1"] < VACUOUS_RAD and not b["vacuous"]
@@ -99,7 +99,7 @@ def test_leaving_the_design_box_is_reported():
     """An arm run whose recorded link speed exceeds the design box's |q1'| <= v_max: Assumption 3 is not
     established there, so the condition must read False (the box is the design's; the run's states are the
     record's). Made by designing on a box narrower than the reference visits (--design-box)."""
-    spec = RunSpec(model="two_link_planar", duration=0.5, design_box=(-0.05, 0.05))
+    spec = RunSpec.from_options(model="two_link_planar", duration=0.5, design_box=(-0.05, 0.05))
     plan, run, r = _run(spec)
     b = run_bound(plan, r)
     box = [c for c in b["conditions"] if c["name"] == "Assumption 3 on the states visited"]

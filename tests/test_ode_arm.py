@@ -26,8 +26,8 @@ MAX_EXTRAPOLATED = 0.15  # Richardson-extrapolated error / error at the finest s
 
 @pytest.fixture(scope="module")
 def runs():
-    plan = plan_run(RunSpec(**IDEAL_DRIVE, model="two_link_paper", duration=HORIZON, backend="python",
-                            record_rate=1000.0))
+    plan = plan_run(RunSpec.from_options(**IDEAL_DRIVE, model="two_link_paper", duration=HORIZON, backend="python",
+                                         record_rate=1000.0))
     assert plan.dsc_options.law == "feedforward_scaled" and plan.initial == "reference"
     out = {dt: build_run(plan.at_dt(dt)).simulate() for dt in DTS}
     times = out[DTS[0]].time

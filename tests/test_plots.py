@@ -12,8 +12,8 @@ from fjr_mujoco.run import RunSpec, build_run, plan_run
 def runs():
     out = {}
     for c in ("dsc", "pd_gravity"):
-        out[c] = build_run(plan_run(RunSpec(model="two_link_paper", controller=c, duration=0.05,
-                                            backend="python"))).simulate()
+        out[c] = build_run(plan_run(RunSpec.from_options(model="two_link_paper", controller=c, duration=0.05,
+                                                         backend="python"))).simulate()
     return out
 
 

@@ -30,7 +30,7 @@ MODELS = available_models()
 
 def _run(model: str, backend: str, **kw):
     kw.setdefault("duration", 0.01 if model == "panda_flex" else 0.03)  # panda_flex: 1000 steps of 1e-5 s
-    plan = plan_run(RunSpec(model=model, controller="dsc", backend=backend, record_rate=math.inf, **kw))
+    plan = plan_run(RunSpec.from_options(model=model, controller="dsc", backend=backend, record_rate=math.inf, **kw))
     return plan, build_run(plan).simulate()
 
 
@@ -91,7 +91,7 @@ def test_control_period_is_whole_steps_and_the_law_is_held():
     """The arms default to 1 kHz (panda_flex: its published rate, stored in the model) with the physics step
     chosen for the spring modes and dividing the period; the law is evaluated once per period and held (u is the
     same on every step of a period and moves between periods). A step that does not divide the period is refused."""
-    panda = plan_run(RunSpec(model="panda_flex", controller="pd_gravity", duration=0.01))
+    panda = plan_run(RunSpec.from_options(model="panda_flex", controller="pd_gravity", duration=0.01))
     assert load_robot("panda_flex").control_rate == 1000.0
     assert panda.control_period == pytest.approx(1e-3, rel=1e-12) and panda.control_every * panda.dt == \
         pytest.approx(1e-3, rel=1e-12) and panda.control_every == 100
@@ -104,8 +104,8 @@ def test_control_period_is_whole_steps_and_the_law_is_held():
     _, every = _run("two_link_planar", "python", duration=0.02, torque_limit="none", control_rate=math.inf)
     assert np.any(every["u"][1::2] != every["u"][0::2][: len(every["u"][1::2])])  # control every step differs
     with pytest.raises(ConfigError, match="not a whole number of physics steps"):
-        plan_run(RunSpec(model="two_link_planar", duration=0.02, dt=3e-4, control_rate=1000.0))
-    single = plan_run(RunSpec(model="single_link", duration=0.02))
+        plan_run(RunSpec.from_options(model="two_link_planar", duration=0.02, dt=3e-4, control_rate=1000.0))
+    single = plan_run(RunSpec.from_options(model="single_link", duration=0.02))
     assert single.control_every == 1 and single.dt == 1e-3  # the paper's setting
 
 
@@ -113,14 +113,14 @@ def test_gain_rules_design_for_the_control_period():
     """The arms' DSC and backstepping rules get the control period, not the physics step: at the same physics
     step, a slower control rate gives the rule's gains for that slower period (and so other gains)."""
     from fjr_mujoco.tuning import suggest_backstepping, suggest_law
-    p1 = plan_run(RunSpec(model="two_link_planar", duration=0.5, dt=2.5e-4, control_rate=1000.0))
-    p2 = plan_run(RunSpec(model="two_link_planar", duration=0.5, dt=2.5e-4, control_rate=500.0))
+    p1 = plan_run(RunSpec.from_options(model="two_link_planar", duration=0.5, dt=2.5e-4, control_rate=1000.0))
+    p2 = plan_run(RunSpec.from_options(model="two_link_planar", duration=0.5, dt=2.5e-4, control_rate=500.0))
     assert p1.dt == p2.dt and (p1.control_every, p2.control_every) == (4, 8)
     assert p1.gains == suggest_law(p1.robot, p1.design, law=p1.dsc_options.law, dt=1e-3).gains
     assert p2.gains == suggest_law(p2.robot, p2.design, law=p2.dsc_options.law, dt=2e-3).gains
     assert p1.gains != p2.gains
-    b1 = plan_run(RunSpec(model="two_link_planar", controller="backstepping", duration=0.5, dt=2.5e-4,
-                          control_rate=1000.0))
+    b1 = plan_run(RunSpec.from_options(model="two_link_planar", controller="backstepping", duration=0.5, dt=2.5e-4,
+                                       control_rate=1000.0))
     want = suggest_backstepping(b1.robot, b1.design, dt=1e-3, x3_law=b1.bs_options.x3_law)
     assert b1.gains == want.gains and b1.suggestion.dt == 1e-3
 
@@ -130,14 +130,14 @@ def test_torque_limit_option_and_rating_reach_mujoco():
     MuJoCo's forcerange), 'none' lifts it; a wrong count is refused naming the motors."""
     assert load_robot("panda_flex").torque_limit.tolist() == [87.0] * 4 + [12.0] * 3
     assert np.all(np.isinf(load_robot("single_link").torque_limit))
-    p = plan_run(RunSpec(model="two_link_paper", duration=0.1, torque_limit=(3.0, 4.0)))
+    p = plan_run(RunSpec.from_options(model="two_link_paper", duration=0.1, torque_limit=(3.0, 4.0)))
     assert p.robot.model.actuator_forcerange[p.robot.actuator_id].tolist() == [[-3.0, 3.0], [-4.0, 4.0]]
-    assert np.all(np.isinf(plan_run(RunSpec(model="two_link_paper", duration=0.1,
-                                            torque_limit="none")).robot.torque_limit))
+    assert np.all(np.isinf(plan_run(RunSpec.from_options(model="two_link_paper", duration=0.1,
+                                                         torque_limit="none")).robot.torque_limit))
     with pytest.raises(ConfigError, match="needs 1 or 2 values"):
-        plan_run(RunSpec(model="two_link_paper", duration=0.1, torque_limit=(1.0, 2.0, 3.0)))
+        plan_run(RunSpec.from_options(model="two_link_paper", duration=0.1, torque_limit=(1.0, 2.0, 3.0)))
     with pytest.raises(ConfigError, match="must be > 0"):
-        RunSpec(model="two_link_paper", torque_limit=(0.0,))
+        RunSpec.from_options(model="two_link_paper", torque_limit=(0.0,))
 
 
 def test_cli_run_writes_saturation_and_applied_peak(tmp_path: Path, capsys):
@@ -198,7 +198,7 @@ def test_drive_keys_in_a_sweep_spec(tmp_path: Path):
     spec = tmp_path / "drives.toml"
     spec.write_text('description = "hardening gear, rotor friction, rating"\n[parameters]\n'
                     'joint1.stiffness_cubic = 300.0\njoint2.rotor_friction = 0.2\njoint1.torque_limit = 5.0\n')
-    cfg = SweepConfig(model="two_link_paper", spec=load_spec(spec), duration=0.05)
+    cfg = SweepConfig(run=RunSpec.from_options("two_link_paper", duration=0.05), spec=load_spec(spec))
     run = build_sample(cfg, {"joint1.stiffness_cubic": 300.0, "joint2.rotor_friction": 0.2,
                              "joint1.torque_limit": 5.0}, 0)
     m = run.robot.model

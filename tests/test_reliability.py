@@ -166,6 +166,7 @@ def test_random_specs_are_refused_or_run_finite(params, index):
     recorded invalid with a message or runs with a finite record (0.2 s of the single link)."""
     from fjr_mujoco.errors import GainError
     from fjr_mujoco.robot import load_robot
+    from fjr_mujoco.run import RunSpec
     from fjr_mujoco.sweep import SweepConfig, parse_spec, resolve, run_sample, sample
 
     try:
@@ -174,7 +175,8 @@ def test_random_specs_are_refused_or_run_finite(params, index):
     except (ConfigError, GainError) as exc:
         assert str(exc)
         return
-    rec = run_sample(SweepConfig(model="single_link", spec=spec, duration=0.2, transient=0.0, bounds="paper"),
+    rec = run_sample(SweepConfig(run=RunSpec.from_options("single_link", duration=0.2, transient=0.0, bounds="paper"),
+                                 spec=spec),
                      index)
     if rec["status"] == "invalid":
         assert rec["error"]

@@ -107,7 +107,8 @@ def test_backstepping_single_link_rk4_matches_python(single):
 
 @pytest.mark.parametrize("controller", ["feedback_linearization", "pd_gravity"])
 def test_baseline_single_link_rk4_matches_python(controller):
-    run = build_run(plan_run(RunSpec(model="single_link", controller=controller, duration=DURATION, **IDEAL_DRIVE)))
+    run = build_run(plan_run(RunSpec.from_options("single_link", controller=controller, duration=DURATION,
+                                                  **IDEAL_DRIVE)))
     kw = dict(duration=DURATION, initial=run.plan.initial, control_every=run.control_every,
               record_every=run.plan.record_every)
     robot = rk4(run.robot)

@@ -333,11 +333,11 @@ def test_run_builder_centres_on_midpoints_and_refuses_a_reference_outside_the_ra
     (made["panda"].parent / "panda_nohome.xml").write_text(text[:start] + text[end:])
     scene = made["panda"].with_name("scene_nohome.xml")
     scene.write_text(made["panda"].read_text().replace('file="panda.xml"', 'file="panda_nohome.xml"'))
-    plan = plan_run(RunSpec(model=str(scene), duration=1e-4, gains="printed", initial="reference"))
+    plan = plan_run(RunSpec.from_options(model=str(scene), duration=1e-4, gains="printed", initial="reference"))
     assert any("about the joint-range midpoints (the model has no keyframe 'home'" in n for n in plan.notes)
     np.testing.assert_allclose(plan.reference(0.0).qd[3] - 0.5 * math.sin(3 * math.pi / 4),
                                0.5 * (-3.0718 - 0.0698), atol=1e-9)
     with pytest.raises(ConfigError, match=r"leaves the range of joint 'panda_joint4': it visits \[-0\.5, 0\.5\] rad, "
                                           r"the range is \[-3\.072, -0\.0698\] rad"):
-        plan_run(RunSpec(model=str(scene), duration=1e-4, gains="printed", initial="reference",
-                         reference=ReferenceSpec(offset=(0.0,) * 7)))
+        plan_run(RunSpec.from_options(model=str(scene), duration=1e-4, gains="printed", initial="reference",
+                                      reference=ReferenceSpec(offset=(0.0,) * 7)))

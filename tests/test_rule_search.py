@@ -19,7 +19,7 @@ from fjr_mujoco.errors import ConfigError
 from fjr_mujoco.rule_search import evaluate, search
 from fjr_mujoco.run import RunSpec
 
-SPEC = RunSpec(model="single_link", dsc_law="feedforward_scaled", duration=1.0)
+SPEC = RunSpec.from_options(model="single_link", dsc_law="feedforward_scaled", duration=1.0)
 SETTINGS = dict(max_rungs=3, bias_rates=(3.0, 10.0), horizon=1.0)  # 1 s: seconds (the default is 10 s)
 
 
@@ -34,7 +34,7 @@ def test_search_picks_the_best_candidate_and_its_score_is_the_objective(cache):
     res = search(SPEC, **SETTINGS)
     best = res.best
     assert best.score == min(c.score for c in res.candidates)
-    assert res.spec.link_bandwidth == best.link_bandwidth and res.spec.bias_rate == best.bias_rate
+    assert res.spec.dsc.first.link_bandwidth == best.link_bandwidth and res.spec.dsc.bias_rate == best.bias_rate
     assert res.candidates[0].link_bandwidth == res.rate_bandwidth  # the ladder starts at the rule's own
     ladder = [c.link_bandwidth / res.rate_bandwidth for c in res.candidates]
     assert all(abs(math.log(x) / math.log(1.5) - round(math.log(x) / math.log(1.5))) < 1e-9 for x in ladder)
@@ -67,8 +67,8 @@ def test_search_is_reproducible_and_cached(cache):
 
 def test_search_refuses_what_it_cannot_choose(cache):
     with pytest.raises(ConfigError, match="already fixes link_bandwidth"):
-        search(RunSpec(model="single_link", dsc_law="feedforward_scaled", link_bandwidth=20.0))
+        search(RunSpec.from_options(model="single_link", dsc_law="feedforward_scaled", link_bandwidth=20.0))
     with pytest.raises(ConfigError, match="no link bandwidth to choose"):
-        search(RunSpec(model="single_link", controller="pd_gravity", duration=1.0))
+        search(RunSpec.from_options(model="single_link", controller="pd_gravity", duration=1.0))
     with pytest.raises(ConfigError, match="ratio must be > 1"):
         search(SPEC, ratio=1.0)

@@ -21,7 +21,7 @@ def test_cli_arguments_become_the_same_spec_as_the_python_api():
     a = build_parser().parse_args(["run", "two_link_paper", "--duration", "3", "--gain", "c1=2", "--theta-bounds",
                                    "0.001", "0.1"])
     spec = run_spec_from_args(a)
-    assert spec == RunSpec(model="two_link_paper", duration=3.0, gain=(("c1", 2.0),), theta_bounds=(0.001, 0.1))
+    assert spec == RunSpec.from_options("two_link_paper", duration=3.0, gain=(("c1", 2.0),), theta_bounds=(0.001, 0.1))
     plan = plan_run(spec)
     assert plan.gains.c1 == 2.0  # the override reaches the controller's gains
     # arm defaults: the derived variant with its rule's gains at the affordable step, from the reference state
@@ -42,10 +42,10 @@ def test_affordable_step_of_the_arm_variants():
 
 def test_sweep_and_run_centre_the_reference_on_the_home_keyframe():
     """The sweep used to run the Panda about q = 0, outside joints 4 and 6's ranges; both now use the builder."""
-    sweep = SweepConfig(model="panda_flex", spec=parse_spec({}), duration=1e-4)
+    sweep = SweepConfig(run=RunSpec.from_options("panda_flex", duration=1e-4), spec=parse_spec({}))
     plan = nominal_plan(sweep)
     home = plan.robot.keyframe_link_angles("home")
-    run_plan = plan_run(RunSpec(model="panda_flex", duration=1e-4, gains="printed", initial="reference"))
+    run_plan = plan_run(RunSpec.from_options(model="panda_flex", duration=1e-4, gains="printed", initial="reference"))
     ref0 = plan.reference(0.0).qd
     # the reference about home: qd(0) = home + 0.5 sin(i pi / 4), the same in the sweep and in `fjr run`
     np.testing.assert_allclose(ref0, home + 0.5 * np.sin(np.arange(7) * np.pi / 4), rtol=0, atol=1e-15)
@@ -53,7 +53,7 @@ def test_sweep_and_run_centre_the_reference_on_the_home_keyframe():
 
 
 def test_plan_defaults_are_stated_and_the_metrics_window_fits_short_runs():
-    plan = plan_run(RunSpec(model="single_link", duration=1.0))
+    plan = plan_run(RunSpec.from_options(model="single_link", duration=1.0))
     assert plan.transient == 0.25  # min(5 s, duration / 4)
     assert any("metrics window" in n for n in plan.notes)
     r = build_run(plan).simulate()
@@ -63,10 +63,10 @@ def test_plan_defaults_are_stated_and_the_metrics_window_fits_short_runs():
 
 
 def test_record_rate_sets_the_thinning_from_dt():
-    plan = plan_run(RunSpec(model="single_link", duration=1.0, dt=1e-4, record_rate=1000.0))
+    plan = plan_run(RunSpec.from_options(model="single_link", duration=1.0, dt=1e-4, record_rate=1000.0))
     assert plan.record_every == 10  # 1 / (1000 Hz * 1e-4 s)
     with pytest.raises(ConfigError, match="not both"):
-        RunSpec(model="single_link", record_rate=1000.0, record_every=3)
+        RunSpec.from_options(model="single_link", record_rate=1000.0, record_every=3)
 
 
 @pytest.mark.parametrize("kwargs,match", [
@@ -79,13 +79,14 @@ def test_record_rate_sets_the_thinning_from_dt():
 ])
 def test_bad_run_specs_are_refused_with_the_reason(kwargs, match):
     with pytest.raises(ConfigError, match=match):
-        plan_run(RunSpec(**kwargs))
+        plan_run(RunSpec.from_options(**kwargs))
     with pytest.raises(ConfigError, match="reference 'ramp' is unknown; choose one of sinusoid, point_to_point"):
         ReferenceSpec("ramp")
 
 
 def test_interrupted_run_says_so_in_its_metrics():
-    plan = plan_run(RunSpec(model="single_link", duration=2.0, case="a", backend="python"))  # progress per 1000 steps
+    # progress per 1000 steps
+    plan = plan_run(RunSpec.from_options("single_link", duration=2.0, case="a", backend="python"))
     calls = []
 
     def progress(t):
@@ -148,13 +149,13 @@ def test_models_are_listed_with_joints_and_description(capsys):
 
 def test_gain_overrides_in_a_study_use_the_nominal_plan():
     """A gain study changes the controller's gains, never the nominal design or the time step."""
-    cfg = SweepConfig(model="single_link", spec=parse_spec({"parameters": {"gain.c1": 2.0}}), duration=0.1,
-                      bounds="paper")
+    cfg = SweepConfig(run=RunSpec.from_options("single_link", duration=0.1, bounds="paper"),
+                      spec=parse_spec({"parameters": {"gain.c1": 2.0}}))
     from fjr_mujoco.sweep import build_sample
     run = build_sample(cfg, {"gain.c1": 2.0}, 0)
     assert run.controller.gains.c1 == 2.0
     assert run.plan.dt == nominal_plan(cfg).dt and nominal_plan(cfg).gains.c1 == 1.5
-    assert replace(cfg, duration=0.2).run_spec().duration == 0.2
+    assert cfg.with_run(duration=0.2).run.duration == 0.2
 
 
 @pytest.mark.parametrize("name", ["pd_gravity", "torque_pd", "composite", "feedback_linearization",
@@ -193,7 +194,7 @@ def test_check_dt_reruns_the_same_controller_and_reports_in_metrics(tmp_path, ca
     assert m["dt_check"]["status"] == "diverged" and m["control_rate_check"]["status"] == "diverged"
     assert main([*base[:-1], "--check-dt", "0.3", "--out", str(tmp_path / "d")]) == 2  # not 1/k: refused
     assert "must be 1/k" in capsys.readouterr().err
-    plan = plan_run(RunSpec(model="two_link_planar", duration=0.1))
+    plan = plan_run(RunSpec.from_options(model="two_link_planar", duration=0.1))
     half = plan.at_dt(plan.dt / 2)
     assert half.gains == plan.gains and half.dsc_options == plan.dsc_options and half.steps == 2 * plan.steps
     # the control period is the plan's (control_every steps; the arm's 1 kHz at dt 5e-4 s is 2 steps): without

@@ -17,6 +17,7 @@ from fjr_mujoco.errors import ConfigError
 from fjr_mujoco.paper import paper_bounds, paper_case
 from fjr_mujoco.reference import Sinusoid
 from fjr_mujoco.robot import load_robot
+from fjr_mujoco.run import RunSpec
 from fjr_mujoco.simulate import simulate
 from fjr_mujoco.sweep import SweepConfig, load_spec, parse_spec, resolve, run_sweep, sample, simulate_sample
 
@@ -42,8 +43,9 @@ def two_link_path(tmp_path_factory):
 
 
 def test_case_b_spec_equals_paper_case_b():
-    cfg = SweepConfig(model="single_link", spec=resolve(load_spec(ROOT / "examples/specs/paper_case_b.toml"),
-                                                        load_robot("single_link")), duration=2.0, bounds="paper")
+    cfg = SweepConfig(run=RunSpec.from_options("single_link", duration=2.0, bounds="paper"),
+                      spec=resolve(load_spec(ROOT / "examples/specs/paper_case_b.toml"),
+                                                        load_robot("single_link")))
     r = simulate_sample(cfg, 0)
     pc = paper_case("b")
     ref = simulate(pc.robot, DSCController(1, paper_bounds("b")), Sinusoid(1, phase=np.zeros(1)), duration=2.0,
@@ -89,14 +91,14 @@ def test_nan_in_toml_refused(tmp_path):
 def test_invalid_sample_recorded(tmp_path):
     """A sampled value that makes the model unphysical is a row with status 'invalid' naming it, not a crash."""
     spec = parse_spec({"parameters": {"joint1.link_mass_scale": {"dist": "uniform", "low": -1.0, "high": -0.5}}})
-    cfg = SweepConfig(model="single_link", spec=spec, duration=0.1, transient=0.0)
+    cfg = SweepConfig(run=RunSpec.from_options("single_link", duration=0.1, transient=0.0), spec=spec)
     s = run_sweep(cfg, 2, tmp_path, executor=ThreadPoolExecutor(1), progress=False, figures=False)
     assert s["invalid"] == 2 and s["success_rate"] == 0.0
     assert "joint1.link_mass_scale" in s["invalid_examples"][0] and "must be > 0, got -" in s["invalid_examples"][0]
 
 
 def _bounded_sweep(model: str, out: Path, n: int = 20):
-    cfg = SweepConfig(model=model, spec=parse_spec(MODERATE), seed=1, duration=3.0, transient=1.0)
+    cfg = SweepConfig(run=RunSpec.from_options(model, duration=3.0, transient=1.0), spec=parse_spec(MODERATE), seed=1)
     s = run_sweep(cfg, n, out, workers=2, progress=False, figures=False)
     return s
 
@@ -125,8 +127,9 @@ def test_two_link_planar_sweep_bounded(tmp_path):
     """
     # the printed law's rule at its own step, control at every step and no motor limit: the setting this claim was
     # measured in (the arm's default since issue 22 is 1 kHz at its rating, where the rule's step is not available)
-    cfg = SweepConfig(model="two_link_planar", spec=parse_spec(MODERATE), seed=1, duration=1.0, transient=0.5,
-                      gains="suggested", initial="consistent", control_rate=float("inf"), torque_limit="none")
+    cfg = SweepConfig(run=RunSpec.from_options("two_link_planar", duration=1.0, transient=0.5, gains="suggested",
+                                               initial="consistent", control_rate=float("inf"), torque_limit="none"),
+                      spec=parse_spec(MODERATE), seed=1)
     s = run_sweep(cfg, 20, tmp_path, workers=2, progress=False, figures=False)
     assert s["ok"] == 20 and s["diverged"] == 0 and s["invalid"] == 0
     assert s["max_abs_error"]["max"] < 0.3 * 0.5
@@ -139,15 +142,15 @@ def test_design_box_reaches_the_nominal_design_and_the_sweep_identity(tmp_path):
     existed (no design_box key)."""
     from fjr_mujoco.sweep import nominal_plan
     # control at every step, so the physics step is the rule's (at a control rate it is the spring modes')
-    whole = SweepConfig(model="three_link", spec=parse_spec({}), gains="suggested", duration=1e-3,
-                        control_rate=float("inf"))
+    whole = SweepConfig(run=RunSpec.from_options("three_link", gains="suggested", duration=1e-3,
+                                                 control_rate=float("inf")), spec=parse_spec({}))
     dt_whole = nominal_plan(whole).dt
-    dt_box = nominal_plan(replace(whole, design_box=(-1.0, 1.0))).dt
+    dt_box = nominal_plan(whole.with_run(design_box=(-1.0, 1.0))).dt
     assert dt_box > 3 * dt_whole
-    base = SweepConfig(model="two_link_paper", spec=parse_spec(MODERATE), seed=1, duration=0.5, transient=0.2,
-                       gains="suggested", initial="consistent")
+    base = SweepConfig(run=RunSpec.from_options("two_link_paper", duration=0.5, transient=0.2, gains="suggested",
+                                                initial="consistent"), spec=parse_spec(MODERATE), seed=1)
     assert "design_box" not in base.identity()
-    boxed = replace(base, design_box=(-1.0, 1.0))
+    boxed = base.with_run(design_box=(-1.0, 1.0))
     assert boxed.identity()["design_box"] == [-1.0, 1.0]
     s = run_sweep(boxed, 2, tmp_path, workers=1, progress=False, figures=False)
     assert s["ok"] == 2
@@ -159,10 +162,11 @@ def test_x3_law_reaches_the_nominal_plan_and_the_identity():
     """--x3-law (backstepping's variant) reaches the nominal plan the samples perturb, is part of the identity a
     resumed sweep must match, and a sweep without it keeps its old identity (no x3_law key)."""
     from fjr_mujoco.sweep import nominal_plan
-    base = SweepConfig(model="two_link_planar", spec=parse_spec({}), controller="backstepping", duration=1e-2)
+    base = SweepConfig(run=RunSpec.from_options("two_link_planar", controller="backstepping", duration=1e-2),
+                       spec=parse_spec({}))
     assert "x3_law" not in base.identity()
     assert nominal_plan(base).bs_options.x3_law == "feedforward_scaled"  # the arms' default, as fjr run
-    sc = replace(base, x3_law="scaled")
+    sc = base.with_run(x3_law="scaled")
     assert sc.identity()["x3_law"] == "scaled" and nominal_plan(sc).bs_options.x3_law == "scaled"
 
 
@@ -170,12 +174,12 @@ def test_rule_knobs_reach_the_nominal_plan_and_the_identity():
     """The DSC rule's link bandwidth and bias rate (fjr_mujoco/rule_search.py's choice) reach the nominal plan the
     samples perturb and the identity; a sweep without them keeps its old identity (no such keys)."""
     from fjr_mujoco.sweep import nominal_plan
-    base = SweepConfig(model="two_link_planar", spec=parse_spec({}), duration=1e-2)
+    base = SweepConfig(run=RunSpec.from_options("two_link_planar", duration=1e-2), spec=parse_spec({}))
     assert "link_bandwidth" not in base.identity() and "bias_rate" not in base.identity()
-    knobs = replace(base, link_bandwidth=40.0, bias_rate=10.0)
+    knobs = base.with_run(link_bandwidth=40.0, bias_rate=10.0)
     plan = nominal_plan(knobs)
     assert knobs.identity()["link_bandwidth"] == 40.0 and knobs.identity()["bias_rate"] == 10.0
-    assert plan.suggestion.bandwidth == 40.0 and plan.spec.bias_rate == 10.0
+    assert plan.suggestion.bandwidth == 40.0 and plan.spec.dsc.bias_rate == 10.0
     assert nominal_plan(base).suggestion.bandwidth != 40.0
 
 
@@ -226,7 +230,7 @@ def test_dask_local_cluster_equals_local(two_link_path, tmp_path):
     distributed = pytest.importorskip("distributed")
     spec = parse_spec({"parameters": {"joint1.stiffness": REL10, "gain.c1": {"dist": "choice", "values": [1, 2]},
                                       "nonideal.noise_q1": 1e-5}})
-    cfg = SweepConfig(model=two_link_path, spec=spec, seed=5, duration=1.0, transient=0.5)
+    cfg = SweepConfig(run=RunSpec.from_options(two_link_path, duration=1.0, transient=0.5), spec=spec, seed=5)
     local = run_sweep(cfg, 4, tmp_path / "local", workers=2, progress=False, figures=False)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster:
@@ -238,8 +242,8 @@ def test_dask_local_cluster_equals_local(two_link_path, tmp_path):
 
 def test_table_independent_of_worker_count(tmp_path):
     """Determinism with several workers: 1 and 2 worker processes give byte-identical tables and summaries."""
-    cfg = SweepConfig(model="single_link", spec=load_spec(ROOT / "examples/specs/moderate_uncertainty.toml"),
-                      seed=3, duration=1.0, transient=0.5)
+    cfg = SweepConfig(run=RunSpec.from_options("single_link", duration=1.0, transient=0.5),
+                      spec=load_spec(ROOT / "examples/specs/moderate_uncertainty.toml"), seed=3)
     one = run_sweep(cfg, 4, tmp_path / "one", workers=1, progress=False, figures=False)
     two = run_sweep(cfg, 4, tmp_path / "two", workers=2, progress=False, figures=False)
     assert one == two
@@ -258,7 +262,7 @@ def test_batched_sweep_gives_the_same_records(tmp_path, monkeypatch):
         "joint1.stiffness": {"dist": "uniform_rel", "range": 0.2}, "joint1.link_mass_scale": {"dist": "uniform",
                                                                                              "low": 0.8, "high": 1.2},
         "joint1.f1_cos": {"dist": "normal", "mean": 0.0, "std": 0.1}}})
-    cfg = SweepConfig(model="single_link", spec=spec, seed=3, duration=1.0, transient=0.3, bounds="paper")
+    cfg = SweepConfig(run=RunSpec(model="single_link", duration=1.0, transient=0.3, bounds="paper"), spec=spec, seed=3)
     plan = nominal_plan(cfg)
     cfg = replace(cfg, spec=resolve(cfg.spec, plan.robot, plan.gains))
     calls = []
@@ -278,10 +282,11 @@ def test_batched_sweep_gives_the_same_records(tmp_path, monkeypatch):
 def test_baseline_controller_sweeps(tmp_path):
     """A model-based baseline in a study: built from the nominal model (no bounding functions are designed for it),
     run on each perturbed plant; asking it for bounds is refused, naming why."""
-    cfg = SweepConfig(model="two_link_paper", spec=parse_spec(MODERATE), controller="pd_gravity", duration=0.5)
+    cfg = SweepConfig(run=RunSpec.from_options("two_link_paper", controller="pd_gravity", duration=0.5),
+                      spec=parse_spec(MODERATE))
     s = run_sweep(cfg, 2, tmp_path, workers=1, progress=False, figures=False)
     assert s["samples"] == 2 and s["invalid"] == 0
-    from fjr_mujoco.run import RunSpec, plan_run
-    assert plan_run(RunSpec(model="two_link_paper", controller="pd_gravity", duration=0.5)).design is None
+    from fjr_mujoco.run import plan_run
+    assert plan_run(RunSpec.from_options(model="two_link_paper", controller="pd_gravity", duration=0.5)).design is None
     with pytest.raises(ConfigError, match="uses the nominal model, not bounding functions"):
-        plan_run(RunSpec(model="two_link_paper", controller="pd_gravity", bounds="paper"))
+        plan_run(RunSpec.from_options(model="two_link_paper", controller="pd_gravity", bounds="paper"))

@@ -14,6 +14,7 @@ from fjr_mujoco.errors import OutputError
 from fjr_mujoco.perturb import apply_changes
 from fjr_mujoco.result import write_json
 from fjr_mujoco.robot import load_robot
+from fjr_mujoco.run import RunSpec
 from fjr_mujoco.sweep import SweepConfig, parse_spec, run_sweep, worst
 from fjr_mujoco.sweep.store import chunks, load_records, record_line, scan
 from fjr_mujoco.sweep.tables import Summary
@@ -27,7 +28,8 @@ N, BATCH = 8, 2  # four task files of two samples
 
 
 def _cfg():
-    return SweepConfig(model="single_link", spec=parse_spec(SPEC), seed=4, duration=0.2, transient=0.1)
+    return SweepConfig(run=RunSpec.from_options("single_link", duration=0.2, transient=0.1), spec=parse_spec(SPEC),
+                       seed=4)
 
 
 def _sweep(out, **kw):

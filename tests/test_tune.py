@@ -30,7 +30,7 @@ from fjr_mujoco.tune import (
 
 ROOT = Path(__file__).resolve().parents[1]
 # short runs on the readable loop: no kernel compilation inside a test
-SPEC = RunSpec(model="single_link", controller="pd_gravity", duration=1.0, backend="python")
+SPEC = RunSpec.from_options(model="single_link", controller="pd_gravity", duration=1.0, backend="python")
 
 
 def test_objective_ranks_a_bad_gain_set_below_the_default():
@@ -70,7 +70,7 @@ def test_plan_with_gains_equals_the_builder():
 
 
 def test_search_space_is_log_around_the_defaults():
-    base = plan_run(RunSpec(model="two_link_paper", controller="pd_gravity", duration=1.0))
+    base = plan_run(RunSpec.from_options(model="two_link_paper", controller="pd_gravity", duration=1.0))
     space = {p.name: p for p in search_space(base.gains)}
     kd = base.gains.kd  # per joint: one scalar for every joint, over both joints' decades
     assert space["kd"].per_joint and space["kd"].low == pytest.approx(min(kd) / 10)

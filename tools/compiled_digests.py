@@ -48,8 +48,8 @@ def cpu_name() -> str:
 
 def run_case(model: str, controller: str):
     from fjr_mujoco.run import RunSpec, build_run, plan_run
-    plan = plan_run(RunSpec(model=model, controller=controller, duration=MODELS[model], backend="compiled",
-                            control_rate=float("inf"), torque_limit="none"))
+    plan = plan_run(RunSpec.from_options(model=model, controller=controller, duration=MODELS[model], backend="compiled",
+                                         control_rate=float("inf"), torque_limit="none"))
     return build_run(plan).simulate()
 
 

@@ -25,7 +25,7 @@ class Parser(argparse.ArgumentParser):
 
 
 def torque_limit_arg(text: str) -> str | tuple[float, ...]:
-    """--torque-limit rated | none | VALUE[,VALUE...] [N m] -> RunSpec.torque_limit."""
+    """--torque-limit rated | none | VALUE[,VALUE...] [N m] -> RunSpec.drive.torque_limit."""
     if text in ("rated", "none"):
         return text
     try:
@@ -36,13 +36,48 @@ def torque_limit_arg(text: str) -> str | tuple[float, ...]:
 
 
 def add_drive_options(p, *, default_rate: str) -> None:
-    """--control-rate and --torque-limit, the same on run, sweep and compare."""
+    """--control-rate and --torque-limit, the same on run, sweep and compare (their defaults: the RunSpec's)."""
     p.add_argument("--control-rate", type=float, default=None, metavar="HZ",
                    help="control rate [Hz], separate from the physics step (zero-order hold; the period must be a "
                         f"whole number of physics steps; inf: every step); default: {default_rate}")
-    p.add_argument("--torque-limit", type=torque_limit_arg, default="rated", metavar="rated|none|VALUE[,VALUE...]",
+    p.add_argument("--torque-limit", type=torque_limit_arg, default=None, metavar="rated|none|VALUE[,VALUE...]",
                    help="motor torque limit enforced by MuJoCo: rated (default: the model's rating, see its "
                         "README), none, or values [N m] (one for every motor or one per motor)")
+
+
+def run_options(a: argparse.Namespace) -> dict:
+    """The run options (:data:`fjr_mujoco.run.RUN_OPTIONS`) a command's parsed arguments give: every option the
+    command has, left out where it was not given (None), so that its default is the RunSpec's, defined once there
+    (an option's ``default=`` in argparse stays None). Pairs of numbers (--design-box, --theta-bounds) as tuples."""
+    from fjr_mujoco.run import RUN_OPTIONS
+    out = {}
+    for name in RUN_OPTIONS:
+        if name == "gain":  # --gain NAME=VALUE texts (and a gains file): the command's to read
+            continue
+        value = getattr(a, name, None)
+        if value is None:
+            continue
+        out[name] = tuple(value) if isinstance(value, list) else value
+    return out
+
+
+def option_default(name: str):
+    """The default of run option ``name`` (:data:`fjr_mujoco.run.RUN_OPTIONS`), read from the spec dataclasses (for
+    the help texts: the default is defined there, once)."""
+    from fjr_mujoco.run import RUN_OPTIONS, RunSpec
+    value = RunSpec(model="")
+    for key in RUN_OPTIONS[name][0]:
+        value = getattr(value, key)
+    return value
+
+
+def run_spec_from_args(a: argparse.Namespace, **options):
+    """The :class:`~fjr_mujoco.run.RunSpec` a command's arguments describe (:func:`run_options`), ``options``
+    (what the command decides itself: the gains of --gain and --gains-file, ...) replacing them; the namespace
+    stops here. Used by fjr run, sweep, tune (and compare's drive options)."""
+    from fjr_mujoco.run import RunSpec
+    given = run_options(a) | options
+    return RunSpec.from_options(given.pop("model"), **given)
 
 
 RATE_DEFAULT = ("the model's published rate (panda_flex: Franka's 1 kHz), else 1 kHz on arms, else every physics "

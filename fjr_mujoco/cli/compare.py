@@ -18,6 +18,7 @@ from fjr_mujoco.cli.common import (
     load_study_spec,
     no_models_reason,
     once,
+    run_options,
 )
 from fjr_mujoco.errors import ConfigError
 
@@ -106,9 +107,9 @@ def cmd(a: argparse.Namespace) -> int:
         raise ConfigError(f"--workers must be >= 1, got {a.workers}")
     out = Path(a.out)
     cfg = CompareConfig(models=models, controllers=controllers, duration=a.duration, spec=spec, samples=a.samples,
-                        seed=a.seed, max_steps=a.max_steps, workers=a.workers, control_rate=a.control_rate,
-                        torque_limit=a.torque_limit, gains_files=tuple(files.items()),
-                        pairs=None if pairs is None else tuple(pairs), batch=a.batch)
+                        seed=a.seed, max_steps=a.max_steps, workers=a.workers, gains_files=tuple(files.items()),
+                        pairs=None if pairs is None else tuple(pairs), batch=a.batch,
+                        **{k: v for k, v in run_options(a).items() if k in ("control_rate", "torque_limit")})
     from fjr_mujoco.compare import pair_spec
     from fjr_mujoco.errors import FjrError
     for ctl, path in files.items():  # every gains file read and checked before any run (one line: file and gain)

@@ -18,7 +18,9 @@ from fjr_mujoco.cli.common import (
     check_output_dir,
     controller_names,
     gain_pairs,
+    option_default,
 )
+from fjr_mujoco.cli.common import run_spec_from_args as common_run_spec
 from fjr_mujoco.errors import ConfigError
 
 
@@ -27,9 +29,11 @@ def add_parser(sub) -> None:
         "Simulate MODEL (a name under models/ or a path to an MJCF file) under a controller and write "
         "DIR/result.npz, DIR/metrics.json and DIR/tracking.png."))
     r.add_argument("model", help="model name (see 'fjr models') or path to an MJCF file")
-    r.add_argument("--controller", default="dsc", help=f"controller: {', '.join(controller_names())} (default dsc)")
+    r.add_argument("--controller", default=None, help=f"controller: {', '.join(controller_names())} (default "
+                                                        f"{option_default('controller')})")
     r.add_argument("--case", default=None, help="the paper's single-link case a or b (single-link models only)")
-    r.add_argument("--duration", type=float, default=20.0, help="simulated time [s] (default 20)")
+    r.add_argument("--duration", type=float, default=None,
+                   help=f"simulated time [s] (default {option_default('duration'):g})")
     r.add_argument("--dt", type=float, default=None, help="physics time step [s] (default: the model's)")
     r.add_argument("--control-every", type=int, default=None,
                    help="control period as a whole number of physics steps (instead of --control-rate)")
@@ -44,11 +48,13 @@ def add_parser(sub) -> None:
                         "model; also lowers dt to what the rule needs); backstepping: printed or suggested "
                         "(tuning.suggest_backstepping at the run's dt); default: printed with --case or on a "
                         "single-joint model (the paper's setting), else suggested")
-    r.add_argument("--filter-init", default="eq37", help="DSC filter initial values: eq37 (default) or printed")
+    r.add_argument("--filter-init", default=None,
+                   help=f"DSC filter initial values: {option_default('filter_init')} (default) or printed")
     r.add_argument("--theta-bounds", type=float, nargs=2, metavar=("LO", "HI"), default=None,
                    help="project theta-hat onto [LO, HI] (a robustification, not the printed law)")
-    r.add_argument("--law", default="corrected",
-                   help="backstepping: corrected (default), printed, knownB (B = J known; not Assumption 2)")
+    r.add_argument("--law", default=None,
+                   help=f"backstepping: {option_default('law')} (default), printed, knownB (B = J known; not "
+                        "Assumption 2)")
     r.add_argument("--dsc-law", default=None,
                    help="DSC first virtual control: printed (eq. 41), feedforward, scaled or feedforward_scaled "
                         "(derived variants, docs/theory/derivations.md, gains from their rule at the run's dt); "
@@ -65,9 +71,9 @@ def add_parser(sub) -> None:
     r.add_argument("--blend", type=float, default=None, metavar="SECONDS",
                    help="soft start: the reference blends in from the initial link angles over this time (quintic; "
                         "0: none); default 2 s from --initial rest on an arm, else 0")
-    r.add_argument("--actuator-delay", type=float, default=0.0, metavar="SECONDS",
+    r.add_argument("--actuator-delay", type=float, default=None, metavar="SECONDS",
                    help="every motor applies its command this late (MuJoCo's actuator delay; the Python loop runs "
-                        "it); default 0")
+                        f"it); default {option_default('actuator_delay'):g}")
     r.add_argument("--link-bandwidth", type=_bandwidth, default=None, metavar="RAD_S|search",
                    help="the DSC variants' link bandwidth w_l [rad/s] for their gain rule, instead of the fastest "
                         "the control period allows; 'search': chosen with the bias rate for the rate and the rating "
@@ -79,8 +85,9 @@ def add_parser(sub) -> None:
                         "gains "
                         "from tuning.suggest_backstepping at the run's dt); default: printed on one joint or with "
                         "--case, feedforward_scaled on arms")
-    r.add_argument("--link-weight", default="per-joint",
-                   help="scaled DSC and backstepping variants: per-joint (default) or scalar link weight")
+    r.add_argument("--link-weight", default=None,
+                   help=f"scaled DSC and backstepping variants: {option_default('link_weight')} (default) or scalar "
+                        "link weight")
     r.add_argument("--cancel-a2", action="store_true",
                    help="backstepping: cancel the known part A2 of x3*' in x4* instead of dominating it (departure)")
     r.add_argument("--bounds", default=None,
@@ -99,7 +106,7 @@ def add_parser(sub) -> None:
     r.add_argument("--out", default="runs/latest",
                    help="output folder (default runs/latest; a previous run there is replaced, and said so)")
     r.add_argument("--allow-large-dt", action="store_true", help="run even if dt is too large for the springs")
-    r.add_argument("--max-steps", type=float, default=2e7,
+    r.add_argument("--max-steps", type=float, default=None,
                    help="refuse runs of more physics steps than this (default 2e7, about 20-60 min)")
     r.add_argument("--record-every", type=int, default=None, metavar="N",
                    help="keep one record row every N physics steps (default: 1, or as many as keep the record "
@@ -107,7 +114,7 @@ def add_parser(sub) -> None:
     r.add_argument("--record-rate", type=float, default=None, metavar="HZ",
                    help="keep about HZ record rows per simulated second (instead of --record-every): the record's "
                         "size then does not depend on dt")
-    r.add_argument("--backend", default="auto",
+    r.add_argument("--backend", default=None,
                    help="auto (default: the compiled loop when it supports the run, else Python; said in the output), "
                         "python (the readable reference loop) or compiled (refused with the reason when it cannot)")
     r.add_argument("--check-dt", type=float, nargs="?", const=0.5, default=None, metavar="FACTOR",
@@ -137,22 +144,10 @@ def _bandwidth(text: str):
 
 
 def run_spec_from_args(a: argparse.Namespace):
-    """The :class:`~fjr_mujoco.run.RunSpec` described by ``fjr run``'s arguments (the namespace stops here)."""
-    from fjr_mujoco.run import RunSpec
-    return RunSpec(model=a.model, controller=a.controller, case=a.case, duration=a.duration, dt=a.dt,
-                   control_every=a.control_every, control_rate=a.control_rate, torque_limit=a.torque_limit,
-                   initial=a.initial, gains=a.gains,
-                   gain=tuple(sorted((tune_cli.gains_file_overrides(a) | gain_pairs(a.gain)).items())),
-                   bounds=a.bounds,
-                   design_box=tuple(a.design_box) if a.design_box else None, filter_init=a.filter_init,
-                   theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None, law=a.law, cancel_a2=a.cancel_a2,
-                   dsc_law=a.dsc_law, x3_law=a.x3_law, link_weight=a.link_weight,
-                   transient=a.transient, record_every=a.record_every, record_rate=a.record_rate, backend=a.backend,
-                   allow_large_dt=a.allow_large_dt,
-                   max_steps=a.max_steps, drive_terms=a.drive_terms,
-                   link_bandwidth=None if a.link_bandwidth == "search" else a.link_bandwidth, blend=a.blend,
-                   actuator_delay=a.actuator_delay,
-                   **({} if a.bias_rate is None else {"bias_rate": a.bias_rate}))
+    """The :class:`~fjr_mujoco.run.RunSpec` described by ``fjr run``'s arguments (the namespace stops here): the
+    run options of :func:`fjr_mujoco.cli.common.run_spec_from_args`, the gains of --gains-file under --gain."""
+    spec = common_run_spec(a, link_bandwidth=None if a.link_bandwidth == "search" else a.link_bandwidth)
+    return spec.with_gains(tune_cli.gains_file_overrides(a, spec.controller) | gain_pairs(a.gain))
 
 
 def _check_dt(a: argparse.Namespace, plan, result) -> dict[str, dict]:

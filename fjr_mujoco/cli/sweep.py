@@ -15,6 +15,8 @@ from fjr_mujoco.cli.common import (
     check_output_dir,
     controller_names,
     load_study_spec,
+    option_default,
+    run_spec_from_args,
 )
 from fjr_mujoco.errors import ConfigError
 
@@ -26,19 +28,21 @@ def add_parser(sub) -> None:
         "same command resumes."))
     s.add_argument("spec", help="perturbation spec (TOML)")
     s.add_argument("--model", required=True, help="model name (see 'fjr models') or path to an MJCF file")
-    s.add_argument("--controller", default="dsc", help=f"controller: {', '.join(controller_names())} (default dsc)")
+    s.add_argument("--controller", default=None, help=f"controller: {', '.join(controller_names())} (default "
+                                                        f"{option_default('controller')})")
     s.add_argument("--samples", type=int, default=100, help="number of samples (default 100)")
     s.add_argument("--seed", type=int, default=0, help="seed; sample i uses default_rng([seed, i]) (default 0)")
     s.add_argument("--out", default="runs/sweep", help="output folder (default runs/sweep)")
     s.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores)")
-    s.add_argument("--duration", type=float, default=20.0, help="simulated time per sample [s] (default 20)")
+    s.add_argument("--duration", type=float, default=None,
+                   help=f"simulated time per sample [s] (default {option_default('duration'):g})")
     s.add_argument("--initial", default=None,
                    help="initial state: reference, rest or consistent (default: as fjr run, see 'fjr run --help')")
     s.add_argument("--transient", type=float, default=None,
                    help="metrics window starts here [s] (default min(5, duration / 4), as fjr run)")
     s.add_argument("--theta-bounds", type=float, nargs=2, metavar=("LO", "HI"), default=None,
                    help="project theta-hat onto [LO, HI] (a robustification, not the printed law)")
-    s.add_argument("--bounds", default="design",
+    s.add_argument("--bounds", default=None,
                    help="controller bounds, designed once on the nominal model: design (default) or paper "
                         "(the paper's single-link phi0, phi1, phi2)")
     s.add_argument("--gains", default=None,
@@ -75,17 +79,12 @@ def cmd(a: argparse.Namespace) -> int:
     spec = load_study_spec(a.spec)
     # the run's settings (controller, bounds, gains, design box ...) are checked by the run builder
     # (fjr_mujoco.run.RunSpec), before anything is written
-    cfg = SweepConfig(model=a.model, spec=spec, seed=a.seed, controller=a.controller,
-                      duration=a.duration, initial=a.initial, transient=a.transient,
-                      theta_bounds=tuple(a.theta_bounds) if a.theta_bounds else None, bounds=a.bounds,
-                      gains=a.gains,
-                      design_box=tuple(a.design_box) if a.design_box else None, dsc_law=a.dsc_law,
-                      x3_law=a.x3_law, control_rate=a.control_rate, torque_limit=a.torque_limit)
+    # bounds 'design' is the builder's default (None)
+    run = run_spec_from_args(a, **({"bounds": None} if a.bounds == "design" else {}))
     if a.gains_file is not None:  # read as fjr run --gains-file reads it; its gains are the sweep's nominal gains
-        from dataclasses import replace
-
         from fjr_mujoco.tune import gains_file_spec
-        cfg = replace(cfg, gain=gains_file_spec(cfg.run_spec(), a.gains_file).gain)
+        run = gains_file_spec(run, a.gains_file)
+    cfg = SweepConfig(run=run, spec=spec, seed=a.seed)
     info: dict = {}
     s = run_sweep(cfg, a.samples, a.out, workers=a.workers, scheduler=a.scheduler, progress=not a.no_progress,
                   figures=not a.no_figures, batch=a.batch, info=info)

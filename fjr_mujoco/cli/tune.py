@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import fields
 from pathlib import Path
 
 from fjr_mujoco.errors import ConfigError
@@ -62,9 +61,10 @@ def _value(text: str):
 
 
 def spec_overrides(items: list[str]) -> dict:
-    """--set FIELD=VALUE pairs as RunSpec keyword arguments; unknown fields refused with the list."""
-    from fjr_mujoco.run import RunSpec
-    names = [f.name for f in fields(RunSpec) if f.name not in _SPEC_FIXED]
+    """--set FIELD=VALUE pairs as run options (:data:`fjr_mujoco.run.RUN_OPTIONS`, the flat names of
+    :meth:`RunSpec.from_options <fjr_mujoco.run.RunSpec.from_options>`); unknown fields refused with the list."""
+    from fjr_mujoco.run import RUN_OPTIONS
+    names = [name for name in RUN_OPTIONS if name not in _SPEC_FIXED]
     out = {}
     for it in items:
         key, sep, val = it.partition("=")
@@ -93,11 +93,10 @@ def fixed_gains(items: list[str]) -> dict[str, float]:
 
 
 def cmd(a: argparse.Namespace, argv: list[str] | None = None) -> int:
-    from fjr_mujoco.run import RunSpec
+    from fjr_mujoco.cli.common import run_spec_from_args
     from fjr_mujoco.tune import TuneConfig, tune, write_gains_file
 
-    spec = RunSpec(model=a.model, controller=a.controller, duration=a.duration, transient=a.transient,
-                   gain=tuple(sorted(fixed_gains(a.gain).items())), **spec_overrides(a.spec_set))
+    spec = run_spec_from_args(a, gain=tuple(sorted(fixed_gains(a.gain).items())), **spec_overrides(a.spec_set))
     params = tuple(x.strip() for x in a.params.split(",") if x.strip()) if a.params else None
     cfg = TuneConfig(spec=spec, budget=a.budget, seed=a.seed, sampler=a.sampler, spread=a.spread, params=params)
     out = Path(a.out) if a.out else Path("runs/tune") / f"{Path(str(a.model)).stem}_{a.controller}.json"
@@ -128,9 +127,9 @@ def add_gains_file_argument(parser) -> None:
                              "overrides single gains on top)")
 
 
-def gains_file_overrides(a: argparse.Namespace) -> dict[str, float]:
-    """The gains of ``--gains-file`` (empty without it), checked against the run's model and controller."""
+def gains_file_overrides(a: argparse.Namespace, controller: str) -> dict[str, float]:
+    """The gains of ``--gains-file`` (empty without it), checked against the run's model and ``controller``."""
     if getattr(a, "gains_file", None) is None:
         return {}
     from fjr_mujoco.tune import load_gains_file
-    return load_gains_file(a.gains_file, a.model, a.controller)
+    return load_gains_file(a.gains_file, a.model, controller)

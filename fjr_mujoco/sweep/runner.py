@@ -34,7 +34,7 @@ import threading
 import time
 from collections.abc import Mapping
 from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -52,56 +52,66 @@ OUTPUT_FILES = ("sweep.json", "table.csv", "wall_times.csv", "summary.json")
 SCHEDULER_TIMEOUT_S = 10  # [s] a Dask scheduler that does not answer in this time is reported as unreachable
 
 
+#: The run options a sweep's identity held before the sweep carried a whole RunSpec, in their order there
+#: (sweep.json): written as they were, so that older sweep folders still resume. Any other option of the run is
+#: added to the identity only when it differs from its default.
+_IDENTITY_OPTIONS = ("controller", "duration", "initial", "transient", "theta_bounds", "bounds", "gains")
+_LATER_OPTIONS = ("design_box", "dsc_law", "x3_law", "control_rate", "torque_limit", "gain", "link_bandwidth",
+                  "bias_rate")
+_OMITTED_WHEN_NONE = ("design_box", "dsc_law", "x3_law", "link_bandwidth", "bias_rate")  # sweeps written before
+# these options resume unchanged
+
+
 @dataclass(frozen=True)
 class SweepConfig:
-    """Everything a sample needs (picklable; workers rebuild the robot from ``model``)."""
+    """Everything a sample needs (picklable; workers rebuild the robot from the run's ``model``).
 
-    model: str
+    run: the nominal run every sample perturbs (:class:`fjr_mujoco.run.RunSpec`: model, controller, duration,
+    bounds, gains and gain overrides, the loop and drive ...; its defaults are the run builder's, as ``fjr run``).
+    spec: the perturbation spec; seed: the sweep's seed; extra: provenance written with the sweep.
+    """
+
+    run: object  # fjr_mujoco.run.RunSpec
     spec: Spec
     seed: int = 0
-    controller: str = "dsc"
-    duration: float = 20.0
-    initial: str | None = None  # None: the run builder's default (fjr_mujoco.run.plan_run), as `fjr run`
-    transient: float | None = None  # None: min(5 s, duration / 4), as `fjr run`
-    theta_bounds: tuple[float, float] | None = None
-    bounds: str = "design"
-    gains: str | None = None  # None: the run builder's default for the model (fjr_mujoco.run), as `fjr run`
     extra: dict = field(default_factory=dict)
-    design_box: tuple[float, float] | None = None  # workspace (lo, hi) [rad] of the bound design (None: joint ranges)
-    dsc_law: str | None = None  # DSC variant (fjr_mujoco.run.RunSpec.dsc_law; None: the builder's default)
-    x3_law: str | None = None  # backstepping variant (fjr_mujoco.run.RunSpec.x3_law; None: the builder's default)
-    control_rate: float | None = None  # [Hz] (fjr_mujoco.run.RunSpec.control_rate; None: the builder's default)
-    torque_limit: str | tuple[float, ...] = "rated"  # fjr_mujoco.run.RunSpec.torque_limit
-    gain: tuple[tuple[str, float], ...] = ()  # gain overrides (fjr_mujoco.run.RunSpec.gain; e.g. a gains file's)
-    link_bandwidth: float | None = None  # [rad/s] the DSC rule's (RunSpec.link_bandwidth; None: the rate's)
-    bias_rate: float | None = None  # [rad/s] kappa_b of the deflection estimate (RunSpec.bias_rate; None: default)
 
     def __post_init__(self):
         check_seed(self.seed)
 
+    @property
+    def model(self) -> str:
+        return self.run.model
+
+    @property
+    def controller(self) -> str:
+        return self.run.controller
+
+    def with_run(self, **options) -> SweepConfig:
+        """This sweep with run options replaced (:meth:`fjr_mujoco.run.RunSpec.with_options`)."""
+        return replace(self, run=self.run.with_options(**options))
+
     def identity(self) -> dict:
-        """What a resumed sweep must share with the original (JSON-able)."""
-        d = asdict(self)
-        for k in ("design_box", "dsc_law", "x3_law", "link_bandwidth", "bias_rate"):  # sweeps written before
-            # these options resume unchanged
+        """What a resumed sweep must share with the original (JSON-able): the run's options, flat, as sweep.json
+        has always written them."""
+        from fjr_mujoco.run import RunSpec
+        run = self.run
+        flat = run.flat()
+        given = {**flat, "bounds": run.bounds or "design", "bias_rate": run.dsc.bias_rate}
+        d = {"model": run.model, "spec": None, "seed": self.seed, **{k: given[k] for k in _IDENTITY_OPTIONS},
+             "extra": self.extra, **{k: given[k] for k in _LATER_OPTIONS}}
+        for k in _OMITTED_WHEN_NONE:
             if d[k] is None:
                 del d[k]
         if not d["gain"]:
             del d["gain"]
+        default = RunSpec(model=run.model, controller=run.controller).flat()
+        for k, v in flat.items():  # the options older sweeps could not set: only when set
+            if k not in d and k != "bias_rate" and v != default[k]:
+                d[k] = v
         d["spec"] = {"description": self.spec.description,
                      "parameters": {k: {"dist": v.kind, **v.args} for k, v in self.spec.parameters.items()}}
         return json.loads(json.dumps(d))
-
-    def run_spec(self):
-        """The nominal run every sample perturbs (:class:`fjr_mujoco.run.RunSpec`)."""
-        from fjr_mujoco.run import RunSpec
-        return RunSpec(model=self.model, controller=self.controller, duration=self.duration, initial=self.initial,
-                       gains=self.gains, bounds=None if self.bounds == "design" else self.bounds,  # the default
-                       design_box=self.design_box,
-                       theta_bounds=self.theta_bounds, transient=self.transient, dsc_law=self.dsc_law,
-                       x3_law=self.x3_law, control_rate=self.control_rate, torque_limit=self.torque_limit,
-                       gain=tuple(self.gain), link_bandwidth=self.link_bandwidth,
-                       **({} if self.bias_rate is None else {"bias_rate": self.bias_rate}))
 
 
 def check_seed(seed) -> int:
@@ -156,7 +166,7 @@ def nominal_plan(cfg: SweepConfig):
     """The sweep's nominal :class:`~fjr_mujoco.run.RunPlan`: bounds and gains designed once on the nominal model
     (cached per process by :func:`fjr_mujoco.run.plan_run`); the controller never learns the perturbed plant."""
     from fjr_mujoco.run import plan_run
-    return plan_run(cfg.run_spec())
+    return plan_run(cfg.run)
 
 
 class ModelPool:
@@ -276,7 +286,7 @@ def run_samples(cfg: SweepConfig, indices: list[int]) -> list[dict]:
         except (ConfigError, GainError) as exc:
             recs[i] = _record(cfg, i, values, None, str(exc), time.perf_counter() - t0)
             continue
-        fits = run.plan.spec.backend != "python"
+        fits = run.plan.spec.loop.backend != "python"
         if fits:  # compiles, and may share a batch
             try:
                 fits = compiled.compiled_kernel(run.robot, run.controller, run.reference, run.disturbance).batchable
