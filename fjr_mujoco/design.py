@@ -290,7 +290,9 @@ def design_bounds(robot: RobotModel, *, v_max=3.0, rotor_v_max=None, n_samples: 
 
     v_max, rotor_v_max: rate box [rad/s] (scalar or (n,)); q_range: workspace (lo, hi) [rad] of the angles (see
     :func:`design_box`; the bounds are certified on that box only); f1_extra, f2_extra: extra bounds on |f1_i|, |f2_i|
-    [N m]; margin in [0, 1). Deterministic given ``seed``.
+    [N m]; margin in [0, 1). Deterministic given ``seed``: the result is kept on disk (:func:`fjr_mujoco.memo.memo`,
+    keyed by the compiled model, the arguments and the package's code), so a later process with the same model
+    reads it instead of sampling again.
     """
     if method not in METHODS:
         raise ConfigError(f"bound design: method '{method}' is unknown; choose one of {METHODS}")
@@ -298,7 +300,19 @@ def design_bounds(robot: RobotModel, *, v_max=3.0, rotor_v_max=None, n_samples: 
         raise ConfigError(f"bound design: margin must be in [0, 1), got {margin}")
     if int(n_samples) != n_samples or n_samples < 16:
         raise ConfigError(f"bound design: n_samples must be an integer >= 16, got {n_samples}")
-    box = design_box(robot, v_max=v_max, rotor_v_max=rotor_v_max, q_range=q_range)
+    box = design_box(robot, v_max=v_max, rotor_v_max=rotor_v_max, q_range=q_range)  # checks the box's arguments
+    from fjr_mujoco.memo import memo, robot_ident
+    ident = {"robot": robot_ident(robot), "box": [list(box.q_lo), list(box.q_hi), list(box.v_max),
+                                                  list(box.rotor_v_max)], "n_samples": int(n_samples),
+             "seed": int(seed), "margin": float(margin), "method": method, "q_range": q_range is not None,
+             "f1_extra": np.asarray(f1_extra, dtype=float).tolist(),
+             "f2_extra": np.asarray(f2_extra, dtype=float).tolist()}
+    return memo("design", ident, lambda: _design_bounds(robot, box, n_samples, seed, margin, method, f1_extra,
+                                                        f2_extra, q_range))
+
+
+def _design_bounds(robot: RobotModel, box: DesignBox, n_samples, seed, margin, method, f1_extra, f2_extra,
+                   q_range) -> BoundDesign:
     fr = FrictionModel.of(robot, f1_extra, f2_extra)
     dyn = LinkDynamics(robot)
     K = robot.stiffness

@@ -238,8 +238,17 @@ def link_modes(robot, design: BoundDesign, *, diagonal: bool = True) -> LinkMode
     W is divided by the margined max eigenvalue so that lam_max = 1: the fastest link pole is G1 [rad/s] and
     the slowest G1 lam_min. diagonal=False: the scalar W = 1 / max lambda(M^-1 K) (the range it leaves).
     Uses M(q) and K of the model: a departure from Assumption 2 (which gives only bounds), named in
-    docs/theory/derivations.md ("scaled").
+    docs/theory/derivations.md ("scaled"). Kept on disk as the bound design is (:func:`fjr_mujoco.memo.memo`).
     """
+    from fjr_mujoco.memo import memo, robot_ident
+    box = design.box
+    ident = {"robot": robot_ident(robot), "box": [list(box.q_lo), list(box.q_hi), list(box.v_max),
+                                                  list(box.rotor_v_max)],
+             "settings": design.settings, "diagonal": bool(diagonal)}
+    return memo("link_modes", ident, lambda: _link_modes(robot, design, diagonal))
+
+
+def _link_modes(robot, design: BoundDesign, diagonal: bool) -> LinkModes:
     from fjr_mujoco.dynamics import LinkDynamics
 
     st = design.settings

@@ -18,7 +18,6 @@ import importlib.util
 import inspect
 import json
 import logging
-import os
 import shutil
 import sys
 import tempfile
@@ -34,18 +33,16 @@ from fjr_mujoco.atomic import write_text
 from fjr_mujoco.compiled.buffer import NWARNING
 from fjr_mujoco.compiled.kernel import Kernel
 from fjr_mujoco.compiled.layout import DataLayout, LayoutError, data_layout
+from fjr_mujoco.memo import SUBFOLDER as SETUP
+from fjr_mujoco.memo import cache_dir
 
-#: The subfolders of the cache folder that hold generated modules (numba's own cache sits in their __pycache__).
-SUBFOLDERS = ("callbacks", "laws")
+#: The subfolders of the cache folder this package writes: generated modules (numba's own cache sits in their
+#: __pycache__) and the set-up values of :mod:`fjr_mujoco.memo` (the bound design, the link modes).
+SUBFOLDERS = ("callbacks", "laws", SETUP)
 _HEADER = "# fjr-cache body-sha256="
 #: What is compiled and how long it took, at INFO level: silent in library use, shown by ``fjr`` (cli.main).
 COMPILE_LOG = logging.getLogger("fjr_mujoco.compile")
 _PACKAGE = Path(__file__).parent
-
-
-def cache_dir() -> Path:
-    """The cache folder: ``FJR_CACHE_DIR`` or ``~/.cache/fjr_mujoco``."""
-    return Path(os.environ.get("FJR_CACHE_DIR") or Path.home() / ".cache" / "fjr_mujoco")
 
 
 @cache
@@ -240,6 +237,7 @@ def cache_info() -> dict:
         out["subfolders"][sub] = {"modules": sum(f.suffix == ".py" for f in files),
                                   "damaged": sum(f.suffix == ".py" and not _body_ok(f) for f in files),
                                   "numba_files": sum(f.suffix in (".nbi", ".nbc") for f in files),
+                                  "values": sum(f.suffix == ".pkl" for f in files),
                                   "bytes": sum(f.stat().st_size for f in files)}
     return out
 
