@@ -106,7 +106,8 @@ def run_model(model: str, name: str, nu: float, duration: float = DURATION, *, s
 
 
 def compute_time_vs_n(reps: int = 2000) -> dict:
-    """Per-call time of the generated backstepping law at a random point, n = 1, 2, 3."""
+    """Per-call time of the backstepping law (CasADi's pieces) at a random point, n = 1, 2, 3 (the sizes the sympy
+    oracle's operation counts cover)."""
     from fjr_mujoco.bounds import paper_single_link_bounds
     from fjr_mujoco.controllers.backstepping import BacksteppingBounds, BacksteppingLaw
     from fjr_mujoco.controllers.base import Measurement

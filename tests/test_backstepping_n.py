@@ -1,5 +1,6 @@
-"""Backstepping for any n: the CasADi (automatic differentiation) pieces against the shipped sympy code (n = 1..3)
-and against finite differences (n = 4..7, where no generated code exists), and the controller on panda_flex."""
+"""Backstepping for any n: the CasADi (automatic differentiation) pieces, the law's one source, against the sympy
+code (n = 1..3; _bs_generated.py, an independent derivation kept as this oracle) and against finite differences
+(n = 4..7, where no sympy code exists), and the controller on panda_flex."""
 
 from __future__ import annotations
 
@@ -113,13 +114,14 @@ def test_a3_is_the_known_part_of_x4_star_rate(n):
 
 
 def test_backend_choice_and_errors():
+    """CasADi for every n (the one source); the sympy code is this file's oracle, not a backend."""
     from fjr_mujoco.bounds import PolynomialBounds, polynomial_bounds
 
     b = polynomial_bounds(PolynomialBounds(q2=1.0), PolynomialBounds(), PolynomialBounds(v2=1.0))
-    assert BacksteppingLaw(2, b, BacksteppingBounds(b2=1.0), BacksteppingGains()).backend == "generated"
-    assert BacksteppingLaw(5, b, BacksteppingBounds(b2=1.0), BacksteppingGains()).backend == "casadi"
-    with pytest.raises(ConfigError, match="generated for n in"):
-        BacksteppingLaw(5, b, BacksteppingBounds(b2=1.0), BacksteppingGains(), backend="generated")
+    for n in (1, 2, 3, 5):
+        assert BacksteppingLaw(n, b, BacksteppingBounds(b2=1.0), BacksteppingGains()).backend == "casadi"
+    with pytest.raises(ConfigError, match="the tests' oracle"):
+        BacksteppingLaw(2, b, BacksteppingBounds(b2=1.0), BacksteppingGains(), backend="generated")
     with pytest.raises(ConfigError, match="backend must be one of"):
         BacksteppingLaw(2, b, BacksteppingBounds(b2=1.0), BacksteppingGains(), backend="jax")
 

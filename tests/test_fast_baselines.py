@@ -161,14 +161,16 @@ def _link_mass(p, c):
     at = HEAD + JOINT * (n - 1) + MASS
     assert signature[at] is None, "the mass is a symbol"
     k = sum(1 for x in signature[:at] if x is None) - vals.size  # from the end of each input
-    for x_at, y_at in ((int(p[2]), int(p[3])), (int(p[4]), int(p[5]))):
+    fb = fast_baselines
+    for x_at, y_at in ((int(p[fb.H_X0]), int(p[fb.H_Y0])), (int(p[fb.H_X1]), int(p[fb.H_Y1]))):
         if y_at > x_at:
             p[y_at + k] *= 1 + 1e-6
     return p
 
 
 def _stiffness(p, c):
-    p[int(p[1])] *= 1 + 1e-6  # K of joint 1, the first constant of pd_gravity's kernel
+    k = int(p[fast_baselines.H_CONSTANTS]) + fast_baselines.CONSTANTS["pd_gravity"].span("K", c.n).start
+    p[k] *= 1 + 1e-6  # K of joint 1
     return p
 
 

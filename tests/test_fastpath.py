@@ -235,7 +235,7 @@ def test_mutated_law_is_caught(single, monkeypatch):
     def mutated(c):
         k = real(c)
         p = k.params.copy()
-        p[1] += 1e-6  # c2
+        p[compiled.laws.dsc.P_C2] += 1e-6
         return dataclasses.replace(k, params=p)
 
     monkeypatch.setitem(compiled.kernel._REGISTRY, DSCController, mutated)
@@ -432,21 +432,16 @@ def test_backstepping_options_match_python(single):
 @pytest.mark.parametrize("name", ["two_link_planar", "three_link"])
 def test_backstepping_arms_match_python(name):
     """n = 2 and 3: 2000 steps at the model's dt or to the divergence (the law diverges within milliseconds on these
-    arms, a documented finding; compared too), the Python loop on both of its backends. With CasADi's graph, which
-    the compiled law evaluates, the two agree to the suite's bounds. With the sympy code (the Python default for
-    n <= 3; the same expressions summed in other orders) the blow-up carries the rounding difference up with the
-    torque: 1.0e-11 relative on a 1.4e9 N m torque at the last row (this machine), which is held to 1e-10
-    relative, the states (below 1e3) still to TOL."""
+    arms, a documented finding; compared too). The Python law evaluates CasADi's graph, which the compiled law
+    writes out as numba code: one source, so the two agree to the suite's bounds (the sympy code, which the Python
+    law ran for n <= 3 before, carried a rounding difference up with the blow-up: 1e-11 relative on a 1.4e9 N m
+    torque; it is now only the pieces' oracle, tests/test_backstepping_n.py)."""
     robot = unrated(load_robot(name))
     n = robot.n
     ref = Sinusoid(n, amplitude=0.3, phase=np.arange(n) * np.pi / 4)
     duration = 2000 * float(robot.model.opt.timestep)
-    a, b = both(robot, _bs(robot, ref=ref, backend="casadi"), ref, duration=duration, record_rate=np.inf)
+    a, b = both(robot, _bs(robot, ref=ref), ref, duration=duration, record_rate=np.inf)
     assert_same(a, b)
-    a, b = both(robot, _bs(robot, ref=ref, backend="generated"), ref, duration=duration, record_rate=np.inf)
-    assert_same(a, b, rtol=1e-10)
-    for k in ("q1", "dq1", "q2", "dq2"):  # the states to the suite's bounds
-        np.testing.assert_allclose(a[k], b[k], rtol=RTOL, atol=TOL, err_msg=k)
 
 
 def test_backstepping_refusals(single):

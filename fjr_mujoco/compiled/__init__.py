@@ -55,7 +55,8 @@ two compiled runs must not step in different Python threads at once; run them in
 
 Layout of the subpackage, each module importing only those above it (and the plain layer: ``stepping``,
 ``controllers``, ``reference``, ``robot``, ``errors``, ``atomic``; never ``simulate``, ``run`` or the front ends):
-``jit`` (numba helpers), ``layout`` (mjData offsets, the userdata copy), ``reference``, ``kernel`` (Kernel, the
+``jit`` (numba helpers), ``layout`` (mjData offsets, the userdata copy), ``slots`` (the named layouts of a law's
+parameters, states and signals, shared by its builder and its law), ``reference``, ``kernel`` (Kernel, the
 registry), ``buffer`` (the sim buffer and the outcome), ``codegen`` (generated modules and the cache), ``dynamics``
 and ``sx_numba`` and ``f64x2`` (the baselines' generated dynamics), ``laws/`` (dsc, backstepping, baselines,
 nonideal), ``loop`` (the step loop), ``batch`` (many simulations on ``mujoco.batch``). ``callback_template.py`` is

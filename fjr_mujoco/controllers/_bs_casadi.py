@@ -1,7 +1,9 @@
-"""The backstepping law's pieces for any n by automatic differentiation (CasADi), built at run time.
+"""The backstepping law's pieces for any n by automatic differentiation (CasADi), built at run time: the law's one
+source, evaluated by :class:`fjr_mujoco.controllers.backstepping.BacksteppingLaw` (:class:`CasadiPieces`) and
+written out as numba code by the compiled law (:mod:`fjr_mujoco.compiled.laws.backstepping`).
 
-The same expressions as tools/gen_backstepping.py (sympy, shipped for n = 1..3 in ``_bs_generated.py``), in the
-same output order and layout, so :class:`fjr_mujoco.controllers.backstepping.BacksteppingLaw` can use either;
+The same expressions as tools/gen_backstepping.py (sympy, shipped for n = 1..3 in ``_bs_generated.py``, an
+independent derivation kept as the tests' oracle), in the same output order and layout:
 ``tests/test_backstepping_n.py`` checks that the two agree for n = 1..3 and the Jacobians against finite
 differences for n = 4..7 (the x3* variants, parameters ff and w: also tests/test_backstepping_variants.py).
 Building takes milliseconds (no symbolic expansion: CasADi's SX graph with its own
@@ -111,12 +113,36 @@ def build(n: int, outputs: tuple[str, ...] = OUTPUTS):
 
 
 class CasadiPieces:
-    """Callable with the generated functions' signature: ``(x1, x2, x3, x4, r0, r1, r2, r3, th, p) -> flat``."""
+    """Callable ``(x1, x2, x3, x4, r0, r1, r2, r3, th, p) -> flat``: every output of :func:`build` for n joints,
+    dense, in its layout. Evaluated through CasADi's function buffer (``Function.buffer``: the packed input and the
+    nonzeros of the output are numpy arrays the virtual machine reads and writes in place), the same instructions
+    as ``function(X)`` without its conversions to and from ``DM`` (about 100 us a call from Python)."""
 
     def __init__(self, n: int):
         self.n = n
         self.function, self.layout, self.shapes = build(n)
+        sp = self.function.sparsity_out(0)
+        self._rows = np.asarray(sp.row(), dtype=np.intp)  # a column: the nonzeros' places in the dense output
+        self._size = int(sp.numel())
+        self._buffer = None
+
+    def _bind(self):
+        self._X = np.empty(self.function.nnz_in(0))
+        self._nz = np.empty(self.function.nnz_out(0))
+        buf, self._eval = self.function.buffer()
+        buf.set_arg(0, memoryview(self._X))
+        buf.set_res(0, memoryview(self._nz))
+        self._buffer = buf  # holds the views: the arrays must live as long as it
+
+    def __getstate__(self):  # the buffer holds raw views: rebuilt on first use after a copy or pickle
+        return {k: v for k, v in self.__dict__.items() if k not in ("_buffer", "_eval", "_X", "_nz")} | {
+            "_buffer": None}
 
     def __call__(self, x1, x2, x3, x4, r0, r1, r2, r3, th, p) -> np.ndarray:
-        X = np.concatenate((x1, x2, x3, x4, r0, r1, r2, r3, (th,), p))
-        return np.asarray(self.function(X)).ravel()
+        if self._buffer is None:
+            self._bind()
+        np.concatenate((x1, x2, x3, x4, r0, r1, r2, r3, (th,), p), out=self._X)
+        self._eval()
+        out = np.zeros(self._size)
+        out[self._rows] = self._nz
+        return out

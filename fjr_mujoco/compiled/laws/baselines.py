@@ -41,11 +41,13 @@ fused multiply-adds round once where two roundings were, BLAS's matrix products 
 likewise; ``tests/test_fast_baselines.py`` bounds the effect on whole runs.
 
 Parameter vector of every kernel: ``[n, constants_at, X0_at, Y0_at, X1_at, Y1_at, scratch_at, 0, constants...,
-X0, Y0, X1, Y1, scratch]``: X and Y are the generated functions' inputs and outputs (each X's CasADi inputs end with
-the model's symbol values, which the glue never writes; a paired function's second-point inputs follow them), the
-scratch holds the vectors a law writes every call: a law
-allocates nothing. The glue is jitted without numba's on-disk cache: it is inlined into the law's entry
-(``codegen.law_entry``), whose cache key covers this module (numba's own cache would not notice a change in it).
+X0, Y0, X1, Y1, scratch]``: the head is the named layout :data:`HEADER` and each law's constants
+:data:`CONSTANTS` ``[law]``, which ``<law>_kernel`` packs by name and its glue reads by name; X and Y are the
+generated functions' inputs and outputs (each X's CasADi inputs end with the model's symbol values, which the glue
+never writes; a paired function's second-point inputs follow them), the scratch holds the vectors a law writes
+every call: a law allocates nothing. The glue is jitted without numba's on-disk cache: it is inlined into the
+law's entry (``codegen.law_entry``), whose cache key covers this module (numba's own cache would not notice a change
+in it).
 """
 
 from __future__ import annotations
@@ -58,6 +60,7 @@ from fjr_mujoco.compiled import dynamics as fd
 from fjr_mujoco.compiled import sx_numba as sxn
 from fjr_mujoco.compiled.codegen import cached_module
 from fjr_mujoco.compiled.kernel import Kernel
+from fjr_mujoco.compiled.slots import Layout, N, at, joints
 from fjr_mujoco.errors import ConfigError
 
 #: see compiled.dynamics.JIT; no on-disk cache (module docstring); inlined by numba into the control callback (a
@@ -66,14 +69,64 @@ from fjr_mujoco.errors import ConfigError
 LAW_JIT = dict(error_model="numpy", boundscheck=False, inline="always")
 VECS = 16  # the law scratch: n-vectors (the matrices a law reads are the generated functions' outputs)
 
+#: the head of every kernel's parameters: n, where the constants, X0, Y0, X1, Y1 and the scratch start, a spare word
+HEADER = Layout("baseline header", (("n", 1), ("constants", 1), ("x0", 1), ("y0", 1), ("x1", 1), ("y1", 1),
+                                    ("scratch", 1), ("spare", 1)))
+H_N, H_CONSTANTS, H_X0, H_Y0, H_X1, H_Y1, H_SCRATCH = (HEADER.slot(k) for k in HEADER.names[:7])
+#: each law's constants (``<law>_kernel`` packs them, its glue reads them by these names)
+CONSTANTS = {
+    "pd_gravity": Layout("pd_gravity constants", (("K", N), ("kp", N), ("kd", N))),
+    "torque_pd": Layout("torque_pd constants", (("K", N), ("kp", N), ("kd", N), ("kt", N))),
+    "composite": Layout("composite constants", (("J", N), ("D1", N), ("Bm", N), ("kp", N), ("kd", N), ("kv", N))),
+    "feedback_linearization": Layout("feedback_linearization constants", (
+        ("K", N), ("J", N), ("Bm", N), ("D1", N), ("k0", 1), ("k1", 1), ("k2", 1), ("k3", 1),
+        ("second_order_step", 1))),
+    "command_filtered": Layout("command_filtered constants", (
+        ("K", N), ("J", N), ("Bm", N), ("D1", N), ("k1", N), ("k2", N), ("k3", N), ("k4", N), ("w", 1),
+        ("filter_input", 1), ("wn", 1), ("zeta", 1),
+        ("phi", 6), ("decay", N), ("decay2", N), ("decay3", N))),  # command_filtered_at_period
+}
+#: each law's logged signals (n each), in the controller's order
+SIGNALS = {
+    "pd_gravity": Layout("pd_gravity signals", (("z1", N), ("q2d", N))),
+    "torque_pd": Layout("torque_pd signals", (("z1", N), ("tau_J", N), ("u_theta", N))),
+    "composite": Layout("composite signals", (("z1", N), ("u_slow", N), ("u_fast", N))),
+    "feedback_linearization": Layout("feedback_linearization signals", (("z1", N), ("e1", N), ("e2", N), ("e3", N))),
+    "command_filtered": Layout("command_filtered signals", tuple((k, N) for k in ("z1", "z2", "z3", "z4", "v1",
+                                                                                   "xi1"))),
+}
+#: command_filtered's states: the filters' outputs and rates and the compensators, (3, n) each, row-major
+CF_STATE = Layout("command_filtered states", (("xc", "3n"), ("dxc", "3n"), ("xi", "3n")))
+PDG_K, PDG_KP, PDG_KD = (CONSTANTS["pd_gravity"].at(k) for k in ("K", "kp", "kd"))
+PDG_G_Z1, PDG_G_Q2D = (SIGNALS["pd_gravity"].at(k) for k in SIGNALS["pd_gravity"].names)
+TPD_G_Z1, TPD_G_TAU_J, TPD_G_U_THETA = (SIGNALS["torque_pd"].at(k) for k in SIGNALS["torque_pd"].names)
+CMP_G_Z1, CMP_G_U_SLOW, CMP_G_U_FAST = (SIGNALS["composite"].at(k) for k in SIGNALS["composite"].names)
+FL_G_Z1, FL_G_E1, FL_G_E2, FL_G_E3 = (SIGNALS["feedback_linearization"].at(k)
+                                      for k in SIGNALS["feedback_linearization"].names)
+CF_G_Z1, CF_G_Z2, CF_G_Z3, CF_G_Z4, CF_G_V1, CF_G_XI1 = (SIGNALS["command_filtered"].at(k)
+                                                         for k in SIGNALS["command_filtered"].names)
+CF_S_XC, CF_S_DXC, CF_S_XI = (CF_STATE.at(k) for k in CF_STATE.names)
+TPD_K, TPD_KP, TPD_KD, TPD_KT = (CONSTANTS["torque_pd"].at(k) for k in ("K", "kp", "kd", "kt"))
+CMP_J, CMP_D1, CMP_BM, CMP_KP, CMP_KD, CMP_KV = (CONSTANTS["composite"].at(k)
+                                                 for k in ("J", "D1", "Bm", "kp", "kd", "kv"))
+FL_K, FL_J, FL_BM, FL_D1, FL_K0, FL_K1, FL_K2, FL_K3, FL_STEP = (
+    CONSTANTS["feedback_linearization"].at(k) for k in CONSTANTS["feedback_linearization"].names)
+(CF_K, CF_J, CF_BM, CF_D1, CF_K1, CF_K2, CF_K3, CF_K4, CF_W, CF_FILTER, CF_WN, CF_ZETA, CF_PHI, CF_DECAY) = (
+    CONSTANTS["command_filtered"].at(k) for k in CONSTANTS["command_filtered"].names[:14])
+#: the names a glue reads, imported by the generated module that holds it (_law_source)
+_GLUE_NAMES = ("LAW_JIT", "_matvec", "_max_abs", "_parts", "_vec", "at", "joints",
+               *(k for k, v in tuple(globals().items())
+                 if k.split("_")[0] in ("PDG", "TPD", "CMP", "FL", "CF") and isinstance(v, int | tuple)))
+
 if fd.njit is not None:
     njit = fd.njit
 
     @njit(**LAW_JIT)
     def _parts(p):
         """(n, constants, X0, Y0, X1, Y1, law scratch) of a kernel parameter vector (layout: module docstring)."""
-        n = int(p[0])
-        c0, x0, y0, x1, y1, s0 = int(p[1]), int(p[2]), int(p[3]), int(p[4]), int(p[5]), int(p[6])
+        n = int(p[H_N])
+        c0, x0, y0, x1, y1, s0 = (int(p[H_CONSTANTS]), int(p[H_X0]), int(p[H_Y0]), int(p[H_X1]), int(p[H_Y1]),
+                                  int(p[H_SCRATCH]))
         return n, p[c0:x0], p[x0:y0], p[y0:x1], p[x1:y1], p[y1:s0], p[s0:]
 
     @njit(**LAW_JIT)
@@ -109,21 +162,21 @@ if fd.njit is not None:
     def pd_gravity_glue(dyn0, dyn1, t, meas, ref, p, st, u, sig, dt):
         """PDGravityController.compute. Constants: K, kp, kd (n each). sig: z1, q2d."""
         n, c, X, g, _, _, _ = _parts(p)
-        K, kp, kd = c[0:n], c[n:2 * n], c[2 * n:3 * n]
+        K, kp, kd = joints(c, PDG_K, n), joints(c, PDG_KP, n), joints(c, PDG_KD, n)
         for i in range(n):
             X[i] = ref[0, i]
         dyn0(X, g)
         for i in range(n):
             q2d = ref[0, i] + g[i] / K[i]
             u[i] = kp[i] * (q2d - meas[2, i]) - kd[i] * meas[3, i] + g[i]
-            sig[i] = meas[0, i] - ref[0, i]
-            sig[n + i] = q2d
+            sig[at(PDG_G_Z1, n) + i] = meas[0, i] - ref[0, i]
+            sig[at(PDG_G_Q2D, n) + i] = q2d
 
     @njit(**LAW_JIT)
     def torque_pd_glue(dyn0, dyn1, t, meas, ref, p, st, u, sig, dt):
         """TorquePDController.compute. Constants: K, kp, kd, kt (n each). sig: z1, tau_J, u_theta."""
         n, c, X, g, _, _, _ = _parts(p)
-        K, kp, kd, kt = c[0:n], c[n:2 * n], c[2 * n:3 * n], c[3 * n:4 * n]
+        K, kp, kd, kt = joints(c, TPD_K, n), joints(c, TPD_KP, n), joints(c, TPD_KD, n), joints(c, TPD_KT, n)
         for i in range(n):
             X[i] = ref[0, i]
         dyn0(X, g)
@@ -132,30 +185,31 @@ if fd.njit is not None:
             tau_j = K[i] * (meas[2, i] - meas[0, i])
             u_theta = kp[i] * (q2d - meas[2, i]) - kd[i] * meas[3, i] + g[i]
             u[i] = (1 + kt[i]) * u_theta - kt[i] * tau_j
-            sig[i] = meas[0, i] - ref[0, i]
-            sig[n + i] = tau_j
-            sig[2 * n + i] = u_theta
+            sig[at(TPD_G_Z1, n) + i] = meas[0, i] - ref[0, i]
+            sig[at(TPD_G_TAU_J, n) + i] = tau_j
+            sig[at(TPD_G_U_THETA, n) + i] = u_theta
 
     # ---- composite (dyn0: q, v, acc -> M acc + C v + h in one RNEA) ----------------------------------------------
     @njit(**LAW_JIT)
     def composite_glue(dyn0, dyn1, t, meas, ref, p, st, u, sig, dt):
         """CompositeController.compute. Constants: J, D1, Bm, kp, kd, kv (n each). sig: z1, u_slow, u_fast."""
         n, c, X, tau, _, _, _ = _parts(p)
-        J, D1, Bm, kp, kd, kv = c[0:n], c[n:2 * n], c[2 * n:3 * n], c[3 * n:4 * n], c[4 * n:5 * n], c[5 * n:6 * n]
+        J, D1, Bm = joints(c, CMP_J, n), joints(c, CMP_D1, n), joints(c, CMP_BM, n)
+        kp, kd, kv = joints(c, CMP_KP, n), joints(c, CMP_KD, n), joints(c, CMP_KV, n)
         q, v = meas[0], meas[1]
         for i in range(n):
             e, de = q[i] - ref[0, i], v[i] - ref[1, i]
             X[i] = q[i]
             X[n + i] = v[i]
             X[2 * n + i] = ref[2, i] - kd[i] * de - kp[i] * e
-            sig[i] = e
+            sig[at(CMP_G_Z1, n) + i] = e
         dyn0(X, tau)
         for i in range(n):
             u_s = tau[i] + J[i] * X[2 * n + i] + (D1[i] + Bm[i]) * v[i]
             u_f = kv[i] * (v[i] - meas[3, i])
             u[i] = u_s + u_f
-            sig[n + i] = u_s
-            sig[2 * n + i] = u_f
+            sig[at(CMP_G_U_SLOW, n) + i] = u_s
+            sig[at(CMP_G_U_FAST, n) + i] = u_f
 
     # ---- feedback linearisation --------------------------------------------------------------------------------
     @njit(**LAW_JIT)
@@ -168,8 +222,9 @@ if fd.njit is not None:
         both ends in one scalar function, 1.20 with one scalar end called twice). Constants: K, J,
         Bm, D1 (n each), k0, k1, k2, k3, second_order_step. ref: rows qd to the snap (5, n). sig: z1, e1, e2, e3."""
         n, c, X0, Y0, X1, Y1, sc = _parts(p)
-        K, J, Bm, D1 = c[0:n], c[n:2 * n], c[2 * n:3 * n], c[3 * n:4 * n]
-        k0, k1, k2, k3, step = c[4 * n], c[4 * n + 1], c[4 * n + 2], c[4 * n + 3], c[4 * n + 4]
+        K, J, Bm, D1 = joints(c, FL_K, n), joints(c, FL_J, n), joints(c, FL_BM, n), joints(c, FL_D1, n)
+        k0, k1, k2, k3, step = (c[at(FL_K0, n)], c[at(FL_K1, n)], c[at(FL_K2, n)], c[at(FL_K3, n)],
+                                c[at(FL_STEP, n)])
         b, mw = _vec(sc, 0, n), _vec(sc, 1, n)
         fpm = sc[2 * n:4 * n]
         q, v, q2, dq2 = meas[0], meas[1], meas[2], meas[3]
@@ -211,10 +266,10 @@ if fd.njit is not None:
         for i in range(n):
             e0, e1, e2, e3 = q[i] - ref[0, i], v[i] - ref[1, i], a[i] - ref[2, i], jv[i] - ref[3, i]
             b[i] = ref[4, i] - k3 * e3 - k2 * e2 - k1 * e1 - k0 * e0
-            sig[i] = e0
-            sig[n + i] = e1
-            sig[2 * n + i] = e2
-            sig[3 * n + i] = e3
+            sig[at(FL_G_Z1, n) + i] = e0
+            sig[at(FL_G_E1, n) + i] = e1
+            sig[at(FL_G_E2, n) + i] = e2
+            sig[at(FL_G_E3, n) + i] = e3
         _matvec(M, b, mw)
         for i in range(n):
             n2 = (fpm[i] - fpm[n + i]) / (2 * h)
@@ -230,12 +285,15 @@ if fd.njit is not None:
         phi[0, 0:3], phi[1, 0:3] and exp(-k_i dt) for the three compensators (3 n). st: xc (3, n), dxc (3, n),
         xi (3, n) row-major. sig: z1, z2, z3, z4, v1, xi1."""
         n, c, X0, Y0, _, _, sc = _parts(p)
-        K, J, Bm = c[0:n], c[n:2 * n], c[2 * n:3 * n]
-        k1, k2, k3, k4 = c[4 * n:5 * n], c[5 * n:6 * n], c[6 * n:7 * n], c[7 * n:8 * n]
-        wgt, filt = c[8 * n], c[8 * n + 1]
-        phi = c[8 * n + 4:8 * n + 10]
-        dec = c[8 * n + 10:11 * n + 10]  # (3, n) row-major, as every matrix here (no reshape: see _matvec)
-        xc, dxc, xi = st[0:3 * n], st[3 * n:6 * n], st[6 * n:9 * n]
+        K, J, Bm = joints(c, CF_K, n), joints(c, CF_J, n), joints(c, CF_BM, n)
+        k1, k2, k3, k4 = joints(c, CF_K1, n), joints(c, CF_K2, n), joints(c, CF_K3, n), joints(c, CF_K4, n)
+        wgt, filt = c[at(CF_W, n)], c[at(CF_FILTER, n)]
+        o = at(CF_PHI, n)
+        phi = c[o:o + 6]
+        o = at(CF_DECAY, n)
+        dec = c[o:o + 3 * n]  # decay, decay2, decay3: (3, n) row-major, as every matrix here (no reshape: _matvec)
+        o0, o1, o2 = at(CF_S_XC, n), at(CF_S_DXC, n), at(CF_S_XI, n)
+        xc, dxc, xi = st[o0:o0 + 3 * n], st[o1:o1 + 3 * n], st[o2:o2 + 3 * n]
         b, tmp, gx, v2, x3_0 = _vec(sc, 0, n), _vec(sc, 1, n), _vec(sc, 2, n), _vec(sc, 3, n), _vec(sc, 4, n)
         x0 = sc[5 * n:8 * n]
         x1, x2, x3, x4 = meas[0], meas[1], meas[2], meas[3]
@@ -252,10 +310,10 @@ if fd.njit is not None:
             z2 = x2[i] - xc[i]
             v2[i] = z2 - xi[n + i]
             b[i] = -k2[i] * z2 + dxc[i] - f2[i] - v1
-            sig[i] = z1
-            sig[n + i] = z2
-            sig[4 * n + i] = v1
-            sig[5 * n + i] = xi[i]
+            sig[at(CF_G_Z1, n) + i] = z1
+            sig[at(CF_G_Z2, n) + i] = z2
+            sig[at(CF_G_V1, n) + i] = v1
+            sig[at(CF_G_XI1, n) + i] = xi[i]
         _matvec(M, b, x3_0)  # G2^-1 b = K^-1 M b (G2 = M^-1 K, K diagonal)
         for i in range(n):
             x3_0[i] = x3_0[i] / K[i]
@@ -272,8 +330,8 @@ if fd.njit is not None:
             z4 = x4[i] - xc[2 * n + i]
             f4 = -(Bm[i] * x4[i] + K[i] * (x3[i] - x1[i])) / J[i]
             u[i] = J[i] * (-k4[i] * z4 + dxc[2 * n + i] - f4 - v3)
-            sig[2 * n + i] = z3
-            sig[3 * n + i] = z4
+            sig[at(CF_G_Z3, n) + i] = z3
+            sig[at(CF_G_Z4, n) + i] = z4
         # advance: compensators exact in their own decay, inputs held; filters by the exact map
         for i in range(n):
             tmp[i] = xc[n + i] - x0[n + i]
@@ -404,7 +462,7 @@ def generated(law: str, nominal):
             f'"""Generated by compiled.laws.baselines from CasADi {ca.__version__}: {law} on one model structure',
             f'(n = {nominal.n}): its dynamics, then its glue as written in compiled.laws.baselines. Do not edit."""',
             "# ruff: noqa", "import math", "", "from numba import njit", "",
-            "from fjr_mujoco.compiled.laws.baselines import LAW_JIT, _matvec, _max_abs, _parts, _vec", sxn.PAIRED_IMPORTS, "",  # noqa: E501
+            f"from fjr_mujoco.compiled.laws.baselines import {', '.join(_GLUE_NAMES)}", sxn.PAIRED_IMPORTS, "",
             "",
             "\n\n".join(parts), "", _law_source(law)])
         mod = cached_module(text, f"fjr_{law}_n{nominal.n}", "laws", (ca.__version__,))
@@ -416,30 +474,27 @@ def generated(law: str, nominal):
 # ---------------------------------------------------------------------------------------------------------------
 # builders
 # ---------------------------------------------------------------------------------------------------------------
-HEADER = 8  # n, the starts of the constants, X0, Y0, X1, Y1 and the scratch, a spare word
-
-
-def _kernel_for(law: str, c, constants: list, nstate: int, pack, signals, **kw) -> Kernel:
-    """The Kernel of ``law`` on the controller's nominal model (parameter layout: module docstring)."""
+def _kernel_for(law: str, c, constants: dict, nstate: int, pack, signals, **kw) -> Kernel:
+    """The Kernel of ``law`` on the controller's nominal model (parameter layout: module docstring), its
+    ``constants`` by name (:data:`CONSTANTS`)."""
     n = c.nominal.n
     mod, sizes, vals = generated(law, c.nominal)
-    body = np.concatenate([np.atleast_1d(np.asarray(x, dtype=float)).ravel() for x in constants])
+    body = CONSTANTS[law].pack(n, constants)
     blocks = []
     for nx, ny, end in (sizes + [(0, 0, 0)])[:2]:
         x = np.zeros(nx)
         if nx:
             x[end - vals.size:end] = vals  # the model's symbol values: the last input of every dynamics function
         blocks += [x, np.zeros(ny)]
-    starts = np.cumsum([HEADER, body.size, *(b.size for b in blocks)])
-    head = np.zeros(HEADER)
-    head[0] = n
-    head[1:7] = starts[:6]
+    starts = np.cumsum([HEADER.size(n), body.size, *(b.size for b in blocks)])
+    head = HEADER.pack(n, dict(zip(("constants", "x0", "y0", "x1", "y1", "scratch"), starts[:6], strict=True))
+                       | {"n": n, "spare": 0.0})
     p = np.concatenate([head, body, *blocks, np.zeros(VECS * n)])
     return Kernel(f"{law}_{mod.__name__}", mod.law, p, nstate, pack, signals, **kw)
 
 
-def _vector_signals(names: tuple[str, ...], n: int) -> tuple[tuple[str, tuple[int, ...]], ...]:
-    return tuple((nm, (n,)) for nm in names)
+def _signals(law: str, n: int) -> tuple[tuple[str, tuple[int, ...]], ...]:
+    return SIGNALS[law].signals(n)
 
 
 def _no_state(_controller) -> np.ndarray:
@@ -448,25 +503,28 @@ def _no_state(_controller) -> np.ndarray:
 
 def pd_gravity_kernel(c) -> Kernel:
     nm = c.nominal
-    return _kernel_for("pd_gravity", c, [nm.K, c.kp, c.kd], 0, _no_state, _vector_signals(("z1", "q2d"), c.n))
+    return _kernel_for("pd_gravity", c, dict(K=nm.K, kp=c.kp, kd=c.kd), 0, _no_state,
+                       _signals("pd_gravity", c.n))
 
 
 def torque_pd_kernel(c) -> Kernel:
     nm = c.nominal
-    return _kernel_for("torque_pd", c, [nm.K, c.kp, c.kd, c.kt], 0, _no_state,
-                       _vector_signals(("z1", "tau_J", "u_theta"), c.n))
+    return _kernel_for("torque_pd", c, dict(K=nm.K, kp=c.kp, kd=c.kd, kt=c.kt), 0, _no_state,
+                       _signals("torque_pd", c.n))
 
 
 def composite_kernel(c) -> Kernel:
     nm = c.nominal
-    return _kernel_for("composite", c, [nm.J, nm.D1, nm.Bm, c.kp, c.kd, c.kv], 0, _no_state,
-                       _vector_signals(("z1", "u_slow", "u_fast"), c.n))
+    return _kernel_for("composite", c, dict(J=nm.J, D1=nm.D1, Bm=nm.Bm, kp=c.kp, kd=c.kd, kv=c.kv), 0, _no_state,
+                       _signals("composite", c.n))
 
 
 def feedback_linearization_kernel(c) -> Kernel:
     nm = c.nominal
-    return _kernel_for("feedback_linearization", c, [nm.K, nm.J, nm.Bm, nm.D1, *c.k, c.second_order_step], 0,
-                       _no_state, _vector_signals(("z1", "e1", "e2", "e3"), c.n), needs_snap=True)
+    k0, k1, k2, k3 = c.k
+    return _kernel_for("feedback_linearization", c, dict(K=nm.K, J=nm.J, Bm=nm.Bm, D1=nm.D1, k0=k0, k1=k1, k2=k2,
+                                                         k3=k3, second_order_step=c.second_order_step), 0,
+                       _no_state, _signals("feedback_linearization", c.n), needs_snap=True)
 
 
 def command_filtered_at_period(p: np.ndarray, dt: float) -> np.ndarray:
@@ -474,15 +532,20 @@ def command_filtered_at_period(p: np.ndarray, dt: float) -> np.ndarray:
     compensators' decays exp(-k_i dt) written into their reserved words, computed with scipy's expm and numpy's
     exp exactly as CommandFilteredController._filter_map and advance compute them."""
     from scipy.linalg import expm
-    n = int(p[0])
+    n = int(p[H_N])
     out = p.copy()
-    c = out[int(p[1]):int(p[2])]
-    k = c[4 * n:8 * n].reshape((4, n))
-    wn, zeta = float(c[8 * n + 2]), float(c[8 * n + 3])
+    c = out[int(p[H_CONSTANTS]):int(p[H_X0])]
+    lay = CONSTANTS["command_filtered"]
+
+    def get(name):
+        return c[lay.span(name, n)]
+
+    wn, zeta = float(get("wn")[0]), float(get("zeta")[0])
     A = np.array([[0.0, 1.0, 0.0], [-wn**2, -2 * zeta * wn, wn**2], [0.0, 0.0, 0.0]])
     phi = expm(A * dt)
-    c[8 * n + 4:8 * n + 10] = np.concatenate([phi[0], phi[1]])
-    c[8 * n + 10:11 * n + 10] = np.concatenate([np.exp(-k[i] * dt) for i in range(3)])
+    c[lay.span("phi", n)] = np.concatenate([phi[0], phi[1]])
+    for k, d in (("k1", "decay"), ("k2", "decay2"), ("k3", "decay3")):
+        c[lay.span(d, n)] = np.exp(-get(k) * dt)
     return out
 
 
@@ -493,12 +556,15 @@ def command_filtered_kernel(c) -> Kernel:
     nm, g, n = c.nominal, c.gains, c.n
 
     def pack(ctl) -> np.ndarray:
-        return np.concatenate([ctl.xc.ravel(), ctl.dxc.ravel(), ctl.xi.ravel()])
+        return CF_STATE.pack(n, dict(xc=ctl.xc, dxc=ctl.dxc, xi=ctl.xi))  # (3, n) each, row-major
 
-    constants = [nm.K, nm.J, nm.Bm, nm.D1, *c.k, g.w, float(c.compensator == "filter_input"), g.wn, g.zeta,
-                 np.zeros(6 + 3 * n)]  # the words command_filtered_at_period fills
-    return _kernel_for("command_filtered", c, constants, 9 * n, pack,
-                       _vector_signals(("z1", "z2", "z3", "z4", "v1", "xi1"), n),
+    k1, k2, k3, k4 = c.k
+    zeros = np.zeros(n)
+    constants = dict(K=nm.K, J=nm.J, Bm=nm.Bm, D1=nm.D1, k1=k1, k2=k2, k3=k3, k4=k4, w=g.w,
+                     filter_input=float(c.compensator == "filter_input"), wn=g.wn, zeta=g.zeta,
+                     phi=np.zeros(6), decay=zeros, decay2=zeros, decay3=zeros)  # command_filtered_at_period
+    return _kernel_for("command_filtered", c, constants, CF_STATE.size(n), pack,
+                       _signals("command_filtered", n),
                        at_period=command_filtered_at_period)
 
 

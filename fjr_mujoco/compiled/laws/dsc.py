@@ -9,12 +9,42 @@ import numpy as np
 from numba import njit
 
 from fjr_mujoco.compiled.kernel import Kernel, check_options, poly_coeffs
+from fjr_mujoco.compiled.slots import Layout, N, at
 from fjr_mujoco.errors import ConfigError
 
-DSC_SIGNALS_N = ("z1", "z2", "z3", "z4", "x3_star", "x4_star", "x3_bar", "x4_bar", "rho1", "rho2")
-DSC_SIGNALS_1 = ("omega1", "omega2", "theta_hat")
 KNOWN_OPTIONS = ("filter_init", "theta_bounds", "law", "link_weight", "x4bar_feedforward", "spring_feedforward",
                  "gravity_feedforward", "bias_gain", "bias_leakage", "bias_bound", "saturation_freeze")
+
+#: the law's parameters (dsc_kernel packs them, dsc_at_period fills the zero-order-hold factors a3 .. decay and db,
+#: bc): the gains, theta-hat's projection, the bounds' polynomial coefficients, then the law variant
+#: (DSCOptions.law: scaled, feedforward, frozen theta-hat of dsc_nonadaptive, the link weight W, b2 of
+#: x4bar_feedforward, 0: off) and the real-drive elements (DSCOptions: K^ of spring_feedforward, the rating of
+#: saturation_freeze, gamma_b of bias_gain, their on flags, the leakage sigma_b and bias_bound)
+PARAMS = Layout("dsc parameters", (
+    ("c1", 1), ("c2", 1), ("c3", 1), ("delta1", 1), ("k_omega1", 1), ("k_u", 1), ("tau3", 1), ("tau4", 1),
+    ("eps1", 1), ("eps2", 1), ("gamma", 1), ("sigma", 1), ("bounded", 1), ("lo", 1), ("hi", 1),
+    ("phi0", 5), ("phi1", 5), ("phi2", 5),
+    ("a3", 1), ("a4", 1), ("decay", 1),  # exp(-dt/tau3), exp(-dt/tau4), exp(-sigma dt): dsc_at_period
+    ("scaled", 1), ("feedforward", 1), ("frozen", 1), ("link_weight", N), ("b2", 1),
+    ("k_spring", N), ("u_rated", N), ("gamma_b", N), ("spring", 1), ("freeze", 1), ("bias", 1),
+    ("bias_leakage", 1), ("bias_bounded", 1), ("bias_bound", 1),
+    ("db", 1), ("bc", 1)))  # the bias's zero-order-hold factors: dsc_at_period
+#: the controller's states (DSCController: x3bar, x4bar, theta_hat, bias_hat)
+STATE = Layout("dsc states", (("x3bar", N), ("x4bar", N), ("theta_hat", 1), ("bias_hat", N)))
+#: the logged signals; then bias_hat (n) with the bias on and adaptation_frozen with saturation_freeze
+SIGNALS = Layout("dsc signals", tuple((k, N) for k in ("z1", "z2", "z3", "z4", "x3_star", "x4_star", "x3_bar",
+                                                         "x4_bar", "rho1", "rho2"))
+                 + (("omega1", 1), ("omega2", 1), ("theta_hat", 1)))
+
+(P_C1, P_C2, P_C3, P_DELTA1, P_K_OMEGA1, P_K_U, P_TAU3, P_TAU4, P_EPS1, P_EPS2, P_GAMMA, P_SIGMA, P_BOUNDED, P_LO,
+ P_HI, P_PHI0, P_PHI1, P_PHI2, P_A3, P_A4, P_DECAY, P_SCALED, P_FEEDFORWARD, P_FROZEN, P_W) = (
+    PARAMS.slot(k) for k in PARAMS.names[:25])
+(P_B2, P_K_SPRING, P_U_RATED, P_GAMMA_B, P_SPRING, P_FREEZE, P_BIAS, P_LEAK, P_BIAS_BOUNDED, P_BIAS_BOUND, P_DB,
+ P_BC) = (PARAMS.at(k) for k in PARAMS.names[25:])
+S_X3BAR, S_X4BAR, S_THETA, S_BIAS = (STATE.at(k) for k in STATE.names)
+(G_Z1, G_Z2, G_Z3, G_Z4, G_X3S, G_X4S, G_X3BAR, G_X4BAR, G_RHO1, G_RHO2, G_OMEGA1, G_OMEGA2, G_THETA) = (
+    SIGNALS.at(k) for k in SIGNALS.names)
+G_EXTRA = SIGNALS.end()
 
 
 @njit(cache=True, inline="always")
@@ -45,47 +75,42 @@ def phi_eval(c, q, v):
 @njit(cache=True, inline="always")
 def dsc_law(t, meas, ref, p, st, u, sig, dt):
     """DSC (dsc.py: compute then advance), element by element in the reference's order of operations, with no
-    temporary arrays. p: c1, c2, c3, delta1, k_omega1, k_u, tau3, tau4, eps1, eps2, gamma, sigma, bounded, lo,
-    hi, phi0[5], phi1[5], phi2[5], the three factors of dsc_at_period, then the law variant (dsc.py
-    DSCOptions.law): scaled, feedforward, frozen theta-hat (dsc_nonadaptive) flags, the link weight W (n)
-    and b2 of DSCOptions.x4bar_feedforward (0: off), then the real-drive elements (DSCOptions): K^ of
-    spring_feedforward (n), the rating of saturation_freeze (n), gamma_b of bias_gain (n), the flags spring, freeze,
-    bias, the leakage sigma_b, the bound flag and bias_bound, and the bias's zero-order-hold factors (dsc_at_period);
-    st: x3bar (n), x4bar (n), theta_hat, bias_hat (n);
-    sig: z1, z2, z3, z4, x3*, x4*, x3bar, x4bar, rho1, rho2 (n each), omega1, omega2, theta_hat, then bias_hat (n)
-    with the bias on and adaptation_frozen with saturation_freeze."""
+    temporary arrays. p, st, sig: the layouts PARAMS, STATE and SIGNALS (then bias_hat (n) with the bias on and
+    adaptation_frozen with saturation_freeze)."""
     n = meas.shape[1]
     q1, dq1, q2, dq2 = meas[0], meas[1], meas[2], meas[3]
     c1, c2, c3, delta1, k_omega1, k_u, tau3, _tau4, eps1, eps2, gamma, sigma = (
-        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11])
-    th = st[2 * n]
-    omega1 = (phi_eval(p[15:20], q1, dq1) + phi_eval(p[20:25], q1, dq1)) / delta1 + k_omega1
+        p[P_C1], p[P_C2], p[P_C3], p[P_DELTA1], p[P_K_OMEGA1], p[P_K_U], p[P_TAU3], p[P_TAU4], p[P_EPS1],
+        p[P_EPS2], p[P_GAMMA], p[P_SIGMA])
+    x3b, x4b, th_at, bh = at(S_X3BAR, n), at(S_X4BAR, n), at(S_THETA, n), at(S_BIAS, n)
+    th = st[th_at]
+    omega1 = (phi_eval(p[P_PHI0:P_PHI0 + 5], q1, dq1) + phi_eval(p[P_PHI1:P_PHI1 + 5], q1, dq1)) / delta1 + k_omega1
     g1 = c2 + 0.5 + omega1 * th
     ee = 0.0
     for i in range(n):
         e = q1[i] - q2[i]
         ee += e * e
-    omega2 = ee / (2 * eps1) + phi_eval(p[25:30], q2, dq2) / (2 * eps2)
+    omega2 = ee / (2 * eps1) + phi_eval(p[P_PHI2:P_PHI2 + 5], q2, dq2) / (2 * eps2)
     gu = k_u + omega2 * th
     z2z2 = 0.0
     z4z4 = 0.0
-    a3, a4, decay = p[30], p[31], p[32]  # exp(-dt/tau3), exp(-dt/tau4), exp(-sigma dt): dsc_at_period
-    scaled, feedforward, frozen = p[33] != 0.0, p[34] != 0.0, p[35] != 0.0
-    b2ff = p[36 + n]  # DSCOptions.x4bar_feedforward (b2), 0: the printed (54)
-    o = 37 + n  # the real-drive elements (docstring)
-    spring, freeze, bias = p[o + 3 * n] != 0.0, p[o + 3 * n + 1] != 0.0, p[o + 3 * n + 2] != 0.0
+    a3, a4, decay = p[P_A3], p[P_A4], p[P_DECAY]
+    scaled, feedforward, frozen = p[P_SCALED] != 0.0, p[P_FEEDFORWARD] != 0.0, p[P_FROZEN] != 0.0
+    b2ff = p[at(P_B2, n)]  # DSCOptions.x4bar_feedforward (b2), 0: the printed (54)
+    k_spring, u_rated, gamma_b = at(P_K_SPRING, n), at(P_U_RATED, n), at(P_GAMMA_B, n)
+    spring, freeze, bias = p[at(P_SPRING, n)] != 0.0, p[at(P_FREEZE, n)] != 0.0, p[at(P_BIAS, n)] != 0.0
     saturated = False
     for i in range(n):
-        x3bar, x4bar = st[i], st[n + i]
+        x3bar, x4bar = st[x3b + i], st[x4b + i]
         z1 = q1[i] - ref[0, i]
         z2 = (dq1[i] - ref[1, i]) + (c1 + 1) * z1
         x3s = -g1 * z2
         if scaled:  # same order of operations as DSCController._first_stage
-            x3s = p[36 + i] * x3s
+            x3s = p[P_W + i] * x3s
         if feedforward:
             x3s = x3s + q1[i]
         if bias:  # DSCOptions.bias_gain: the learnt per-joint deflection
-            x3s = x3s + st[2 * n + 1 + i]
+            x3s = x3s + st[bh + i]
         rho1 = x3bar - x3s
         z3 = q2[i] - x3bar
         x4s = -(1.5 + c3) * z3 - rho1 / tau3
@@ -95,31 +120,31 @@ def dsc_law(t, meas, ref, p, st, u, sig, dt):
         if b2ff != 0.0:  # DSCOptions.x4bar_feedforward: u += b2 x4bar' = -b2 rho2 / tau4
             u[i] = u[i] - b2ff * rho2 / _tau4
         if spring:  # DSCOptions.spring_feedforward: u += K^ (x3 - x1)
-            u[i] = u[i] + p[o + i] * (q2[i] - q1[i])
-        if freeze and abs(u[i]) >= p[o + n + i]:  # DSCOptions.saturation_freeze
+            u[i] = u[i] + p[k_spring + i] * (q2[i] - q1[i])
+        if freeze and abs(u[i]) >= p[u_rated + i]:  # DSCOptions.saturation_freeze
             saturated = True
         z2z2 += z2 * z2
         z4z4 += z4 * z4
-        sig[i] = z1
-        sig[n + i] = z2
-        sig[2 * n + i] = z3
-        sig[3 * n + i] = z4
-        sig[4 * n + i] = x3s
-        sig[5 * n + i] = x4s
-        sig[6 * n + i] = x3bar
-        sig[7 * n + i] = x4bar
-        sig[8 * n + i] = rho1
-        sig[9 * n + i] = rho2
-        st[i] = x3s + (x3bar - x3s) * a3  # advance: exact under the zero-order hold
-        st[n + i] = x4s + (x4bar - x4s) * a4
+        sig[at(G_Z1, n) + i] = z1
+        sig[at(G_Z2, n) + i] = z2
+        sig[at(G_Z3, n) + i] = z3
+        sig[at(G_Z4, n) + i] = z4
+        sig[at(G_X3S, n) + i] = x3s
+        sig[at(G_X4S, n) + i] = x4s
+        sig[at(G_X3BAR, n) + i] = x3bar
+        sig[at(G_X4BAR, n) + i] = x4bar
+        sig[at(G_RHO1, n) + i] = rho1
+        sig[at(G_RHO2, n) + i] = rho2
+        st[x3b + i] = x3s + (x3bar - x3s) * a3  # advance: exact under the zero-order hold
+        st[x4b + i] = x4s + (x4bar - x4s) * a4
     lam = gamma * (omega1 * z2z2 + omega2 * z4z4)
-    sig[10 * n] = omega1
-    sig[10 * n + 1] = omega2
-    sig[10 * n + 2] = th
-    k = 10 * n + 3
+    sig[at(G_OMEGA1, n)] = omega1
+    sig[at(G_OMEGA2, n)] = omega2
+    sig[at(G_THETA, n)] = th
+    k = at(G_EXTRA, n)
     if bias:
         for i in range(n):
-            sig[k + i] = st[2 * n + 1 + i]
+            sig[k + i] = st[bh + i]
         k += n
     if freeze:
         sig[k] = 1.0 if saturated else 0.0
@@ -127,30 +152,34 @@ def dsc_law(t, meas, ref, p, st, u, sig, dt):
         return
     if not frozen:  # dsc_nonadaptive keeps theta-hat at theta-hat(0)
         th = th * decay + lam * (1 - decay) / sigma
-        if p[12] != 0.0:
-            th = min(max(th, p[13]), p[14])
-    st[2 * n] = th
+        if p[P_BOUNDED] != 0.0:
+            th = min(max(th, p[P_LO]), p[P_HI])
+    st[th_at] = th
     if bias:  # b' = -gamma_b z2 - sigma_b b, exact with z2 held (DSCController.advance)
-        bounded, bound = p[o + 3 * n + 4] != 0.0, p[o + 3 * n + 5]
-        db, bc = p[o + 3 * n + 6], p[o + 3 * n + 7]
+        bounded, bound = p[at(P_BIAS_BOUNDED, n)] != 0.0, p[at(P_BIAS_BOUND, n)]
+        db, bc = p[at(P_DB, n)], p[at(P_BC, n)]
+        z2_at = at(G_Z2, n)
         for i in range(n):  # without leakage db = 1 and bc = dt: b * 1 - ... is DSCController's b - ... exactly
-            b = st[2 * n + 1 + i] * db - p[o + 2 * n + i] * sig[n + i] * bc
+            b = st[bh + i] * db - p[gamma_b + i] * sig[z2_at + i] * bc
             if bounded:
                 b = min(max(b, -bound), bound)
-            st[2 * n + 1 + i] = b
+            st[bh + i] = b
+
 
 def dsc_at_period(p: np.ndarray, dt: float) -> np.ndarray:
-    """The DSC parameters with the zero-order-hold factors of the control period dt [s] appended, computed with
-    numpy's exp exactly as DSCController.advance computes them every period."""
-    tau3, tau4, sigma = p[6], p[7], p[11]
-    leak = p[-5]  # bias_leakage: the words end with leak, bound flag, bound, and the two factors written here
+    """The DSC parameters with the zero-order-hold factors of the control period dt [s] written into their words
+    (a3, a4, decay, db, bc), computed with numpy's exp exactly as DSCController.advance computes them every
+    period."""
+    out = p.copy()
+    n = PARAMS.joints(p.size)
+    leak = p[PARAMS.span("bias_leakage", n)][0]
     if leak > 0:
         db = np.exp(-leak * dt)
         bc = (1 - db) / leak
     else:
         db, bc = 1.0, dt
-    out = np.concatenate([p[:30], [np.exp(-dt / tau3), np.exp(-dt / tau4), np.exp(-sigma * dt)], p[30:]])
-    out[-2:] = (db, bc)
+    out[P_A3], out[P_A4], out[P_DECAY] = np.exp(-dt / p[P_TAU3]), np.exp(-dt / p[P_TAU4]), np.exp(-p[P_SIGMA] * dt)
+    out[PARAMS.span("db", n)], out[PARAMS.span("bc", n)] = db, bc
     return out
 
 
@@ -169,23 +198,29 @@ def dsc_kernel(c) -> Kernel:
     weight = np.broadcast_to(np.asarray(c._link_weight if opt.scaled else 1.0, dtype=float), (n,))
     from fjr_mujoco.controllers.dsc_nonadaptive import DSCNonadaptiveController
     frozen = isinstance(c, DSCNonadaptiveController)  # theta-hat held at theta-hat(0)
-    p = np.array([g.c1, g.c2, g.c3, g.delta1, c._k_omega1, c._k_u, g.tau3, g.tau4, g.eps1, g.eps2, g.gamma, g.sigma,
-                  1.0 if tb is not None else 0.0, *(tb if tb is not None else (0.0, 0.0)),
-                  *poly_coeffs(b.phi0, "phi0", "dsc"), *poly_coeffs(b.phi1, "phi1", "dsc"),
-                  *poly_coeffs(b.phi2, "phi2", "dsc"),
-                  float(opt.scaled), float(opt.feedforward), float(frozen), *weight,
-                  opt.x4bar_feedforward or 0.0,
-                  *(c._k_spring if c._k_spring is not None else np.zeros(n)),
-                  *(c._u_rated if c._u_rated is not None else np.zeros(n)),
-                  *(c._gamma_b if c._gamma_b is not None else np.zeros(n)),
-                  float(c._k_spring is not None), float(c._u_rated is not None), float(c._gamma_b is not None),
-                  opt.bias_leakage, float(opt.bias_bound is not None), opt.bias_bound or 0.0,
-                  0.0, 0.0])  # the bias's zero-order-hold factors, written by dsc_at_period
-    signals = tuple((nm, (n,)) for nm in DSC_SIGNALS_N) + tuple((nm, ()) for nm in DSC_SIGNALS_1)
+    zeros = np.zeros(n)
+    p = PARAMS.pack(n, dict(
+        c1=g.c1, c2=g.c2, c3=g.c3, delta1=g.delta1, k_omega1=c._k_omega1, k_u=c._k_u, tau3=g.tau3, tau4=g.tau4,
+        eps1=g.eps1, eps2=g.eps2, gamma=g.gamma, sigma=g.sigma,
+        bounded=1.0 if tb is not None else 0.0, lo=tb[0] if tb is not None else 0.0,
+        hi=tb[1] if tb is not None else 0.0, phi0=poly_coeffs(b.phi0, "phi0", "dsc"),
+        phi1=poly_coeffs(b.phi1, "phi1", "dsc"), phi2=poly_coeffs(b.phi2, "phi2", "dsc"),
+        a3=0.0, a4=0.0, decay=0.0,  # dsc_at_period
+        scaled=float(opt.scaled), feedforward=float(opt.feedforward), frozen=float(frozen), link_weight=weight,
+        b2=opt.x4bar_feedforward or 0.0,
+        k_spring=c._k_spring if c._k_spring is not None else zeros,
+        u_rated=c._u_rated if c._u_rated is not None else zeros,
+        gamma_b=c._gamma_b if c._gamma_b is not None else zeros,
+        spring=float(c._k_spring is not None), freeze=float(c._u_rated is not None),
+        bias=float(c._gamma_b is not None), bias_leakage=opt.bias_leakage,
+        bias_bounded=float(opt.bias_bound is not None), bias_bound=opt.bias_bound or 0.0,
+        db=0.0, bc=0.0))  # dsc_at_period
+    signals = SIGNALS.signals(n)
     if c._gamma_b is not None:
         signals += (("bias_hat", (n,)),)
     if c._u_rated is not None:
         signals += (("adaptation_frozen", ()),)
-    return Kernel("dsc", dsc_law, p, 3 * n + 1,
-                  lambda ctl: np.concatenate([ctl.x3bar, ctl.x4bar, [ctl.theta_hat], ctl.bias_hat]),
+    return Kernel("dsc", dsc_law, p, STATE.size(n),
+                  lambda ctl: STATE.pack(n, dict(x3bar=ctl.x3bar, x4bar=ctl.x4bar, theta_hat=ctl.theta_hat,
+                                                 bias_hat=ctl.bias_hat)),
                   signals, at_period=dsc_at_period)
