@@ -4,7 +4,9 @@ For each model and baseline: the standard reference Sinusoid(n, phase = arange(n
 keyframe (q = 0 without one), default gains (``XGains.for_robot``), the nominal plant, initial state
 "reference" ("consistent" for dsc_nonadaptive, as ``fjr run --gains suggested`` uses), at the time step the
 model affords: min(model dt, 0.2/omega_max) (check_timestep's limit), and for dsc_nonadaptive the tuning rule's
-dt_max where that is smaller. A run needing more than --max-steps steps is not run and the table says so.
+dt_max where that is smaller; the law every physics step. Each run is a RunSpec with that dt (allow_large_dt: the
+rule is this benchmark's, at check_timestep's limit) built by fjr_mujoco.run, the timer put around the controller
+by build_run(wrap=...). A run needing more than --max-steps steps is not run and the table says so.
 The controller's compute + advance are timed inside the loop (Python, this machine; the machine is shared, so
 the times are upper bounds). Writes docs/results/baselines_measured.md; nothing here is asserted in the tests.
 ``--scale PARAM=FACTOR`` (repeatable, e.g. link_mass_scale=1.2, stiffness=0.8) runs a perturbed plant instead:
@@ -19,6 +21,7 @@ controller still built from the nominal model; use it with ``--out``.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import time
@@ -28,9 +31,8 @@ import numpy as np
 
 from fjr_mujoco.controllers import BASELINES
 from fjr_mujoco.controllers.base import Controller
-from fjr_mujoco.reference import Sinusoid
 from fjr_mujoco.robot import available_models, load_robot
-from fjr_mujoco.simulate import simulate
+from fjr_mujoco.run import ReferenceSpec, RunSpec, build_run, plan_run
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs/results/baselines_measured.md"
@@ -77,38 +79,37 @@ def perturbed(robot, scale: dict[str, float]):
     return apply_changes(robot, changes)
 
 
+def spec(name: str, cname: str, dt: float, record_every: int = 1) -> RunSpec:
+    """The run of baseline ``cname`` on model ``name`` at physics step dt [s]: the law every step, the standard
+    sinusoid about 'home' (q = 0 without one), the default gains (dsc_nonadaptive: the tuning rule's, from
+    "consistent"), the Python loop (the timer is Python)."""
+    robot = load_robot(name)
+    home = robot.keyframe_link_angles("home")
+    offset = (0.0,) * robot.n if home is None else tuple(float(q) for q in home)
+    suggested = cname == "dsc_nonadaptive"
+    return RunSpec.from_options(name, controller=cname, duration=DURATION[name], dt=dt, control_rate=math.inf,
+                                initial="consistent" if suggested else "reference",
+                                gains="suggested" if suggested else None, reference=ReferenceSpec(offset=offset),
+                                record_every=record_every, backend="python", allow_large_dt=True,
+                                max_steps=math.inf)
+
+
 def run_one(name: str, cname: str, max_steps: int, scale: dict[str, float] | None = None) -> dict:
     robot = load_robot(name)
     dt = min(robot.model.opt.timestep, 0.2 / robot.fastest_mode())
-    cls, gains_cls = BASELINES[cname]
-    initial = "reference"
-    if cname == "dsc_nonadaptive":
-        from fjr_mujoco.design import design_bounds
-        from fjr_mujoco.tuning import suggest_gains
-
-        design = design_bounds(robot)
-        sug = suggest_gains(design)
-        dt = min(dt, sug.dt_max)
-        robot = robot.with_timestep(dt)
-        from dataclasses import asdict
-
-        controller = cls.from_robot(robot, gains_cls(**asdict(sug.gains)), design=design)
-        initial = "consistent"
-    else:
-        robot = robot.with_timestep(dt)
-        controller = cls.from_robot(robot, gains_cls.for_robot(robot))
-    plant = perturbed(robot, scale) if scale else robot
+    if cname == "dsc_nonadaptive":  # the tuning rule's step where that is smaller
+        dt = min(dt, plan_run(spec(name, cname, dt)).suggestion.dt_max)
     T = DURATION[name]
     steps = int(round(T / dt))
     row = {"model": name, "controller": cname, "dt": dt, "duration": T, "steps": steps}
     if steps > max_steps:
         row["note"] = f"not run: needs dt = {dt:.3g} s, {steps:.3g} steps for {T:g} s (> {max_steps:.3g})"
         return row
-    home = robot.keyframe_link_angles("home")
-    ref = Sinusoid(robot.n, phase=np.arange(robot.n) * np.pi / 4, offset=0.0 if home is None else home)
-    timed = Timed(controller)
+    plan = plan_run(spec(name, cname, dt, record_every=max(1, steps // 20000)))
+    run = build_run(plan, plant=perturbed(plan.robot, scale) if scale else None, wrap=Timed)
+    timed = run.controller
     t0 = time.perf_counter()
-    res = simulate(plant, timed, ref, duration=T, initial=initial, record_every=max(1, steps // 20000))
+    res = run.simulate()
     wall = time.perf_counter() - t0
     m = res.time >= T / 2
     row.update(wall_s=wall, compute_us=1e6 * timed.seconds / max(timed.calls, 1),

@@ -17,6 +17,10 @@ systems are therefore compared, each against its own DOP853 rtol 1e-12 reference
      DSCController.advance's update. The testbed runs RK4 with the plant step dt = 1 ms / m (the law every m
      steps). This is the like-for-like comparison of integrators for what the testbed computes.
 
+The testbed's runs are RunSpecs (case a, the dt and control_every in the loop part) built by fjr_mujoco.run; the
+integrator is a property of the plant (MjModel.opt), which the spec does not carry, so the plan's robot with RK4
+set is handed to build_run as its plant.
+
 The RK4 step at which the testbed's error matches LSODA rtol 1e-8's is reported for each. Wall times are the
 fastest of --repeats runs after a warm-up (compile), on a machine whose cores are shared with other jobs: upper
 bounds; the load average (`uptime`) at the start and end is printed.
@@ -41,11 +45,8 @@ import numpy as np
 import scipy
 from scipy.integrate import solve_ivp
 
-from fjr_mujoco.controllers import DSCController
 from fjr_mujoco.ode_reference import PLANTS, LoopSpec, _make_law, _make_rhs, initial_vector
-from fjr_mujoco.paper import paper_bounds, paper_case
-from fjr_mujoco.reference import Sinusoid
-from fjr_mujoco.simulate import simulate
+from fjr_mujoco.run import RunSpec, build_run, plan_run
 
 OUT = Path(__file__).resolve().parent / "results" / "rk4_paper_ode.md"
 DURATION = 20.0  # [s], the paper's run
@@ -102,11 +103,14 @@ def commit() -> str:
 
 
 def testbed(dt: float, *, integrator: str = "RK4", backend: str = "compiled", control_every: int = 1):
-    """simulate() of the paper's run at plant step dt [s], the law every ``control_every`` steps, records at 1 kHz."""
-    rb = paper_case("a").robot.with_timestep(dt)
+    """The paper's run at plant step dt [s], the law every ``control_every`` steps, records at 1 kHz: a function
+    that builds it (a fresh controller) and simulates it."""
+    plan = plan_run(RunSpec.from_options("single_link", controller="dsc", case="a", duration=DURATION, dt=dt,
+                                         control_every=control_every, initial="reference", record_rate=1000.0,
+                                         backend=backend))
+    rb = plan.robot.with_timestep(dt)  # a copy of the plan's plant, on its step, with this integrator
     rb.model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
-    return lambda: simulate(rb, DSCController(1, paper_bounds("a")), Sinusoid(1), duration=DURATION,
-                            backend=backend, control_every=control_every, record_rate=1000.0)
+    return lambda: build_run(plan, plant=rb).simulate()
 
 
 # ---- B: the sampled-data loop integrated by scipy, period by period ---------------------------------------------

@@ -33,8 +33,8 @@ POLL_S = 1.0  # [s] memory sampling period
 
 
 def plant_toml() -> str:
-    """PLANT_SPEC (benchmarks/sweep_scaling.py) as TOML."""
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    """PLANT_SPEC (benchmarks/sweep_scaling.py, beside this script: on the path of a script run as
+    ``python benchmarks/sweep_100k.py``) as TOML."""
     from sweep_scaling import PLANT_SPEC
 
     def val(v):

@@ -10,7 +10,8 @@ Part 1, linearisation (no MuJoCo): the closed loop of the single-link equations
 at 25 points of the ideal trajectory (x1 = qd, x2 = qd', x3 = qd + (I qd'' + Mgl sin qd)/K, x4 = x3'), by
 central differences of ``BacksteppingLaw.evaluate``. Reported: the largest real part of the eigenvalues over the
 points and over theta-hat in {0.1, 0.5} (negative: the frozen loop is stable everywhere on the path).
-Part 2, simulation: the grid below in MuJoCo (``simulate``), with divergence = |u| > 1e8 N m.
+Part 2, simulation: the grid below in MuJoCo, each run a RunSpec (paper case, gain overrides, the dt in its loop
+part) built by fjr_mujoco.run on the Python loop, with divergence = |u| > 1e8 N m.
 
     PYTHONPATH=. python experiments/backstepping_gain_search.py [--jobs 2] [--only lin|sim]
 
@@ -27,18 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
-from fjr_mujoco.controllers.backstepping import (
-    BacksteppingController,
-    BacksteppingGains,
-    BacksteppingLaw,
-    paper_case_constants,
-)
+from fjr_mujoco.controllers.backstepping import BacksteppingGains, BacksteppingLaw, paper_case_constants
 from fjr_mujoco.controllers.base import Measurement
 from fjr_mujoco.errors import run_script
 from fjr_mujoco.paper import paper_bounds, paper_case
 from fjr_mujoco.reference import Sinusoid
 from fjr_mujoco.result import metrics, write_json
-from fjr_mujoco.simulate import simulate
+from fjr_mujoco.run import RunSpec, build_run
 
 DURATION = 20.0          # simulated time [s]
 T_TRANSIENT = 5.0        # metrics window start [s]
@@ -113,15 +109,17 @@ def sim_configs() -> list[dict]:
     return out
 
 
+def sim_spec(cfg: dict) -> RunSpec:
+    """The run of one grid point: the paper case, the printed phi, the paper's gains with the grid's overrides,
+    at the grid's dt (the law every step, Python loop)."""
+    gain = tuple((k, float(cfg[k])) for k in ("c3", "c4", "nu", "theta_hat0", "gamma", "sigma") if k in cfg)
+    return RunSpec.from_options("single_link", controller="backstepping", case=cfg["case"], duration=DURATION,
+                                initial="reference", bounds="printed", gain=gain, law=cfg["law"], dt=cfg["dt"],
+                                allow_large_dt=True, backend="python")
+
+
 def run_sim(cfg: dict) -> dict:
-    case, dt = cfg["case"], cfg["dt"]
-    pc = paper_case(case)
-    robot = pc.robot.with_timestep(dt)
-    ref = Sinusoid(1)
-    kw = {k: cfg[k] for k in ("c3", "c4", "nu", "theta_hat0", "gamma", "sigma") if k in cfg}
-    c = BacksteppingController(1, paper_bounds(case, "printed"), paper_case_constants(case),
-                               BacksteppingGains(**kw), reference=ref, law=cfg["law"])
-    r = simulate(robot, c, ref, duration=DURATION, disturbance=pc.disturbance)
+    r = build_run(sim_spec(cfg)).simulate()
     met = metrics(r, t_transient=T_TRANSIENT)
     u = np.abs(r["u"])
     return {**cfg, "tracks": not r.diverged, "t_div": float(r.divergence["time"]) if r.diverged else None,

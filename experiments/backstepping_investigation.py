@@ -7,7 +7,9 @@ Sweeps (docs/theory/derivations.md, "Investigation"):
   knownB : law="knownB" (B = J known, a departure from Assumption 2) with and without cancel_a2, nu sweep;
   theta_hat0: theta-hat(0) = 1, 10, 102 (= kappa, Lemma 2's theta) instead of 0.1;
   proj   : theta-hat projected onto [0.05, 1] (corrected, knownB).
-Each row: tracks (no divergence to 20 s), the divergence time, max|z1| over [5, 20] s, peak |u|.
+Each row: tracks (no divergence to 20 s), the divergence time, max|z1| over [5, 20] s, peak |u|. Each run is a
+RunSpec (paper case, gain overrides, the backstepping options, the dt in its loop part) built by fjr_mujoco.run on
+the Python loop.
 
     PYTHONPATH=. python experiments/backstepping_investigation.py [--quick] [--jobs 2]
 """
@@ -21,32 +23,27 @@ from pathlib import Path
 
 import numpy as np
 
-from fjr_mujoco.controllers.backstepping import (
-    BacksteppingController,
-    BacksteppingGains,
-    BacksteppingOptions,
-    paper_case_constants,
-)
 from fjr_mujoco.errors import run_script
-from fjr_mujoco.paper import paper_bounds, paper_case
-from fjr_mujoco.reference import Sinusoid
 from fjr_mujoco.result import metrics, write_json
-from fjr_mujoco.simulate import simulate
+from fjr_mujoco.run import RunSpec, build_run
 
 DURATION = 20.0
 T_TRANSIENT = 5.0
 
 
+def config_spec(cfg: dict) -> RunSpec:
+    """The run of one configuration: the paper case, the printed phi, the paper's gains with nu and theta-hat(0)
+    of the configuration, its step-4 law and options, at its dt (the law every step, Python loop)."""
+    return RunSpec.from_options(
+        "single_link", controller="backstepping", case=cfg["case"], duration=cfg.get("duration", DURATION),
+        initial="reference", bounds="printed", gain=(("nu", float(cfg["nu"])),
+                                                     ("theta_hat0", float(cfg.get("theta_hat0", 0.1)))),
+        law=cfg["law"], cancel_a2=cfg.get("cancel_a2", False), theta_bounds=cfg.get("theta_bounds"),
+        dt=cfg["dt"], allow_large_dt=True, backend="python")
+
+
 def run_config(cfg: dict) -> dict:
-    case, dt = cfg["case"], cfg["dt"]
-    pc = paper_case(case)
-    robot = pc.robot.with_timestep(dt)
-    ref = Sinusoid(1)
-    opts = BacksteppingOptions(cancel_a2=cfg.get("cancel_a2", False), theta_bounds=cfg.get("theta_bounds"))
-    c = BacksteppingController(1, paper_bounds(case, "printed"), paper_case_constants(case),
-                               BacksteppingGains(nu=cfg["nu"], theta_hat0=cfg.get("theta_hat0", 0.1)),
-                               reference=ref, law=cfg["law"], options=opts)
-    r = simulate(robot, c, ref, duration=cfg.get("duration", DURATION), disturbance=pc.disturbance)
+    r = build_run(config_spec(cfg)).simulate()
     met = metrics(r, t_transient=T_TRANSIENT)
     u = np.abs(r["u"])
     return {**cfg, "tracks": not r.diverged, "t_div": float(r.divergence["time"]) if r.diverged else None,

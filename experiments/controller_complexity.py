@@ -4,25 +4,28 @@ For the paper's single-link cases (and any multi-link model under models/, bound
 tracking (max and RMS |z1| over t >= T_TRANSIENT), peak/RMS torque, theta-hat, the controller's compute time
 per step (perf_counter around compute) and, for backstepping, the operation count of its generated expressions
 (sympy count_ops, before and after CSE, from tools/gen_backstepping.py) as n grows.
+
+Every run is a RunSpec (paper case or model, gains and gain overrides, the law every physics step, the Python loop:
+the timer is Python) built by fjr_mujoco.run, the timer put around the controller by build_run(wrap=Timed); the
+multi-link runs keep the model's own step even where check_timestep would lower it (allow_large_dt), as before.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
-from fjr_mujoco.controllers import DSCController, DSCGains
 from fjr_mujoco.controllers import _bs_generated as gen
-from fjr_mujoco.controllers.backstepping import BacksteppingController, BacksteppingGains, paper_case_constants
+from fjr_mujoco.controllers.backstepping import BacksteppingGains
 from fjr_mujoco.errors import run_script
-from fjr_mujoco.paper import paper_bounds, paper_case
-from fjr_mujoco.reference import Sinusoid
 from fjr_mujoco.result import metrics, write_json
-from fjr_mujoco.simulate import simulate
+from fjr_mujoco.run import ReferenceSpec, RunSpec, build_run
 
 DURATION = 20.0  # s
 T_TRANSIENT = 5.0  # s
@@ -34,6 +37,7 @@ class Timed:
 
     def __init__(self, c):
         self.c, self.n, self.total, self.calls = c, c.n, 0.0, 0
+        self.reference_order = c.reference_order  # the derivatives of q_d the law needs (backstepping: 3)
 
     def reset(self, *a):
         self.c.reset(*a)
@@ -54,18 +58,17 @@ class Timed:
 
 def run(case: str, name: str, nu: float, *, tracking: bool = False) -> dict:
     """A single-link case; ``tracking`` uses BacksteppingGains.tracking_single_link() (c3 = 30, c4 = 500)."""
-    pc = paper_case(case)
-    ref = Sinusoid(1)
-    bounds = paper_bounds(case, "printed")
-    if name == "dsc":
-        c = DSCController(1, bounds, DSCGains())
-    else:
+    gain: tuple = ()
+    if name != "dsc":
         g = BacksteppingGains.tracking_single_link() if tracking else BacksteppingGains(nu=nu)
-        c = BacksteppingController(1, bounds, paper_case_constants(case), g, reference=ref)
-        nu = g.nu
-        name = "backstepping (tracking gains)" if tracking else name
-    tc = Timed(c)
-    r = simulate(pc.robot, tc, ref, duration=DURATION, disturbance=pc.disturbance)
+        gain, nu = tuple(asdict(g).items()), g.nu
+    spec = RunSpec.from_options("single_link", controller="dsc" if name == "dsc" else "backstepping", case=case,
+                                duration=DURATION, initial="reference", bounds="printed", gains="printed", gain=gain,
+                                backend="python")
+    name = "backstepping (tracking gains)" if tracking else name
+    run_ = build_run(spec, wrap=Timed)
+    tc = run_.controller
+    r = run_.simulate()
     m = metrics(r, t_transient=T_TRANSIENT)
     return {"case": case, "controller": name, "nu": nu if not name.startswith("dsc") else None,
             "max_abs_error": m["max_abs_error"], "rms_error": m["rms_error"], "peak_torque": m["peak_torque"],
@@ -76,28 +79,17 @@ def run(case: str, name: str, nu: float, *, tracking: bool = False) -> dict:
 def run_model(model: str, name: str, nu: float, duration: float = DURATION, *, suggested: bool = False) -> dict:
     """A multi-link model under models/, bounds from fjr_mujoco.design.design_bounds, paper gains (or, for the
     DSC with ``suggested``, fjr_mujoco.tuning's rule with the time step it needs and initial="consistent")."""
-    from fjr_mujoco.controllers.backstepping import BacksteppingBounds
-    from fjr_mujoco.design import design_bounds
     from fjr_mujoco.robot import load_robot
-    robot = load_robot(model)
-    n = robot.n
-    ref = Sinusoid(n, phase=np.arange(n) * np.pi / 4)
-    design = design_bounds(robot)
-    bounds = design.bounding_functions()
-    initial = "reference"
-    if name == "dsc" and suggested:
-        from fjr_mujoco.tuning import suggest_gains
-        sug = suggest_gains(design)
-        robot = robot.with_timestep(min(sug.dt_max, robot.model.opt.timestep))
-        c = DSCController(n, bounds, sug.gains)
-        initial, name = "consistent", "dsc (suggested gains)"
-    elif name == "dsc":
-        c = DSCController(n, bounds, DSCGains())
-    else:
-        c = BacksteppingController(n, bounds, BacksteppingBounds(b2=float(max(robot.rotor_inertia))),
-                                   BacksteppingGains(nu=nu), reference=ref)
-    tc = Timed(c)
-    r = simulate(robot, tc, ref, duration=duration, initial=initial)
+    n = load_robot(model).n
+    suggested = suggested and name == "dsc"
+    spec = RunSpec.from_options(
+        model, controller=name, duration=duration, initial="consistent" if suggested else "reference",
+        gains="suggested" if suggested else "printed", gain=() if name == "dsc" else (("nu", float(nu)),),
+        reference=ReferenceSpec(offset=(0.0,) * n), control_rate=math.inf, allow_large_dt=True, backend="python")
+    name = "dsc (suggested gains)" if suggested else name
+    run_ = build_run(spec, wrap=Timed)
+    tc = run_.controller
+    r = run_.simulate()
     m = metrics(r, t_transient=min(T_TRANSIENT, duration / 2))
     return {"case": model, "controller": name, "nu": nu if not name.startswith("dsc") else None,
             "max_abs_error": m["max_abs_error"], "rms_error": m["rms_error"], "peak_torque": m["peak_torque"],

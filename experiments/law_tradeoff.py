@@ -18,6 +18,12 @@ Sinusoid references (phase i pi/4 per joint) as the per-model experiments use, i
 feed-forward meets the moving reference at t = 0 without the start-up burst a state at rest gives them:
 two_link_planar peak |u| 331 N m from "reference" against 1.8e5 N m from "consistent" at c1 = 200).
 
+Every run is a RunSpec (the law and its rule in the DSC or backstepping part, the dt in the loop part with
+allow_large_dt: the grid sweeps dt on purpose; the law every step; the design box the arm's, else the joint
+ranges) built by fjr_mujoco.run, except printed@dt: the printed law with the variants' rule tuning.suggest(law=
+"printed") at each dt is a rule the builder does not offer (its printed law takes the paper's gains or
+tuning.suggest_gains), so that row builds its DSCController from the rule here.
+
 Writes OUT/<model>.png, OUT/results.json, OUT/summary.md. ``--targets`` instead runs the issue's target runs
 with the best variant (two_link_planar, three_link: 20 s at dt = 1e-4 s; panda_flex: 10 s at 1e-5 s) and
 two_link_paper 20 s at its rule's dt.
@@ -29,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,13 +43,13 @@ from pathlib import Path
 import numpy as np
 
 from fjr_mujoco import tuning
-from fjr_mujoco.controllers.backstepping import BacksteppingBounds, BacksteppingController
-from fjr_mujoco.controllers.dsc import DSCController, DSCGains, DSCOptions
+from fjr_mujoco.controllers.dsc import DSCController
 from fjr_mujoco.design import design_bounds
 from fjr_mujoco.errors import FjrError, run_script
 from fjr_mujoco.reference import Sinusoid
 from fjr_mujoco.result import metrics, write_json
 from fjr_mujoco.robot import load_robot
+from fjr_mujoco.run import JOINT_RANGES, ReferenceSpec, RunSpec, build_run, plan_run
 from fjr_mujoco.simulate import simulate
 
 MAX_STEPS = 2e6            # skip a run needing more physics steps than this
@@ -82,14 +89,46 @@ def _reference(arm: Arm, robot) -> Sinusoid:
     return Sinusoid(n, amplitude=arm.amplitude, omega=arm.omega, phase=np.arange(n) * np.pi / 4, offset=offset)
 
 
-def _run(robot, bounds, gains, options, ref, dt, duration, transient, initial, controller=None) -> dict:
+def _spec(arm: Arm, robot, dt: float, duration: float, initial: str, **options) -> RunSpec:
+    """The arm's run at physics step dt [s] (the law every step, records at about 1 kHz, the compiled loop where it
+    supports the law): the arm's sinusoid (_reference), bounds designed on the arm's box or the joint ranges, no
+    real-drive elements (the laws as derived); ``options``: the controller and its law (RUN_OPTIONS names)."""
+    offset = robot.keyframe_link_angles("home") if arm.home else np.zeros(robot.n)
+    return RunSpec.from_options(
+        arm.model, duration=duration, dt=dt, control_rate=math.inf, initial=initial,
+        reference=ReferenceSpec(amplitude=arm.amplitude, omega=arm.omega, offset=tuple(float(q) for q in offset)),
+        design_box=arm.q_range or JOINT_RANGES, drive_terms="none", record_every=max(1, int(1e-3 / dt)),
+        backend="auto", allow_large_dt=True, max_steps=math.inf, **options)
+
+
+def _skip(dt: float, duration: float) -> dict | None:
     steps = duration / dt
-    if steps > MAX_STEPS:
-        return {"status": "skipped", "why": f"needs {steps:.3g} steps at dt = {dt:.3g} s", "dt": dt}
+    return {"status": "skipped", "why": f"needs {steps:.3g} steps at dt = {dt:.3g} s", "dt": dt} \
+        if steps > MAX_STEPS else None
+
+
+def _run(spec: RunSpec, transient: float) -> dict:
+    """Simulate ``spec`` through the run builder; metrics after ``transient`` [s]."""
+    skipped = _skip(spec.loop.dt, spec.duration)
+    if skipped is not None:
+        return skipped
+    plan = plan_run(spec)  # planned before the clock starts (the bound design)
     t0 = time.perf_counter()
-    c = controller if controller is not None else DSCController(robot.n, bounds, gains, options)
-    r = simulate(robot.with_timestep(dt), c, ref, duration=duration, initial=initial,
+    return _row(build_run(plan).simulate(), spec.loop.dt, spec.duration, transient, t0)
+
+
+def _run_plain(robot, controller, ref, initial: str, dt: float, duration: float, transient: float) -> dict:
+    """The same for a run the builder does not express (printed@dt): ``controller`` at dt [s], as _spec's loop."""
+    skipped = _skip(dt, duration)
+    if skipped is not None:
+        return skipped
+    t0 = time.perf_counter()
+    r = simulate(robot.with_timestep(dt), controller, ref, duration=duration, initial=initial,
                  record_every=max(1, int(1e-3 / dt)), backend="auto")
+    return _row(r, dt, duration, transient, t0)
+
+
+def _row(r, dt: float, duration: float, transient: float, t0: float) -> dict:
     m = metrics(r, t_transient=transient)
     out = {"status": "diverged" if r.diverged else "tracked", "dt": dt, "duration": duration,
            "max_abs_z1": m["max_abs_error"], "max_abs_z1_per_joint": m["max_abs_error_per_joint"],
@@ -99,39 +138,36 @@ def _run(robot, bounds, gains, options, ref, dt, duration, transient, initial, c
     return out
 
 
-def _designs(robot, arm):
-    d = design_bounds(robot, q_range=arm.q_range)
-    dff = tuning.feedforward_design(robot, d)
-    return d, dff, tuning.link_modes(robot, dff)
-
-
 def tradeoff(arm: Arm, quick: bool) -> dict:
     robot = load_robot(arm.model)
-    d, dff, modes = _designs(robot, arm)
+    d = design_bounds(robot, q_range=arm.q_range)  # printed@dt's design (the builder designs the others)
     ref = _reference(arm, robot)
     dur = arm.duration / 2 if quick else arm.duration
     tr = min(arm.transient, dur / 2)
     rows: dict[str, list] = {}
     dt0 = float(robot.model.opt.timestep)
-    rows["printed (paper gains)"] = [_run(robot, d.bounding_functions(), DSCGains(), DSCOptions(), ref, dt0, dur, tr,
-                                          "reference")]
-    sug = tuning.suggest_gains(d)
-    rows["tuned printed (suggest_gains)"] = [_run(robot, d.bounding_functions(), sug.gains, DSCOptions(), ref,
-                                                  sug.dt_max, dur, tr, "consistent")]
+    rows["printed (paper gains)"] = [_run(_spec(arm, robot, dt0, dur, "reference", gains="printed"), tr)]
+    sug = plan_run(_spec(arm, robot, dt0, dur, "consistent", gains="suggested")).suggestion  # suggest_gains(d)
+    rows["tuned printed (suggest_gains)"] = [_run(_spec(arm, robot, sug.dt_max, dur, "consistent",
+                                                        gains="suggested"), tr)]
     for law, scalar in (*((v, False) for v in VARIANTS), ("feedforward_scaled", True)):
         key = "printed@dt (suggest)" if law == "printed" else law + (" (scalar W)" if scalar else "")
-        des = dff if law.startswith("feedforward") else d
-        md = None if scalar or "scaled" not in law else \
-            (modes if des is dff else tuning.link_modes(robot, des))
         rows[key] = []
         for dt in arm.dts:
             try:
-                s = tuning.suggest(des, law=law, dt=dt, modes=md)
+                if law == "printed":  # the builder's printed law has no tuning.suggest rule (module docstring)
+                    s = tuning.suggest(d, law=law, dt=dt)
+                    spec = None
+                else:  # tuning.suggest_law: the design, the (per-joint or scalar) weight and suggest, as above
+                    spec = _spec(arm, robot, dt, dur, "reference", dsc_law=law,
+                                 link_weight="scalar" if scalar else "per-joint")
+                    s = plan_run(spec).suggestion
             except FjrError as e:
                 rows[key].append({"status": "unreachable", "dt": dt, "why": str(e)})
                 continue
-            init = "consistent" if law == "printed" else "reference"
-            row = _run(robot, des.bounding_functions(), s.gains, s.options, ref, dt, dur, tr, init)
+            row = _run(spec, tr) if spec is not None else \
+                _run_plain(robot, DSCController(robot.n, d.bounding_functions(), s.gains, s.options), ref,
+                           "consistent", dt, dur, tr)
             row.update(c1=s.gains.c1, bandwidth=s.bandwidth, predicted_error=s.predicted_error)
             rows[key].append(row)
             print(f"{arm.model} {key} dt={dt:.3g}: {row['status']} max|z1|={row.get('max_abs_z1')}", flush=True)
@@ -140,14 +176,14 @@ def tradeoff(arm: Arm, quick: bool) -> dict:
         key = f"backstepping {law}"
         rows[key] = []
         for dt in arm.dts:
+            spec = _spec(arm, robot, dt, dur, "reference", controller="backstepping", x3_law=law,
+                         gains="suggested")  # tuning.suggest_backstepping at dt, the printed x3* included
             try:
-                s = tuning.suggest_backstepping(robot, d, dt=dt, x3_law=law)
+                s = plan_run(spec).suggestion
             except FjrError as e:
                 rows[key].append({"status": "unreachable", "dt": dt, "why": str(e)})
                 continue
-            c = BacksteppingController(robot.n, s.bounds, BacksteppingBounds(b2=float(max(robot.rotor_inertia))),
-                                       s.gains, options=s.options)
-            row = _run(robot, None, None, None, ref, dt, dur, tr, "reference", controller=c)
+            row = _run(spec, tr)
             row.update(c1=s.gains.c1, bandwidth=s.bandwidth, predicted_error=s.predicted_error)
             rows[key].append(row)
             print(f"{arm.model} {key} dt={dt:.3g}: {row['status']} max|z1|={row.get('max_abs_z1')}", flush=True)
@@ -206,10 +242,9 @@ def targets(models) -> dict:
     for name in models:
         arm = ARMS[name]
         robot = load_robot(name)
-        _, dff, modes = _designs(robot, arm)
-        s = tuning.suggest(dff, law=BEST_LAW, dt=arm.target_dt, modes=modes)
-        row = _run(robot, dff.bounding_functions(), s.gains, s.options, _reference(arm, robot), arm.target_dt,
-                   arm.target_duration, arm.transient, "reference")
+        spec = _spec(arm, robot, arm.target_dt, arm.target_duration, "reference", dsc_law=BEST_LAW)
+        s = plan_run(spec).suggestion
+        row = _run(spec, arm.transient)
         row.update(law=BEST_LAW, summary=s.summary(), target_error=arm.target_error)
         print(json.dumps(row), flush=True)
         out[name] = row

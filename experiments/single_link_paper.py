@@ -11,7 +11,8 @@ model) and case b (produced by perturbing case a), and writes to OUT (default ou
 
 Every run at the paper's dt = 1 ms is rerun at 0.5 ms (fjr_mujoco.convergence.check_dt) and reported as
 converged / changed / diverged; the continuous-time loop (fjr_mujoco.ode_reference, solve_ivp) is the reference
-that a divergence is compared with. Every run is on the compiled loop. The studies are independent tasks run on
+that a divergence is compared with. Every run is a RunSpec (a variant's law options in its DSC part, the dt in
+its loop part) built by fjr_mujoco.run, on the compiled loop. The studies are independent tasks run on
 worker processes (--workers, default: this process's CPUs; the numbers and figures do not depend on it). Wall time
 with the defaults (--sweep-duration 2, --basin-duration 10) on 2 cores, measured against the previous one-process
 script on the same machine: 42 s from a cold compile cache (15 s of it compiling the law once, while the other
@@ -38,15 +39,15 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from fjr_mujoco.controllers import DSCController, DSCGains, DSCOptions
+from fjr_mujoco.controllers import DSCGains
 from fjr_mujoco.convergence import check_dt, q1_change
 from fjr_mujoco.errors import ConfigError, run_script
 from fjr_mujoco.ode_reference import LoopSpec, integrate
-from fjr_mujoco.paper import paper_bounds, paper_case
+from fjr_mujoco.paper import paper_case
 from fjr_mujoco.plots import plot_error_grid, plot_paper_figures
-from fjr_mujoco.reference import Sinusoid
 from fjr_mujoco.result import Result, metrics, write_json
-from fjr_mujoco.simulate import InitialState, simulate
+from fjr_mujoco.run import RunSpec, build_run, plan_run
+from fjr_mujoco.simulate import InitialState
 
 DURATION = 20.0  # s, the paper's plots span 20 s
 T_TRANSIENT = 5.0  # s, start of the metrics window
@@ -61,6 +62,7 @@ THETA_BOUNDS = (1e-3, 0.2)  # projection interval of the robustified variants
 #: every run on the compiled loop (fjr_mujoco.compiled: bit for bit the Python loop's on the single link,
 #: tests/test_fastpath.py); "python" gives the same numbers about 30 times slower
 BACKEND = "compiled"
+MODEL = "single_link"  # the paper cases' model (models/single_link)
 TOL_RAD = 2e-3  # rad, step-convergence tolerance on q1: 10 % of the smallest tracking error claimed (0.019 rad)
 
 
@@ -100,33 +102,28 @@ C1_VALUES = (0.75, 1.5, 3.0, 6.0)
 
 @cache
 def case_data(case: str):
-    """paper_case(case), built once per process: every run reads its robot and never changes it."""
+    """paper_case(case), built once per process: its parameters (J, Mgl, K) are read, never changed."""
     return paper_case(case)
 
 
-@cache
-def case_robot(case: str, dt: float):
-    """The case's robot at physics step dt [s], built once per process and step."""
-    robot = case_data(case).robot
-    return robot if dt == robot.model.opt.timestep else robot.with_timestep(dt)
-
-
-def controller(v: Variant, case: str, gains: DSCGains | None = None) -> DSCController:
-    """The variant's controller; "x4bar' in u" is DSCOptions.x4bar_feedforward with b2 = J (the rotor inertia:
-    the bound of Assumption 2 at equality)."""
+def spec(v: Variant, case: str, duration: float, dt: float, gain: tuple[tuple[str, float], ...] = ()) -> RunSpec:
+    """The run of variant v in case `case` at physics step dt [s] (the law every step), the paper's printed gains
+    with the overrides ``gain``; "x4bar' in u" is DSCSpec.x4bar_feedforward with b2 = J (the rotor inertia: the
+    bound of Assumption 2 at equality)."""
     b2 = case_data(case).parameters["J"] if v.x4bar_ff else None
-    opts = DSCOptions(filter_init=v.filter_init, theta_bounds=v.theta_bounds, x4bar_feedforward=b2)
-    return DSCController(1, paper_bounds(case, v.bounds), gains or DSCGains(), opts)
+    return RunSpec.from_options(MODEL, controller="dsc", case=case, duration=duration, dt=dt, initial=v.initial,
+                                bounds=v.bounds, filter_init=v.filter_init, theta_bounds=v.theta_bounds,
+                                x4bar_feedforward=b2, gain=gain, backend=BACKEND)
 
 
-def runner(v: Variant, case: str, duration: float, initial=None, gains: DSCGains | None = None):
-    """run(dt) -> Result of variant v in case `case` (for fjr_mujoco.convergence.check_dt)."""
-    pc = case_data(case)
+def runner(v: Variant, case: str, duration: float, initial: InitialState | None = None,
+           gain: tuple[tuple[str, float], ...] = ()):
+    """run(dt) -> Result of variant v in case `case` (for fjr_mujoco.convergence.check_dt); ``initial``: an
+    explicit start instead of the variant's initial mode."""
 
     def run(dt: float) -> Result:
-        return simulate(case_robot(case, dt), controller(v, case, gains), Sinusoid(1), duration=duration,
-                        initial=initial if initial is not None else v.initial, disturbance=pc.disturbance,
-                        backend=BACKEND, meta={"case": case, "variant": v.key})
+        return build_run(plan_run(spec(v, case, duration, dt, gain)), initial=initial).simulate(
+            meta={"case": case, "variant": v.key})
 
     return run
 
@@ -261,7 +258,7 @@ def basin_jobs() -> list[tuple[str, str]]:
 
 def c1_task(case: str, c1: float, duration: float):
     """The default variant with gain c1, at dt = 1 ms and its dt check."""
-    run = runner(_variant(DEFAULT), case, duration, gains=DSCGains(c1=c1))
+    run = runner(_variant(DEFAULT), case, duration, gain=(("c1", c1),))
     verdict = check_dt(run, DT_PAPER, factor=0.5, tol_rad=TOL_RAD, t_transient=min(T_TRANSIENT, duration / 4))
     r = run(DT_PAPER)
     met = metrics(r, t_transient=min(T_TRANSIENT, duration / 4))

@@ -52,6 +52,7 @@ DRIVE_TERMS = ("none", "spring_bias", "spring_bias_gravity")
 DEFAULT_BLEND = 2.0  # [s] the soft start from rest on an arm (RunSpec.blend; reference.Blended)
 DEFAULT_BIAS_RATE = 3.0  # [rad/s] kappa_b of the deflection estimate: gamma_b = kappa_b / (c1 + 1) (derivations.md)
 BOX_MARGIN = 0.5  # [rad] the derived DSC laws' default design box: the reference's range widened by this
+JOINT_RANGES = "joint_ranges"  # RunSpec.design_box: design on every joint's own range (the printed law's default)
 DEFAULT_ARM_RATE = 1000.0  # [Hz] control rate of a multi-joint arm whose model publishes none (a common servo rate)
 
 
@@ -218,7 +219,8 @@ class DSCSpec:
     "eq37" or "printed". theta_bounds: (lo, hi) projection of theta-hat (a robustification, not the printed law).
     drive_terms: the derived variants' real-drive elements, one of :data:`DRIVE_TERMS` (None: "spring_bias" on a
     real drive, else "none"). bias_rate [rad/s]: kappa_b of the deflection estimate (None:
-    :data:`DEFAULT_BIAS_RATE`).
+    :data:`DEFAULT_BIAS_RATE`). x4bar_feedforward: None (the printed eq. 54) or b2 [kg m^2], the named reading
+    "x4bar' in u" (u += b2 x4bar'; :class:`~fjr_mujoco.controllers.DSCOptions`), not the printed law.
     """
 
     first: FirstControlSpec = field(default_factory=FirstControlSpec)
@@ -226,6 +228,7 @@ class DSCSpec:
     theta_bounds: tuple[float, float] | None = None
     drive_terms: str | None = None
     bias_rate: float | None = None
+    x4bar_feedforward: float | None = None
 
     def __post_init__(self):
         from fjr_mujoco.controllers.dsc import LAWS
@@ -236,6 +239,10 @@ class DSCSpec:
                               f"{', '.join(DRIVE_TERMS)}")
         if self.bias_rate is not None and not (math.isfinite(self.bias_rate) and self.bias_rate > 0):
             raise ConfigError(f"bias_rate (--bias-rate) must be > 0 rad/s and finite, got {self.bias_rate}")
+        b2 = self.x4bar_feedforward
+        if b2 is not None and not (isinstance(b2, (int, float)) and not isinstance(b2, bool) and math.isfinite(b2)
+                                   and b2 > 0):
+            raise ConfigError(f"x4bar_feedforward must be None or b2 > 0 kg m^2 and finite, got {b2!r}")
 
     @property
     def kappa_b(self) -> float:
@@ -283,6 +290,7 @@ RUN_OPTIONS: dict[str, tuple[tuple[str, ...], ...]] = {
     "bias_rate": (("dsc", "bias_rate"),),
     "link_bandwidth": (("dsc", "first", "link_bandwidth"), ("backstepping", "first", "link_bandwidth")),
     "blend": (("blend",),), "actuator_delay": (("drive", "actuator_delay"),),
+    "x4bar_feedforward": (("dsc", "x4bar_feedforward"),),
 }
 _PARTS = ("loop", "drive", "reference", "dsc", "backstepping")
 
@@ -304,7 +312,8 @@ class RunSpec:
     gains: "printed" (the paper's Sec. 5 values) or "suggested" (the DSC gain rule, :mod:`fjr_mujoco.tuning`; for
     backstepping :func:`fjr_mujoco.tuning.suggest_backstepping`). gain: overrides as (name, value) pairs.
     bounds: with a case "printed" | "assumption3", else "design" | "paper". design_box: (lo, hi) [rad] workspace
-    of the bound design.
+    of the bound design, or "joint_ranges" (:data:`JOINT_RANGES`: every joint's own range, the printed law's
+    default, for any law; None: that default, or for a derived law the box its reference visits).
 
     Typed parts, each validated on its own: ``loop`` (:class:`LoopSpec`: physics step, control rate, record,
     backend), ``drive`` (:class:`DriveSpec`: torque limit, actuator delay), ``reference``
@@ -326,7 +335,7 @@ class RunSpec:
     gains: str | None = None
     gain: tuple[tuple[str, float], ...] = ()
     bounds: str | None = None
-    design_box: tuple[float, float] | None = None
+    design_box: tuple[float, float] | str | None = None
     reference: ReferenceSpec = field(default_factory=ReferenceSpec)
     loop: LoopSpec = field(default_factory=LoopSpec)
     drive: DriveSpec = field(default_factory=DriveSpec)
@@ -342,10 +351,15 @@ class RunSpec:
             raise ConfigError(f"gains '{self.gains}' is unknown; choose one of {', '.join(GAIN_CHOICES)}")
         if self.transient is not None and not (math.isfinite(self.transient) and self.transient >= 0):
             raise ConfigError(f"transient (--transient) must be >= 0 s and finite, got {self.transient}")
-        if self.design_box is not None:
+        if isinstance(self.design_box, str):
+            if self.design_box != JOINT_RANGES:
+                raise ConfigError(f"design_box '{self.design_box}' is unknown; give (LO, HI) [rad] or "
+                                  f"'{JOINT_RANGES}'")
+        elif self.design_box is not None:
             lo, hi = self.design_box
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
                 raise ConfigError(f"design_box (--design-box LO HI) needs finite LO < HI [rad], got {lo:g} {hi:g}")
+        if self.design_box is not None:
             if self.case is not None:
                 raise ConfigError("design_box (--design-box) needs the automatic bound design; it is not available "
                                   "with a paper case (--case)")
@@ -421,7 +435,7 @@ class RunSpec:
                 "max_steps": self.loop.max_steps, "drive_terms": self.dsc.drive_terms,
                 "bias_rate": DEFAULT_BIAS_RATE if self.dsc.bias_rate is None else self.dsc.bias_rate,
                 "link_bandwidth": fam.first.link_bandwidth, "blend": self.blend,
-                "actuator_delay": self.drive.actuator_delay}
+                "actuator_delay": self.drive.actuator_delay, "x4bar_feedforward": self.dsc.x4bar_feedforward}
 
     def with_gains(self, overrides: Mapping[str, float]) -> RunSpec:
         """This spec with more gain overrides (later values win)."""
@@ -516,11 +530,13 @@ class Run:
     reference: object
     disturbance: object | None
     control_every: int
+    initial: object | None = None  # an explicit simulate.InitialState replacing the plan's mode (build_run)
 
     def simulate(self, *, meta: dict | None = None, progress: Callable[[float], None] | None = None):
         from fjr_mujoco.simulate import simulate
         return simulate(self.robot, self.controller, self.reference, duration=self.plan.spec.duration,
-                        initial=self.plan.initial, control_every=self.control_every,
+                        initial=self.initial if self.initial is not None else self.plan.initial,
+                        control_every=self.control_every,
                         record_every=self.plan.record_every, disturbance=self.disturbance,
                         backend=self.plan.spec.loop.backend,
                         meta={"run": self.plan.describe(), **(meta or {})}, progress=progress)
@@ -636,11 +652,13 @@ def _plan_dsc(p: Planning, *, printed_gains_note: bool = False) -> None:
         p.suggestion, p.bounds, p.derived_dsc = sug, sug.bounds, True
         notes.append(f"law: {law}, a derived variant of Theorem 2 (not the printed eq. 41; --dsc-law printed "
                      f"for the paper's): {sug.summary()}")
-        p.dsc_options = replace(sug.options, filter_init=o.filter_init, theta_bounds=o.theta_bounds)
+        p.dsc_options = replace(sug.options, filter_init=o.filter_init, theta_bounds=o.theta_bounds,
+                                x4bar_feedforward=o.x4bar_feedforward)
         return
     gains_choice = s.gains or ("printed" if s.case is not None or robot.n == 1 else "suggested")
     from fjr_mujoco.controllers import DSCOptions
-    p.dsc_options = DSCOptions(filter_init=o.filter_init, theta_bounds=o.theta_bounds)
+    p.dsc_options = DSCOptions(filter_init=o.filter_init, theta_bounds=o.theta_bounds,
+                               x4bar_feedforward=o.x4bar_feedforward)
     if robot.n > 1 and s.case is None:
         notes.append("law: the printed eq. (41) (the arms' default is the derived variant "
                      f"{ARM_LAW}: --dsc-law {ARM_LAW})")
@@ -730,7 +748,8 @@ def _bs_gains(parts: dict):
 
 
 def _backstepping(plan: RunPlan):
-    """Theorem 1's controller; b2 (the only plant constant it uses) from the paper case or the model's rotors."""
+    """Theorem 1's controller; b2 (the only plant constant it uses) from the paper case or the model's rotors, and
+    so law knownB's B: the case's J (b1 = b2, the paper's constants) with a case, else the model's rotor inertias."""
     from fjr_mujoco.controllers.backstepping import (
         BacksteppingBounds,
         BacksteppingController,
@@ -742,7 +761,7 @@ def _backstepping(plan: RunPlan):
     base = plan.bs_options if plan.bs_options is not None else BacksteppingOptions()
     o = s.backstepping
     options = replace(base, cancel_a2=o.cancel_a2, theta_bounds=o.theta_bounds,
-                      rotor_inertia=tuple(float(b) for b in robot.rotor_inertia))
+                      rotor_inertia=None if s.case else tuple(float(b) for b in robot.rotor_inertia))
     return BacksteppingController(robot.n, plan.bounds, constants, plan.gains, law=o.law, options=options)
 
 
@@ -971,8 +990,8 @@ def plan_run(spec: RunSpec) -> RunPlan:
         notes.append("bounds: the paper's single-link phi0 = sin^2 q1 + q1^2, phi1 = 0, phi2 = q2'^2 (not designed)")
     else:
         from fjr_mujoco.design import design_bounds
-        q_range = s.design_box
-        if q_range is None and derived_name is not None:
+        q_range = None if s.design_box == JOINT_RANGES else s.design_box
+        if s.design_box is None and derived_name is not None:
             q_range = s.reference.visited_box(centre)
             notes.append(f"bounds designed on the box the reference visits, widened by {BOX_MARGIN:g} rad: q in "
                          f"[{q_range[0]:.3g}, {q_range[1]:.3g}] rad ({derived_name} default; --design-box to "
@@ -1063,7 +1082,8 @@ def measured_step_cost(plan: RunPlan, steps: int = 5000) -> float:
 
 
 def build_run(plan: RunPlan | RunSpec, *, plant=None, disturbance=None, nonideal=None,
-              rng: np.random.Generator | None = None) -> Run:
+              rng: np.random.Generator | None = None, initial=None,
+              wrap: Callable[[object], object] | None = None) -> Run:
     """The controller and plant of one run.
 
     plant: the robot to simulate (default the plan's nominal robot); a perturbed copy is put on the plan's time
@@ -1071,6 +1091,10 @@ def build_run(plan: RunPlan | RunSpec, *, plant=None, disturbance=None, nonideal
     nominal plan. disturbance: replaces the paper case's.
     nonideal: a :class:`~fjr_mujoco.controllers.nonideal.NonIdeal` wrapped around the controller (its noise from
     ``rng``); its ``control_every`` sets the control period.
+    initial: a :class:`~fjr_mujoco.simulate.InitialState` to start from instead of the plan's initial mode (a
+    grid of starts, e.g. a basin study; a spec names modes only, so that it stays hashable).
+    wrap: ``wrap(controller) -> Controller`` put around the built controller last (e.g. a timer of its compute
+    calls); a wrapped controller runs on the Python loop (the compiled loop compiles the laws it knows).
     """
     if isinstance(plan, RunSpec):
         plan = plan_run(plan)
@@ -1082,6 +1106,8 @@ def build_run(plan: RunPlan | RunSpec, *, plant=None, disturbance=None, nonideal
         controller = NonIdealController(controller, nonideal, rng)
     if nonideal is not None:
         control_every = int(nonideal.control_every) * control_every
+    if wrap is not None:
+        controller = wrap(controller)
     if plant is None:
         robot = plan.robot
     elif float(plant.model.opt.timestep) == float(plan.dt):  # already on the plan's step (a sweep's own copy)
@@ -1090,7 +1116,7 @@ def build_run(plan: RunPlan | RunSpec, *, plant=None, disturbance=None, nonideal
         robot = plant.with_timestep(plan.dt)
     return Run(plan=plan, robot=robot, controller=controller, reference=plan.reference,
                disturbance=disturbance if disturbance is not None else plan.disturbance,
-               control_every=control_every)
+               control_every=control_every, initial=initial)
 
 
 _register_baselines()

@@ -84,6 +84,45 @@ def test_bad_run_specs_are_refused_with_the_reason(kwargs, match):
         ReferenceSpec("ramp")
 
 
+def test_a_study_builds_named_readings_explicit_starts_and_wrapped_controllers():
+    """What the experiment scripts need of the builder: the DSC reading "x4bar' in u" (DSCSpec.x4bar_feedforward),
+    an explicit start state (a basin grid), a wrapper around the built controller, and with a paper case the
+    backstepping knownB's B from the case's constants (J), as the paper-case studies use."""
+    from fjr_mujoco.simulate import InitialState
+    spec = RunSpec.from_options("single_link", case="b", duration=0.05, x4bar_feedforward=0.5, backend="python")
+    assert spec.flat()["x4bar_feedforward"] == 0.5
+    plan = plan_run(spec)
+    assert plan.dsc_options.x4bar_feedforward == 0.5
+    x0 = InitialState(np.array([0.3]), np.zeros(1), np.array([0.3]), np.zeros(1))
+    calls = []
+
+    def wrap(c):
+        calls.append(c)
+        return c
+
+    run = build_run(plan, initial=x0, wrap=wrap)
+    assert calls == [run.controller]
+    assert run.simulate()["q1"][0, 0] == pytest.approx(0.3)
+    with pytest.raises(ConfigError, match="x4bar_feedforward must be None or b2 > 0"):
+        RunSpec.from_options("single_link", x4bar_feedforward=-1.0)
+    knownb = build_run(RunSpec.from_options("single_link", controller="backstepping", case="b", law="knownB"))
+    assert knownb.controller.law.B.tolist() == [0.5]  # the paper's J, not the MJCF rotor's 0.5 + 1e-9
+
+
+def test_a_derived_law_can_be_designed_on_the_joint_ranges():
+    """design_box "joint_ranges": the printed law's default box (every joint's own range) for a derived law too,
+    instead of the box its reference visits."""
+    from fjr_mujoco.design import design_box
+    from fjr_mujoco.robot import load_robot
+    ranges = design_box(load_robot("two_link_planar"))
+    spec = RunSpec.from_options("two_link_planar", duration=0.1, dsc_law="feedforward_scaled")
+    assert plan_run(spec).design.box.q_lo != ranges.q_lo  # the default: the visited box
+    plan = plan_run(replace(spec, design_box="joint_ranges"))
+    assert (plan.design.box.q_lo, plan.design.box.q_hi) == (ranges.q_lo, ranges.q_hi)
+    with pytest.raises(ConfigError, match="design_box 'ranges' is unknown; give"):
+        RunSpec.from_options("two_link_planar", design_box="ranges")
+
+
 def test_interrupted_run_says_so_in_its_metrics():
     # progress per 1000 steps
     plan = plan_run(RunSpec.from_options("single_link", duration=2.0, case="a", backend="python"))
