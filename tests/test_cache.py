@@ -126,3 +126,31 @@ def test_a_cold_compile_says_what_and_how_long_then_is_silent(cache, caplog):
         del sys.modules[name]
     codegen.cached_module(CFUNC, "fjr_test_cf", "laws", announce="a test law")
     assert [r for r in caplog.records if r.name == "fjr_mujoco.compile"] == []
+
+
+SLOW_CFUNC = ("import time\n\nfrom numba import cfunc\n\ntime.sleep(1.0)  # a compile that takes a while: the other "
+              "process starts meanwhile\n\n\n@cfunc('float64(float64)', cache=True)\ndef thrice(x):\n"
+              "    return 3.0 * x\n")
+PROBE = """
+import logging, sys
+from fjr_mujoco.compiled import codegen
+logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
+mod = codegen.cached_module({text!r}, "fjr_test_lock", "laws", announce="a locked law")
+assert mod.thrice.ctypes(2.0) == 6.0
+"""
+
+
+def test_processes_starting_together_compile_once(cache):
+    """Two processes that need the same uncompiled module at once: one compiles it (and says so), the other waits
+    for it and loads numba's cached code (says nothing); both get a working function. Without the lock both
+    compile: each would print its "compiling" line."""
+    import os
+    import subprocess
+    env = dict(os.environ, FJR_CACHE_DIR=str(cache))
+    code = PROBE.format(text=SLOW_CFUNC)
+    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, env=env) for _ in range(2)]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [e for _, e in outs]
+    compiling = [line for out, _ in outs for line in out.splitlines() if line.startswith("compiling a locked law")]
+    assert len(compiling) == 1, outs

@@ -23,6 +23,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from functools import cache
 from pathlib import Path
 
@@ -113,6 +114,33 @@ def _compile_times(root: Path) -> dict:
         return {}
 
 
+def _load(name: str, path: Path):
+    try:
+        return _import(name, path)
+    except SyntaxError as exc:  # a damaged file that still matched its header cannot happen; say so if it does
+        raise LayoutError(f"compile cache: {path} does not import ({exc}); run 'fjr cache clear'") from exc
+
+
+@contextmanager
+def _compile_lock(folder: Path, name: str):
+    """An exclusive lock on ``folder/.name.lock`` (POSIX ``flock``) while a module is compiled, so that processes
+    starting together (test workers, a sweep's pool) compile it once: the others wait, then load numba's cached
+    code. Where no lock can be taken (no ``fcntl``, an unwritable folder) each process compiles on its own, as
+    before."""
+    try:
+        import fcntl
+        f = open(folder / f".{name}.lock", "a")  # noqa: SIM115 (held for the block)
+    except (ImportError, OSError):
+        yield
+        return
+    with f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX)
+        except OSError:
+            pass
+        yield
+
+
 def cached_module(text: str, prefix: str, subfolder: str, key: tuple[str, ...] = (), *,
                   announce: str | None = None):
     """Import the generated module source ``text`` from the cache folder's ``subfolder``, written there once
@@ -142,24 +170,29 @@ def cached_module(text: str, prefix: str, subfolder: str, key: tuple[str, ...] =
         for stale in (folder / "__pycache__").glob(f"{name}.*"):
             stale.unlink(missing_ok=True)
         write_text(path, content)
-    cold = announce is not None and not any((folder / "__pycache__").glob(f"{name}.*.nbi"))
-    if cold:
-        times = _compile_times(cache_dir())
-        last = times.get(prefix)
-        COMPILE_LOG.info(f"compiling {announce} (once per code version in {cache_dir()}; "
-                         + (f"about {last:.0f} s, as last time)" if last else "typically 10-40 s)"))
-        t0 = time.perf_counter()
-    try:
-        module = _import(name, path)
-    except SyntaxError as exc:  # a damaged file that still matched its header cannot happen; say so if it does
-        raise LayoutError(f"compile cache: {path} does not import ({exc}); run 'fjr cache clear'") from exc
-    if cold:
-        took = time.perf_counter() - t0
-        COMPILE_LOG.info(f"compiled {announce} in {took:.1f} s")
-        try:
-            write_text(cache_dir() / _TIMES, json.dumps(times | {prefix: round(took, 1)}, indent=1, sort_keys=True))
-        except OSError:  # an unwritable cache keeps no estimate
-            pass
+
+    def compiled() -> bool:
+        return any((folder / "__pycache__").glob(f"{name}.*.nbi"))
+
+    if compiled():
+        return _load(name, path)
+    with _compile_lock(folder, name):  # one process compiles, the others wait and then load what it wrote
+        cold = announce is not None and not compiled()
+        if cold:
+            times = _compile_times(cache_dir())
+            last = times.get(prefix)
+            COMPILE_LOG.info(f"compiling {announce} (once per code version in {cache_dir()}; "
+                             + (f"about {last:.0f} s, as last time)" if last else "typically 10-40 s)"))
+            t0 = time.perf_counter()
+        module = _load(name, path)
+        if cold:
+            took = time.perf_counter() - t0
+            COMPILE_LOG.info(f"compiled {announce} in {took:.1f} s")
+            try:
+                write_text(cache_dir() / _TIMES, json.dumps(_compile_times(cache_dir()) | {prefix: round(took, 1)},
+                                                            indent=1, sort_keys=True))
+            except OSError:  # an unwritable cache keeps no estimate
+                pass
     return module
 
 
