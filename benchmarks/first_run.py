@@ -37,7 +37,8 @@ def timed_run(model: str, controller: str, cache: str, out: str) -> tuple[float,
     t0 = time.perf_counter()
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
     wall = time.perf_counter() - t0
-    notes = [ln.removeprefix("fjr: note: ") for ln in p.stderr.splitlines() if re.search(r"compiled .* in ", ln)]
+    notes = [ln.removeprefix("fjr: note: ") for ln in (p.stdout + p.stderr).splitlines()
+             if re.search(r"compiled .* in |in a background process", ln)]
     return wall, notes, p.returncode
 
 
@@ -66,7 +67,9 @@ def main() -> int:
              f"MuJoCo {mujoco.__version__}, numba {numba.__version__}, Python {sys.version.split()[0]}, "
              f"{os.cpu_count()} cores. Whole-command wall times; warm: best of {a.repeats}. Each controller starts "
              "from an empty cache, so its cold run includes the control loop's compile (shared by every law, once "
-             "per code version) and its own law's.", "",
+             "per code version; `fjr run` starts it in a background process while it sets up the run and compiles the "
+             "law) and its own law's. A controller that exits 2 was refused at this rate or rating (the reason is "
+             "in `fjr run`'s message).", "",
              "| controller | exit | cold [s] | warm [s] | load (1 min) | what compiled |", "|---|---|---|---|---|---|"]
     for c, cold, warm, rc, load, notes in rows:
         lines.append(f"| {c} | {rc} | {cold:.1f} | {warm:.1f} | {load:.1f} | {'; '.join(notes)} |")

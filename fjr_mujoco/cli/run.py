@@ -168,9 +168,21 @@ def _check_dt(a: argparse.Namespace, plan, result) -> dict[str, dict]:
 
 
 def cmd(a: argparse.Namespace) -> int:
+    spec = run_spec_from_args(a)
+    background = None
+    if spec.loop.backend != "python":  # first run only: the loop compiles on another core while this process sets
+        from fjr_mujoco.compiled.codegen import compile_loop_in_background  # up the run and compiles its law
+        background = compile_loop_in_background()
+    try:
+        return _cmd(a, spec)
+    finally:  # a run refused or stopped before it needed the loop: its compile is not waited for
+        if background is not None and background.poll() is None:
+            background.terminate()
+
+
+def _cmd(a: argparse.Namespace, spec) -> int:
     from fjr_mujoco.run import build_run, plan_run
 
-    spec = run_spec_from_args(a)
     if a.gains_file is not None:  # the file's gains checked against the controller's, naming the file and gain
         from dataclasses import replace
 

@@ -18,6 +18,7 @@ import importlib.util
 import inspect
 import json
 import logging
+import os
 import shutil
 import sys
 import tempfile
@@ -141,6 +142,13 @@ def _compile_lock(folder: Path, name: str):
         yield
 
 
+def _module_name(text: str, prefix: str, key: tuple[str, ...]) -> str:
+    h = hashlib.sha256()
+    for part in (text, *key, source_digest()):
+        h.update(part.encode() + b"\0")
+    return f"{prefix}_{h.hexdigest()[:16]}"
+
+
 def cached_module(text: str, prefix: str, subfolder: str, key: tuple[str, ...] = (), *,
                   announce: str | None = None):
     """Import the generated module source ``text`` from the cache folder's ``subfolder``, written there once
@@ -152,10 +160,7 @@ def cached_module(text: str, prefix: str, subfolder: str, key: tuple[str, ...] =
     it: the control callback is compiled eagerly), :data:`COMPILE_LOG` says what is compiled and about how long
     it takes (the last compile of the same kind in this cache folder, else the typical range), then the time it
     took, which is kept for the next estimate."""
-    h = hashlib.sha256()
-    for part in (text, *key, source_digest()):
-        h.update(part.encode() + b"\0")
-    name = f"{prefix}_{h.hexdigest()[:16]}"
+    name = _module_name(text, prefix, key)
     if name in sys.modules:
         return sys.modules[name]
     folder = _writable_folder(cache_dir() / subfolder)
@@ -196,6 +201,19 @@ def cached_module(text: str, prefix: str, subfolder: str, key: tuple[str, ...] =
     return module
 
 
+def _callback_text(layout: DataLayout) -> str:
+    """The control callback's module text for this mjData layout."""
+    if (layout.time % 8 or any(getattr(layout, f) % 8 for f in DataLayout.POINTERS) or layout.badqacc_number % 4
+            or layout.warning % 4):
+        raise LayoutError(f"mjData offsets are not aligned: {layout}")
+    TIME, NUM, WARN = layout.time // 8, layout.badqacc_number // 4, layout.warning // 4
+    CTRL, QFRC, UD, SENS = (getattr(layout, f) // 8 for f in DataLayout.POINTERS)
+    words = max(TIME, CTRL, QFRC, UD, SENS, NUM // 2, (WARN + 2 * NWARNING) // 2) + 1
+    return _fill((_PACKAGE / "callback_template.py").read_text(),  # read, never imported: cfuncs compile eagerly
+                 "# @LAYOUT", f"TIME, NUM, CTRL, QFRC, UD, SENS, WORDS, WARN, NW = {TIME}, {NUM}, {CTRL}, {QFRC}, "
+                 f"{UD}, {SENS}, {words}, {WARN}, {NWARNING}  # @LAYOUT")
+
+
 def _make_callback(layout: DataLayout):
     """The cfunc void(mjModel*, mjData*) running the law of the sim buffer found through userdata.
 
@@ -203,16 +221,34 @@ def _make_callback(layout: DataLayout):
     numba's on-disk cache under a name hashed from that text and :func:`source_digest`: one callback for every law
     (the buffer holds the address of the law's entry, :func:`law_entry`), compiled once per code version.
     """
-    if (layout.time % 8 or any(getattr(layout, f) % 8 for f in DataLayout.POINTERS) or layout.badqacc_number % 4
-            or layout.warning % 4):
-        raise LayoutError(f"mjData offsets are not aligned: {layout}")
-    TIME, NUM, WARN = layout.time // 8, layout.badqacc_number // 4, layout.warning // 4
-    CTRL, QFRC, UD, SENS = (getattr(layout, f) // 8 for f in DataLayout.POINTERS)
-    words = max(TIME, CTRL, QFRC, UD, SENS, NUM // 2, (WARN + 2 * NWARNING) // 2) + 1
-    text = _fill((_PACKAGE / "callback_template.py").read_text(),  # read, never imported: cfuncs compile eagerly
-                 "# @LAYOUT", f"TIME, NUM, CTRL, QFRC, UD, SENS, WORDS, WARN, NW = {TIME}, {NUM}, {CTRL}, {QFRC}, "
-                 f"{UD}, {SENS}, {words}, {WARN}, {NWARNING}  # @LAYOUT")
-    return cached_module(text, "fjr_cb", "callbacks", announce="the control loop").callback
+    return cached_module(_callback_text(layout), "fjr_cb", "callbacks", announce="the control loop").callback
+
+
+def compile_loop_in_background():
+    """Where numba has no compiled control loop in the cache folder yet, start a process that compiles it and
+    return it (else None): the caller's set-up and its law's compile then run meanwhile, on another core, and its
+    own :func:`compiled_callback` waits on the loop's compile lock and loads what that process wrote (in any order:
+    if the caller gets there first, it compiles the loop itself and the other process only loads it). Said in one
+    note of :data:`COMPILE_LOG`. A process that cannot be started is no error: the loop is then compiled where it is
+    needed, as without this."""
+    import subprocess
+    layout = data_layout()
+    name = _module_name(_callback_text(layout), "fjr_cb", ())
+    folder = cache_dir() / "callbacks"
+    if _writable_folder(folder) != folder:  # nowhere to leave it for this process
+        return None
+    if name in sys.modules or any((folder / "__pycache__").glob(f"{name}.*.nbi")):
+        return None
+    try:
+        proc = subprocess.Popen([sys.executable, "-c", "from fjr_mujoco.compiled.codegen import compiled_callback; "
+                                 "compiled_callback()"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, env=dict(os.environ, FJR_CACHE_DIR=str(cache_dir())))
+    except OSError:
+        return None
+    last = _compile_times(cache_dir()).get("fjr_cb")
+    COMPILE_LOG.info(f"compiling the control loop in a background process while the run is set up (once per code "
+                     f"version in {cache_dir()}; " + (f"about {last:.0f} s)" if last else "typically 10-40 s)"))
+    return proc
 
 
 def _fill(src: str, mark: str, line: str) -> str:
@@ -244,12 +280,12 @@ _ENTRIES: dict[str, object] = {}
 
 def compiled_callback(kernel: Kernel | None = None, layout: DataLayout | None = None):
     """The process's control callback for this mjData layout (compiled on first use), the same for every kernel;
-    ``kernel``: when given, its law's entry is compiled too (:func:`law_entry`)."""
+    ``kernel``: when given, its law's entry is compiled too (:func:`law_entry`), before the callback."""
     layout = layout or data_layout()
+    if kernel is not None:  # first: a loop compiling in the background (compile_loop_in_background) is then done
+        law_entry(kernel)
     if layout not in _CALLBACKS:
         _CALLBACKS[layout] = _make_callback(layout)
-    if kernel is not None:
-        law_entry(kernel)
     return _CALLBACKS[layout]
 
 
