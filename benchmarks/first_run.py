@@ -37,8 +37,8 @@ def timed_run(model: str, controller: str, cache: str, out: str) -> tuple[float,
     t0 = time.perf_counter()
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
     wall = time.perf_counter() - t0
-    notes = [ln.removeprefix("fjr: note: ") for ln in (p.stdout + p.stderr).splitlines()
-             if re.search(r"compiled .* in |in a background process", ln)]
+    notes = [re.sub(r" \(once per code version in [^)]*\)", "", ln.removeprefix("fjr: note: "))
+             for ln in (p.stdout + p.stderr).splitlines() if re.search(r"compiled .* in |in a background process", ln)]
     return wall, notes, p.returncode
 
 
