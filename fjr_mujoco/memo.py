@@ -30,20 +30,26 @@ def cache_dir() -> Path:
     return Path(os.environ.get("FJR_CACHE_DIR") or Path.home() / ".cache" / "fjr_mujoco")
 
 
+def sources_digest(root: Path, versions: tuple[str, ...]) -> str:
+    """SHA-256 over every ``*.py`` file under ``root`` (path and bytes, in path order) and ``versions``."""
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    for v in versions:
+        h.update(str(v).encode() + b"\0")
+    return h.hexdigest()
+
+
 @cache
 def code_digest() -> str:
-    """SHA-256 over every source file of the package (path and bytes, in path order) and the versions of numpy,
-    scipy, Pinocchio and MuJoCo: what a set-up value may depend on."""
+    """:func:`sources_digest` of the whole package and the versions of numpy, scipy, Pinocchio and MuJoCo: what a
+    set-up value may depend on."""
     import mujoco
     import numpy
     import pinocchio
     import scipy
-    h = hashlib.sha256()
-    for f in sorted(_PACKAGE.rglob("*.py")):
-        h.update(f.relative_to(_PACKAGE).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
-    for v in (numpy.__version__, scipy.__version__, pinocchio.__version__, mujoco.__version__):
-        h.update(str(v).encode() + b"\0")
-    return h.hexdigest()
+    return sources_digest(_PACKAGE, (numpy.__version__, scipy.__version__, pinocchio.__version__,
+                                     mujoco.__version__))
 
 
 def model_digest(model) -> str:

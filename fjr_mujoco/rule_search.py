@@ -40,9 +40,9 @@ import math
 from dataclasses import asdict, dataclass, replace
 
 import mujoco
-import numpy as np
 
 from fjr_mujoco.errors import ConfigError, GainError, SimulationError
+from fjr_mujoco.memo import model_digest
 
 SEARCH_VERSION = 3  # bump when the search's rule changes: cached results of an older rule are not reused
 DEFAULT_HORIZON = 10.0  # [s] whatever the run's duration: the knobs of a model and task do not change with how long
@@ -100,19 +100,11 @@ class SearchResult:
                 "cached": self.cached, "reads": self.reads, "candidates": [asdict(c) for c in self.candidates]}
 
 
-def _model_digest(robot) -> str:
-    """sha256 of the compiled model (every number MuJoCo simulates), so an edited MJCF is a new key."""
-    m = robot.model
-    buf = np.zeros(mujoco.mj_sizeModel(m), dtype=np.uint8)
-    mujoco.mj_saveModel(m, None, buf)
-    return hashlib.sha256(buf.tobytes()).hexdigest()
-
-
 def _key(spec, robot, horizon, ratio, max_rungs, bias_rates) -> str:
     from fjr_mujoco import __version__
     s = spec.flat()
     s.pop("duration")  # the horizon is in the key instead
-    ident = {"spec": s, "model": _model_digest(robot), "horizon": horizon, "ratio": ratio,
+    ident = {"spec": s, "model": model_digest(robot.model), "horizon": horizon, "ratio": ratio,
              "max_rungs": max_rungs, "bias_rates": list(bias_rates), "version": SEARCH_VERSION,
              "fjr_mujoco": __version__, "mujoco": mujoco.__version__}
     return hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:24]

@@ -36,7 +36,7 @@ from fjr_mujoco.compiled.buffer import NWARNING
 from fjr_mujoco.compiled.kernel import Kernel
 from fjr_mujoco.compiled.layout import DataLayout, LayoutError, data_layout
 from fjr_mujoco.memo import SUBFOLDER as SETUP
-from fjr_mujoco.memo import cache_dir
+from fjr_mujoco.memo import cache_dir, sources_digest
 
 #: The subfolders of the cache folder this package writes: generated modules (numba's own cache sits in their
 #: __pycache__) and the set-up values of :mod:`fjr_mujoco.memo` (the bound design, the link modes).
@@ -52,12 +52,7 @@ def source_digest() -> str:
     """SHA-256 over every source file of :mod:`fjr_mujoco.compiled` (path and bytes, in path order) and the versions
     of numba, MuJoCo and CasADi: what a generated module's compiled form may depend on."""
     import casadi
-    h = hashlib.sha256()
-    for f in sorted(_PACKAGE.rglob("*.py")):
-        h.update(f.relative_to(_PACKAGE).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
-    for v in (numba.__version__, mujoco.__version__, casadi.__version__):
-        h.update(v.encode() + b"\0")
-    return h.hexdigest()
+    return sources_digest(_PACKAGE, (numba.__version__, mujoco.__version__, casadi.__version__))
 
 
 def _note(text: str) -> None:
@@ -113,6 +108,11 @@ def _compile_times(root: Path) -> dict:
         return json.loads((root / _TIMES).read_text())
     except (OSError, ValueError):
         return {}
+
+
+def _numba_cached(folder: Path, name: str) -> bool:
+    """Whether numba's on-disk cache holds compiled code of the generated module ``name`` in ``folder``."""
+    return any((folder / "__pycache__").glob(f"{name}.*.nbi"))
 
 
 def _load(name: str, path: Path):
@@ -177,7 +177,7 @@ def cached_module(text: str, prefix: str, subfolder: str, key: tuple[str, ...] =
         write_text(path, content)
 
     def compiled() -> bool:
-        return any((folder / "__pycache__").glob(f"{name}.*.nbi"))
+        return _numba_cached(folder, name)
 
     if compiled():
         return _load(name, path)
@@ -237,7 +237,7 @@ def compile_loop_in_background():
     folder = cache_dir() / "callbacks"
     if _writable_folder(folder) != folder:  # nowhere to leave it for this process
         return None
-    if name in sys.modules or any((folder / "__pycache__").glob(f"{name}.*.nbi")):
+    if name in sys.modules or _numba_cached(folder, name):
         return None
     try:
         proc = subprocess.Popen([sys.executable, "-c", "from fjr_mujoco.compiled.codegen import compiled_callback; "
