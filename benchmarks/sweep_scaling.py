@@ -74,7 +74,7 @@ def rollout_time(cfg: SweepConfig, n: int, threads: int, repeats: int) -> float:
     """[s] best of ``repeats``: mujoco.rollout stepping the n samples' perturbed models open loop (zero torque)
     for the full duration on ``threads`` threads (persistent pool; building the models is not timed)."""
     models = [build_sample(cfg, sample(cfg.spec, cfg.seed, i), i).robot.model for i in range(n)]
-    steps = int(round(cfg.duration / float(models[0].opt.timestep)))
+    steps = int(round(cfg.run.duration / float(models[0].opt.timestep)))
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     x0 = np.empty((n, mujoco.mj_stateSize(models[0], spec)))
     for i, m in enumerate(models):

@@ -60,19 +60,18 @@ class Layout:
         for f, size in self.fields:
             if _per_n(size) is None and not (isinstance(size, int) and size >= 0):
                 raise ValueError(f"{self.name}: field {f!r} has size {size!r}; give an int >= 0, N or '<k>n'")
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        return tuple(f for f, _ in self.fields)
-
-    def _affine(self) -> dict[str, tuple[int, int, int, int]]:
-        """name -> (base, per_n, size, size_per_n)."""
-        out, base, per_n = {}, 0, 0
-        for f, size in self.fields:
+        out, base, per_n = {}, 0, 0  # name -> (base, per_n, size, size_per_n), computed once (kernels are packed
+        for f, size in self.fields:  # per sample in a sweep)
             k, kn = (0, _per_n(size)) if _per_n(size) is not None else (size, 0)
             out[f] = (base, per_n, k, kn)
             base, per_n = base + k, per_n + kn
-        return out
+        object.__setattr__(self, "_offsets", out)
+        object.__setattr__(self, "_end", (base, per_n))
+        object.__setattr__(self, "_names", tuple(names))
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self._names
 
     def at(self, name: str) -> tuple[int, int]:
         """(base, per_n) of the field's first word, ``base + per_n * n``: for the law's :func:`at`."""
@@ -88,16 +87,13 @@ class Layout:
 
     def _field(self, name: str) -> tuple[int, int, int, int]:
         try:
-            return self._affine()[name]
+            return self._offsets[name]
         except KeyError:
             raise ValueError(f"{self.name}: no field {name!r} (fields: {', '.join(self.names)})") from None
 
     def end(self) -> tuple[int, int]:
         """(base, per_n) of the word after the last field: where a law's optional words may follow."""
-        base, per_n = 0, 0
-        for _, (_, _, k, kn) in self._affine().items():
-            base, per_n = base + k, per_n + kn
-        return base, per_n
+        return self._end
 
     def size(self, n: int) -> int:
         base, per_n = self.end()
