@@ -34,9 +34,10 @@ ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples" / "specs" / "moderate_uncertainty.toml"
 MODELS = ("two_link_planar", "two_link_paper", "three_link", "single_link", "panda_flex")
 CONTROLLERS = ("dsc", "pd_gravity")
-#: a controller name with this suffix: the same controller with the DSC rule's link bandwidth and bias rate chosen by
-#: the nominal-model search at the sweep's horizon (fjr_mujoco/rule_search.py), e.g. "dsc+search"
-SEARCHED = "+search"
+#: a controller name with this suffix: the same controller with the DSC rule's own link bandwidth and bias rate for
+#: the control period (knobs "rule"), instead of the default "auto" (the nominal-model search shipped for the arm's
+#: default run in examples/designs/, fjr_mujoco/rule_search.py), e.g. "dsc+rule"
+RULE = "+rule"
 SAMPLES = 50
 SEED = 0
 DURATION = 4.0        # [s] per sample
@@ -62,13 +63,9 @@ def one(model: str, controller: str, samples: int, out: Path, fresh: bool) -> di
     if fresh and folder.exists():
         shutil.rmtree(folder)
     try:
-        run = RunSpec.from_options(model, controller=controller.removesuffix(SEARCHED), duration=DURATION)
+        run = RunSpec.from_options(model, controller=controller.removesuffix(RULE), duration=DURATION,
+                                   **({"knobs": "rule"} if controller.endswith(RULE) else {}))
         cfg = SweepConfig(run=run, spec=load_study_spec(str(SPEC)), seed=SEED)
-        if controller.endswith(SEARCHED):  # the rule's bandwidth and bias rate from the nominal-model search
-            from fjr_mujoco.rule_search import search
-            found = search(cfg.run)
-            cfg = cfg.with_run(link_bandwidth=found.best.link_bandwidth, bias_rate=found.best.bias_rate)
-            row["search"] = found.summary().split(";")[0]
         run_sweep(cfg, samples, folder, workers=WORKERS, progress=False, figures=False, batch=BATCH)
     except FjrError as exc:
         return {**row, "status": "refused", "why": f"{type(exc).__name__}: {exc}"}

@@ -158,6 +158,7 @@ def search(spec, *, horizon: float | None = None, ratio: float = DEFAULT_RATIO,
     """The search of the module docstring for a DSC-family ``spec`` whose law is a derived variant (the rule's
     bandwidth exists only there). ``progress(candidate)`` is called after each simulation."""
     from fjr_mujoco.run import plan_run
+    spec = spec.with_options(knobs="rule")  # the search starts from the rule, never from a shipped choice
     if spec.dsc.first.link_bandwidth is not None:
         raise ConfigError("rule search: the spec already fixes link_bandwidth "
                           f"({spec.dsc.first.link_bandwidth:g} rad/s); the search chooses it")
@@ -207,3 +208,22 @@ def search(spec, *, horizon: float | None = None, ratio: float = DEFAULT_RATIO,
     if use_cache:
         _store(path, out)
     return out
+
+
+# ---- shipped searches: the default knobs of the shipped arms (fjr_mujoco/designs.py reads them) -------------------
+
+
+def ship_record(result: SearchResult, spec, robot, command: str) -> dict:
+    """The JSON record of ``result`` (a :func:`search`) for ``examples/designs/`` (:mod:`fjr_mujoco.designs`)."""
+    from fjr_mujoco.designs import ship_ident, ship_key
+    ident = ship_ident(spec, robot)
+    best = result.best
+    return {"key": ship_key(ident), "what": "the DSC rule's link bandwidth and bias rate chosen by simulating the "
+            "nominal model (fjr_mujoco/rule_search.py); the default knobs of this model and run (knobs 'auto')",
+            "command": command, "chosen": {"link_bandwidth": best.link_bandwidth, "bias_rate": best.bias_rate,
+                                           "score": best.score, "max_abs_error": best.max_abs_error,
+                                           "saturation": best.saturation},
+            "rate_bandwidth": result.rate_bandwidth, "horizon": result.horizon, "evaluations": result.evaluations,
+            "reads": result.reads, "search": {"ratio": DEFAULT_RATIO, "max_rungs": DEFAULT_MAX_RUNGS,
+                                              "bias_rates": list(DEFAULT_BIAS_RATES), "version": SEARCH_VERSION},
+            "ident": ident, "candidates": [asdict(c) for c in result.candidates]}

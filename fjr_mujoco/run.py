@@ -50,6 +50,9 @@ MODEL_BOUNDS = ("design", "paper")  # without --case: designed from the model, o
 #: (model-based: reads h; Python loop only).
 DRIVE_TERMS = ("none", "spring_bias", "spring_bias_gravity")
 DEFAULT_BLEND = 2.0  # [s] the soft start from rest on an arm (RunSpec.blend; reference.Blended)
+#: Where a derived DSC variant's two rule knobs (link bandwidth, bias rate) come from when neither is given
+#: (``RunSpec.dsc.knobs``): "auto" = a shipped nominal-model search for this model and run, else the rule
+KNOBS = ("auto", "rule")
 DEFAULT_BIAS_RATE = 3.0  # [rad/s] kappa_b of the deflection estimate: gamma_b = kappa_b / (c1 + 1) (derivations.md)
 BOX_MARGIN = 0.5  # [rad] the derived DSC laws' default design box: the reference's range widened by this
 JOINT_RANGES = "joint_ranges"  # RunSpec.design_box: design on every joint's own range (the printed law's default)
@@ -221,6 +224,10 @@ class DSCSpec:
     real drive, else "none"). bias_rate [rad/s]: kappa_b of the deflection estimate (None:
     :data:`DEFAULT_BIAS_RATE`). x4bar_feedforward: None (the printed eq. 54) or b2 [kg m^2], the named reading
     "x4bar' in u" (u += b2 x4bar'; :class:`~fjr_mujoco.controllers.DSCOptions`), not the printed law.
+    knobs: where a derived variant's link bandwidth and bias rate come from when neither is given, one of
+    :data:`KNOBS`: "auto" (the nominal-model search's choice shipped for this model and run in
+    ``examples/designs/`` when one matches, :func:`fjr_mujoco.designs.shipped_choice`, else the rule for the
+    control period) or "rule" (always the rule).
     """
 
     first: FirstControlSpec = field(default_factory=FirstControlSpec)
@@ -229,9 +236,13 @@ class DSCSpec:
     drive_terms: str | None = None
     bias_rate: float | None = None
     x4bar_feedforward: float | None = None
+    knobs: str = "auto"
 
     def __post_init__(self):
         from fjr_mujoco.controllers.dsc import LAWS
+        if self.knobs not in KNOBS:
+            raise ConfigError(f"knobs '{self.knobs}' (--link-bandwidth) are unknown; choose one of "
+                              f"{', '.join(KNOBS)} (or a bandwidth [rad/s])")
         if self.first.law is not None and self.first.law not in LAWS:
             raise ConfigError(f"dsc law '{self.first.law}' (--dsc-law) is unknown; choose one of {', '.join(LAWS)}")
         if self.drive_terms is not None and self.drive_terms not in DRIVE_TERMS:
@@ -290,7 +301,7 @@ RUN_OPTIONS: dict[str, tuple[tuple[str, ...], ...]] = {
     "bias_rate": (("dsc", "bias_rate"),),
     "link_bandwidth": (("dsc", "first", "link_bandwidth"), ("backstepping", "first", "link_bandwidth")),
     "blend": (("blend",),), "actuator_delay": (("drive", "actuator_delay"),),
-    "x4bar_feedforward": (("dsc", "x4bar_feedforward"),),
+    "x4bar_feedforward": (("dsc", "x4bar_feedforward"),), "knobs": (("dsc", "knobs"),),
 }
 _PARTS = ("loop", "drive", "reference", "dsc", "backstepping")
 
@@ -435,7 +446,8 @@ class RunSpec:
                 "max_steps": self.loop.max_steps, "drive_terms": self.dsc.drive_terms,
                 "bias_rate": DEFAULT_BIAS_RATE if self.dsc.bias_rate is None else self.dsc.bias_rate,
                 "link_bandwidth": fam.first.link_bandwidth, "blend": self.blend,
-                "actuator_delay": self.drive.actuator_delay, "x4bar_feedforward": self.dsc.x4bar_feedforward}
+                "actuator_delay": self.drive.actuator_delay, "x4bar_feedforward": self.dsc.x4bar_feedforward,
+                "knobs": self.dsc.knobs}
 
     def with_gains(self, overrides: Mapping[str, float]) -> RunSpec:
         """This spec with more gain overrides (later values win)."""
@@ -463,6 +475,7 @@ class RunPlan:
     notes: tuple[str, ...]
     bs_options: object | None = None  # BacksteppingOptions of a backstepping x3* variant (x3_law, link weight)
     control_every: int = 1  # physics steps per control period (from the spec's control rate or control_every)
+    knob_search: dict | None = None  # the shipped nominal-model search whose knobs the plan took (knobs "auto")
 
     @property
     def control_period(self) -> float:
@@ -508,6 +521,8 @@ class RunPlan:
         if self.bounds is not None:
             out.append(f"bounds: {type(self.design).model_reads}" if self.design is not None
                        else "bounds: none (the paper's phi)")
+        if self.knob_search is not None:
+            out.append(f"knobs: {self.knob_search['reads']}")
         out.append(f"law: {controller.knowledge()}")
         return "; ".join(out)
 
@@ -517,7 +532,7 @@ class RunPlan:
                 "control_period": self.control_period,
                 "torque_limit": [float(v) if np.isfinite(v) else None for v in self.robot.torque_limit],
                 "initial": self.initial, "transient": self.transient, "record_every": self.record_every,
-                "notes": list(self.notes)}
+                "notes": list(self.notes), **({"knob_search": self.knob_search} if self.knob_search else {})}
 
 
 @dataclass
@@ -606,6 +621,32 @@ class ControllerEntry:
 def _refuse_dsc_law(s: RunSpec) -> None:
     if s.dsc.first.law is not None:
         raise ConfigError(f"dsc law (--dsc-law) applies to the DSC controllers, not to '{s.controller}'")
+
+
+def _shipped_knobs(s: RunSpec, entry: ControllerEntry, robot, notes: list[str]) -> tuple[RunSpec, dict | None]:
+    """Knobs "auto": the DSC rule's link bandwidth and bias rate from the nominal-model search shipped for this
+    model and run (:func:`fjr_mujoco.designs.shipped_choice`), when neither is given and one matches; else
+    ``s`` unchanged (the rule for the control period decides, said in a note when the law is a derived one)."""
+    o = s.dsc
+    if not entry.uses_gain_rule or o.knobs != "auto" or o.first.link_bandwidth is not None \
+            or o.bias_rate is not None or first_law(o.first, s, robot) == "printed":
+        return s, None
+    from fjr_mujoco.designs import shipped_choice
+    found = shipped_choice(s, robot)
+    if found is None:
+        notes.append("knobs: the rule's link bandwidth and bias rate for the control period (no nominal-model "
+                     "search is shipped for this model and run; --link-bandwidth search runs one)")
+        return s, None
+    record, where = found
+    best = record["chosen"]
+    notes.append(f"knobs: link bandwidth {best['link_bandwidth']:.4g} rad/s and bias rate {best['bias_rate']:g} "
+                 f"rad/s, the nominal-model search shipped in {where} ({record['evaluations']} simulations of the "
+                 f"nominal model at design time; the rule's own bandwidth {record['rate_bandwidth']:.4g} rad/s: "
+                 "--link-bandwidth rule)")
+    info = {"file": where, "reads": record["reads"], "evaluations": record["evaluations"],
+            "horizon": record["horizon"], "rate_bandwidth": record["rate_bandwidth"], "chosen": best,
+            "command": record["command"]}
+    return s.with_options(link_bandwidth=float(best["link_bandwidth"]), bias_rate=float(best["bias_rate"])), info
 
 
 def _plan_stated(p: Planning) -> None:
@@ -960,6 +1001,7 @@ def plan_run(spec: RunSpec) -> RunPlan:
     entry = CONTROLLERS[s.controller]
     notes: list[str] = []
     robot = load_robot(s.model)
+    s, knob_search = _shipped_knobs(s, entry, robot, notes)
     disturbance = None
     design = None
     if s.reference.offset is not None:
@@ -1060,7 +1102,7 @@ def plan_run(spec: RunSpec) -> RunPlan:
     plan = RunPlan(spec=s, robot=robot, bounds=bounds, design=design, suggestion=suggestion, gains=gains,
                    reference=reference, disturbance=disturbance, initial=initial, transient=transient,
                    dsc_options=dsc_options, record_every=record_every, steps=steps, notes=tuple(notes),
-                   bs_options=planning.bs_options, control_every=control_every)
+                   bs_options=planning.bs_options, control_every=control_every, knob_search=knob_search)
     if steps > s.loop.max_steps:
         cost = measured_step_cost(plan)
         estimate = (f"about {steps * cost / 3600:.3g} h at the {cost * 1e6:.3g} us/step measured on this machine"

@@ -44,7 +44,7 @@ def test_default_on_a_real_drive_and_off_on_the_ideal_one():
     o = plan.dsc_options
     assert o.spring_feedforward == tuple(plan.robot.stiffness)
     assert o.saturation_freeze == tuple(plan.robot.torque_limit)
-    assert o.bias_gain == pytest.approx(3.0 / (plan.gains.c1 + 1), rel=1e-15)
+    assert o.bias_gain == pytest.approx(plan.spec.dsc.kappa_b / (plan.gains.c1 + 1), rel=1e-15)  # kappa_b in force
     assert any("drive terms: spring_bias" in n and "Law reads: K" in n for n in plan.notes)
     ideal = _plan(control_rate=math.inf, torque_limit="none")
     assert not ideal.dsc_options.adds_drive_terms

@@ -18,12 +18,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "results" / "real_drives.md"
 MODELS = ("panda_flex", "two_link_paper", "two_link_planar", "three_link")
-#: (row label, output folder, fjr run arguments): the default DSC (with the real-drive elements), the same variant
-#: without them (the law before issue 22 part 4), the default DSC with its rule's bandwidth and bias rate chosen by
-#: the nominal-model search (fjr_mujoco/rule_search.py), backstepping and PD + gravity
+#: (row label, output folder, fjr run arguments): the default DSC (with the real-drive elements, its knobs from the
+#: shipped nominal-model search, examples/designs/), the same with the rule's knobs for the control period, the
+#: same variant without the elements (the law before issue 22 part 4), backstepping and PD + gravity
 CONTROLLERS = (("dsc", "dsc", ["--controller", "dsc"]),
+               ("dsc --link-bandwidth rule", "dsc_rule", ["--controller", "dsc", "--link-bandwidth", "rule"]),
                ("dsc --drive-terms none", "dsc_none", ["--controller", "dsc", "--drive-terms", "none"]),
-               ("dsc --link-bandwidth search", "dsc_search", ["--controller", "dsc", "--link-bandwidth", "search"]),
                ("backstepping", "backstepping", ["--controller", "backstepping"]),
                ("pd_gravity", "pd_gravity", ["--controller", "pd_gravity"]))
 DURATION = 10.0  # [s]

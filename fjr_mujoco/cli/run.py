@@ -74,11 +74,12 @@ def add_parser(sub) -> None:
     r.add_argument("--actuator-delay", type=float, default=None, metavar="SECONDS",
                    help="every motor applies its command this late (MuJoCo's actuator delay; the Python loop runs "
                         f"it); default {option_default('actuator_delay'):g}")
-    r.add_argument("--link-bandwidth", type=_bandwidth, default=None, metavar="RAD_S|search",
-                   help="the DSC variants' link bandwidth w_l [rad/s] for their gain rule, instead of the fastest "
-                        "the control period allows; 'search': chosen with the bias rate for the rate and the rating "
+    r.add_argument("--link-bandwidth", type=_bandwidth, default=None, metavar="RAD_S|auto|rule|search",
+                   help="the DSC variants' link bandwidth w_l [rad/s] for their gain rule; 'rule': the fastest the "
+                        "control period allows; 'search': chosen with the bias rate for the rate and the rating "
                         "by simulating the nominal model (fjr_mujoco/rule_search.py; up to ~12 runs of "
-                        "10 s whatever --duration, cached)")
+                        "10 s whatever --duration, cached); 'auto' (default): the search shipped for this model "
+                        "and run in examples/designs/ when one matches (the shipped arms' defaults), else the rule")
     r.add_argument("--x3-law", default=None,
                    help="backstepping first virtual control: printed (eq. 19), feedforward, scaled or "
                         "feedforward_scaled (the DSC variants' derivation for Theorem 1, docs/theory/derivations.md; "
@@ -134,19 +135,22 @@ def add_parser(sub) -> None:
 
 
 def _bandwidth(text: str):
-    """--link-bandwidth: a positive number [rad/s] or the word 'search'."""
-    if text == "search":
+    """--link-bandwidth: a positive number [rad/s] or one of the words auto, rule, search."""
+    if text in ("auto", "rule", "search"):
         return text
     try:
         return float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number [rad/s] or 'search', got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected a number [rad/s], 'auto', 'rule' or 'search', got {text!r}") \
+            from None
 
 
 def run_spec_from_args(a: argparse.Namespace):
     """The :class:`~fjr_mujoco.run.RunSpec` described by ``fjr run``'s arguments (the namespace stops here): the
     run options of :func:`fjr_mujoco.cli.common.run_spec_from_args`, the gains of --gains-file under --gain."""
-    spec = common_run_spec(a, link_bandwidth=None if a.link_bandwidth == "search" else a.link_bandwidth)
+    bw = a.link_bandwidth
+    spec = common_run_spec(a, link_bandwidth=bw if isinstance(bw, float) else None,
+                           **({"knobs": bw} if bw in ("auto", "rule") else {}))
     return spec.with_gains(tune_cli.gains_file_overrides(a, spec.controller) | gain_pairs(a.gain))
 
 

@@ -46,24 +46,12 @@ class FlexifyReport:
     control_rate: float | None = None  # [Hz] written to the model, or None
 
 
-def flexify(
-    in_path: str | os.PathLike[str],
-    out_path: str | os.PathLike[str],
-    *,
-    stiffness: ParamLike,
-    rotor_inertia: ParamLike,
-    motor_damping: ParamLike = 0.0,
-    joints: Iterable[str] | None = None,
-    timestep: float | None = None,
-    header: str | None = None,
-    **options,
-) -> Path:
+def flexify(in_path: str | os.PathLike[str], out_path: str | os.PathLike[str], **options) -> Path:
     """Write a flexible-joint MJCF model built from a rigid MJCF or URDF arm; returns ``out_path`` as a Path.
 
-    The arguments are those of :func:`build_flexible` (which also returns what it decided)."""
-    return build_flexible(in_path, out_path, stiffness=stiffness, rotor_inertia=rotor_inertia,
-                          motor_damping=motor_damping, joints=joints, timestep=timestep, header=header,
-                          **options).path
+    The keyword arguments are those of :func:`build_flexible` (``stiffness`` and ``rotor_inertia`` required), which
+    also returns what it decided."""
+    return build_flexible(in_path, out_path, **options).path
 
 
 def build_flexible(
