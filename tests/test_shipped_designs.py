@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
+from fjr_mujoco.designs import DESIGNS, ship_ident, ship_key, shipped_choice
 from fjr_mujoco.errors import ConfigError
 from fjr_mujoco.robot import load_robot
-from fjr_mujoco.designs import DESIGNS, ship_ident, ship_key, shipped_choice
 from fjr_mujoco.rule_search import evaluate
 from fjr_mujoco.run import ReferenceSpec, RunSpec, plan_run
 

@@ -41,8 +41,8 @@ def write(models) -> None:
 
 
 def check() -> int:
-    from fjr_mujoco.robot import load_robot
     from fjr_mujoco.designs import ship_ident, ship_key
+    from fjr_mujoco.robot import load_robot
     from fjr_mujoco.run import RunSpec
     bad = 0
     for m in MODELS:
