@@ -1,8 +1,8 @@
 """Controllers: pure control laws mapping (t, measurement, reference) to motor torque. No MuJoCo inside.
 
 Baselines (each with ``X.from_robot(robot, gains=None)`` and ``XGains.for_robot(robot)``): ``pd_gravity``,
-``composite``, ``feedback_linearization``, ``torque_pd``, ``command_filtered`` (model-based: they keep the
-nominal model they were built from) and ``dsc_nonadaptive`` (the paper's law with theta-hat frozen).
+``composite``, ``feedback_linearization``, ``torque_pd``, ``command_filtered``, ``rigid_ct`` (model-based: they
+keep the nominal model they were built from) and ``dsc_nonadaptive`` (the paper's law with theta-hat frozen).
 """
 
 from fjr_mujoco.controllers.base import Controller, ControlOutput, Measurement
@@ -16,6 +16,7 @@ from fjr_mujoco.controllers.feedback_linearization import (
 )
 from fjr_mujoco.controllers.nominal import NominalModel
 from fjr_mujoco.controllers.pd_gravity import PDGravityController, PDGravityGains
+from fjr_mujoco.controllers.rigid_ct import RigidCTController, RigidCTGains
 from fjr_mujoco.controllers.torque_pd import TorquePDController, TorquePDGains
 
 #: Baseline name -> (controller class, gains class); ``cls.from_robot(robot, gains_cls.for_robot(robot))``. The
@@ -28,10 +29,12 @@ BASELINES = {
     "composite": (CompositeController, CompositeGains),
     "feedback_linearization": (FeedbackLinearizationController, FeedbackLinearizationGains),
     "command_filtered": (CommandFilteredController, CommandFilteredGains),
+    "rigid_ct": (RigidCTController, RigidCTGains),
 }
 
 __all__ = ["BASELINES", "CommandFilteredController", "CommandFilteredGains", "CompositeController",
            "CompositeGains", "ControlOutput", "Controller", "DSCController", "DSCGains", "DSCNonadaptiveController",
            "DSCNonadaptiveGains", "DSCOptions", "FeedbackLinearizationController", "FeedbackLinearizationGains",
-           "Measurement", "NominalModel", "PDGravityController", "PDGravityGains", "TorquePDController",
+           "Measurement", "NominalModel", "PDGravityController", "PDGravityGains", "RigidCTController",
+           "RigidCTGains", "TorquePDController",
            "TorquePDGains"]

@@ -1,4 +1,4 @@
-"""Compiled kernels of the five model-based baselines, for the compiled closed loop (:mod:`fjr_mujoco.compiled`).
+"""Compiled kernels of the model-based baselines, for the compiled closed loop (:mod:`fjr_mujoco.compiled`).
 
 Each law is the controller's ``compute`` followed by ``advance``, on the controller's own nominal model: the
 ``pin.Model`` it holds (``controller.nominal.dyn.model``) flattened by
@@ -20,6 +20,7 @@ included). A law is two parts:
 pd_gravity (Tomei 1991)    dyn0: h(qd) by the RNEA at rest
 torque_pd (Albu-Schaeffer) dyn0: h(qd) by the RNEA at rest
 composite (Spong 1987)     dyn0: M(q1) acc + C q1' + h by one RNEA
+rigid_ct                   dyn0: composite's, at the motor angles: M(q2) acc + C q2' + h by one RNEA
 feedback_linearization     dyn0: M (CRBA), C q1' + h, a = M^-1 (...), T_q q1' + T_v q1'' by forward-mode RNEA
                            (exact where Python uses Pinocchio's analytical derivatives), j = M^-1 (...); dyn1:
                            the first-order term T_q v + T_v a + M j at a point of the Taylor path, called for both
@@ -85,6 +86,7 @@ CONSTANTS = {
         ("K", N), ("J", N), ("Bm", N), ("D1", N), ("k1", N), ("k2", N), ("k3", N), ("k4", N), ("w", 1),
         ("filter_input", 1), ("wn", 1), ("zeta", 1),
         ("phi", 6), ("decay", N), ("decay2", N), ("decay3", N))),  # command_filtered_at_period
+    "rigid_ct": Layout("rigid_ct constants", (("J", N), ("D1", N), ("Bm", N), ("kp", N), ("kd", N))),
 }
 #: each law's logged signals (n each), in the controller's order
 SIGNALS = {
@@ -94,6 +96,7 @@ SIGNALS = {
     "feedback_linearization": Layout("feedback_linearization signals", (("z1", N), ("e1", N), ("e2", N), ("e3", N))),
     "command_filtered": Layout("command_filtered signals", tuple((k, N) for k in ("z1", "z2", "z3", "z4", "v1",
                                                                                    "xi1"))),
+    "rigid_ct": Layout("rigid_ct signals", (("z1", N), ("e_motor", N))),
 }
 #: command_filtered's states: the filters' outputs and rates and the compensators, (3, n) each, row-major
 CF_STATE = Layout("command_filtered states", (("xc", "3n"), ("dxc", "3n"), ("xi", "3n")))
@@ -106,6 +109,8 @@ FL_G_Z1, FL_G_E1, FL_G_E2, FL_G_E3 = (SIGNALS["feedback_linearization"].at(k)
 CF_G_Z1, CF_G_Z2, CF_G_Z3, CF_G_Z4, CF_G_V1, CF_G_XI1 = (SIGNALS["command_filtered"].at(k)
                                                          for k in SIGNALS["command_filtered"].names)
 CF_S_XC, CF_S_DXC, CF_S_XI = (CF_STATE.at(k) for k in CF_STATE.names)
+RCT_J, RCT_D1, RCT_BM, RCT_KP, RCT_KD = (CONSTANTS["rigid_ct"].at(k) for k in CONSTANTS["rigid_ct"].names)
+RCT_G_Z1, RCT_G_E_MOTOR = (SIGNALS["rigid_ct"].at(k) for k in SIGNALS["rigid_ct"].names)
 TPD_K, TPD_KP, TPD_KD, TPD_KT = (CONSTANTS["torque_pd"].at(k) for k in ("K", "kp", "kd", "kt"))
 CMP_J, CMP_D1, CMP_BM, CMP_KP, CMP_KD, CMP_KV = (CONSTANTS["composite"].at(k)
                                                  for k in ("J", "D1", "Bm", "kp", "kd", "kv"))
@@ -116,7 +121,7 @@ FL_K, FL_J, FL_BM, FL_D1, FL_K0, FL_K1, FL_K2, FL_K3, FL_STEP = (
 #: the names a glue reads, imported by the generated module that holds it (_law_source)
 _GLUE_NAMES = ("LAW_JIT", "_matvec", "_max_abs", "_parts", "_vec", "at", "joints",
                *(k for k, v in tuple(globals().items())
-                 if k.split("_")[0] in ("PDG", "TPD", "CMP", "FL", "CF") and isinstance(v, int | tuple)))
+                 if k.split("_")[0] in ("PDG", "TPD", "CMP", "FL", "CF", "RCT") and isinstance(v, int | tuple)))
 
 if fd.njit is not None:
     njit = fd.njit
@@ -210,6 +215,25 @@ if fd.njit is not None:
             u[i] = u_s + u_f
             sig[at(CMP_G_U_SLOW, n) + i] = u_s
             sig[at(CMP_G_U_FAST, n) + i] = u_f
+
+    # ---- rigid computed torque on the motor angles (dyn0: composite's q, v, acc -> M acc + C v + h) ----------
+    @njit(**LAW_JIT)
+    def rigid_ct_glue(dyn0, dyn1, t, meas, ref, p, st, u, sig, dt):
+        """RigidCTController.compute. Constants: J, D1, Bm, kp, kd (n each). sig: z1, e_motor."""
+        n, c, X, tau, _, _, _ = _parts(p)
+        J, D1, Bm = joints(c, RCT_J, n), joints(c, RCT_D1, n), joints(c, RCT_BM, n)
+        kp, kd = joints(c, RCT_KP, n), joints(c, RCT_KD, n)
+        q, v = meas[2], meas[3]
+        for i in range(n):
+            e, de = q[i] - ref[0, i], v[i] - ref[1, i]
+            X[i] = q[i]
+            X[n + i] = v[i]
+            X[2 * n + i] = ref[2, i] - kd[i] * de - kp[i] * e
+            sig[at(RCT_G_Z1, n) + i] = meas[0, i] - ref[0, i]
+            sig[at(RCT_G_E_MOTOR, n) + i] = e
+        dyn0(X, tau)
+        for i in range(n):
+            u[i] = tau[i] + J[i] * X[2 * n + i] + (D1[i] + Bm[i]) * v[i]
 
     # ---- feedback linearisation --------------------------------------------------------------------------------
     @njit(**LAW_JIT)
@@ -419,7 +443,7 @@ def _sx_command_filtered(n, dp, ex):
 #: law -> (graph builder, whether K and D1 enter the graphs)
 _SX = {"pd_gravity": (_sx_gravity, False), "torque_pd": (_sx_gravity, False), "composite": (_sx_composite, False),
        "feedback_linearization": (_sx_feedback_linearization, True),
-       "command_filtered": (_sx_command_filtered, True)}
+       "command_filtered": (_sx_command_filtered, True), "rigid_ct": (_sx_composite, False)}
 _MODULES: dict[tuple, tuple] = {}
 
 
@@ -517,6 +541,12 @@ def composite_kernel(c) -> Kernel:
     nm = c.nominal
     return _kernel_for("composite", c, dict(J=nm.J, D1=nm.D1, Bm=nm.Bm, kp=c.kp, kd=c.kd, kv=c.kv), 0, _no_state,
                        _signals("composite", c.n))
+
+
+def rigid_ct_kernel(c) -> Kernel:
+    nm = c.nominal
+    return _kernel_for("rigid_ct", c, dict(J=nm.J, D1=nm.D1, Bm=nm.Bm, kp=c.kp, kd=c.kd), 0, _no_state,
+                       _signals("rigid_ct", c.n))
 
 
 def feedback_linearization_kernel(c) -> Kernel:
