@@ -150,7 +150,7 @@ def main() -> None:
                          f"| {sum(r['workers_seen'] for r in rows)} | {sum(r['orphans'] for r in rows)} | "
                          f"{sum(r['rerun_rc'] == 0 for r in rows)} | {sum(r['identical'] for r in rows)} |")
     lines += ["", "Kill times: after the trial's first pool worker appeared, uniform in [0, 0.95 x (reference wall "
-              "- reference pool start)], numpy default_rng(seed); a compare starts one pool per pair. "
+              "- reference pool start)], numpy default_rng(seed); a compare starts one pool for all its pairs. "
               "'workers seen': pool processes observed as children of the killed process (summed over the trials); "
               f"'orphans': those still running {ORPHAN_WAIT_S:g} s after the kill.", ""]
     OUT.parent.mkdir(parents=True, exist_ok=True)

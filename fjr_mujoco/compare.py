@@ -8,7 +8,10 @@ Like for like by default (:class:`CompareConfig`):
   step, the control period and the rating of each pair are columns of the table, and the header says where they
   differ between the controllers of a model;
 - each controller's gains are its stated defaults (its gain rule, or the paper's printed values), or tuned gains
-  from a gains file (``fjr tune``; ``gains_files``), said in the ``gains`` column;
+  from a gains file (``fjr tune``): one file per controller for every model (``gains_files``), or one file per
+  (model, controller) found in a folder (``gains_dir``: ``DIR/<model>_<controller>.json``, the layout of
+  ``examples/gains/``; a pair without a file keeps its stated defaults; a ``gains_files`` entry wins over the
+  folder), said in the ``gains`` column;
 - every controller runs on the SAME perturbation samples (paired): sample i of every pair draws its parameters
   from ``default_rng([seed, i])`` of the same spec, resolved on the same nominal model, so it is the same perturbed
   plant for every controller (the pairs' values are checked to agree before a paired difference is computed);
@@ -18,8 +21,13 @@ Like for like by default (:class:`CompareConfig`):
 
 Per pair (model, controller) the nominal run is saved as ``runs/<model>/<controller>/nominal.npz`` and the
 samples as a sweep in ``runs/<model>/<controller>/sweep/`` (:mod:`fjr_mujoco.sweep`, resumable). The samples run
-whatever the nominal run did, so that every controller has the same samples. Columns of ``table.csv``
-(:data:`COLUMNS`), every number recomputed from the saved runs by :func:`table_rows`:
+whatever the nominal run did, so that every controller has the same samples. Resumable: a pair's ``status.json``
+carries a key of its settings (:func:`pair_key`: the run spec and the gains file's content); a rerun with the same
+key reuses the saved nominal run and, once all of its samples are saved, the sweep, so a killed compare redoes only
+the unfinished work (a code change is not in the key: use a fresh ``--out`` after one). Every sweep of one compare
+shares one pool of worker processes, so the workers' start-up (imports, compiled laws) is paid once.
+
+Columns of ``table.csv`` (:data:`COLUMNS`), every number recomputed from the saved runs by :func:`table_rows`:
 
 - ``knowledge``: what the controller's gain rule, bounds and law read of the model
   (:meth:`fjr_mujoco.run.RunPlan.model_knowledge`, from the classes' declarations);
@@ -73,6 +81,7 @@ OUTPUT_FILES = ("table.csv", "table.md", "pairs.csv", "timings.csv", "compare.pn
 DEFAULT_SPEC = "default"  # CompareConfig.spec: examples/specs/compare_default.toml
 DEFAULT_SPEC_FILE = "specs/compare_default.toml"  # under the shipped examples (fjr_mujoco.resources)
 DEFAULT_SAMPLES = 50
+MAX_BATCH = 16  # samples per sweep task at most, by default
 DEFAULT_PAIR = ("dsc", "pd_gravity")  # the default adaptive controller (fjr run's) against PD + gravity
 CONFIDENCE = 0.95
 N_RESAMPLES = 9999
@@ -88,7 +97,8 @@ class CompareConfig:
     """A comparison (see the module docstring). spec: a perturbation spec file, :data:`DEFAULT_SPEC` (the shipped
     ``compare_default.toml``) or None (nominal runs only). gains_files: (controller, path) pairs, a gains file of
     ``fjr tune`` per controller (each for every model of the comparison). pairs: (A, B) controller pairs for the
-    paired differences; None: :data:`DEFAULT_PAIR` when both are compared."""
+    paired differences; None: :data:`DEFAULT_PAIR` when both are compared. gains_dir: a folder of gains files
+    named ``<model>_<controller>.json`` (:func:`gains_file_for`)."""
 
     models: tuple[str, ...]
     controllers: tuple[str, ...]
@@ -101,19 +111,36 @@ class CompareConfig:
     control_rate: float | None = None  # [Hz] every run's (fjr_mujoco.run.LoopSpec.control_rate; None: its default)
     torque_limit: str | tuple[float, ...] = "rated"  # fjr_mujoco.run.DriveSpec.torque_limit
     gains_files: tuple[tuple[str, str], ...] = ()
+    gains_dir: str | None = None  # DIR/<model>_<controller>.json per pair (gains_files wins)
     pairs: tuple[tuple[str, str], ...] | None = None
-    batch: int = 16  # samples per sweep task (fjr_mujoco.sweep.run_sweep; the records do not depend on it)
+    batch: int | None = None  # samples per sweep task (run_sweep; the records do not depend on it): task_batch
+
+    @property
+    def task_batch(self) -> int:
+        """Samples per sweep task: ``batch``, or by default the samples in two tasks per worker (at most
+        :data:`MAX_BATCH`), so that a pair's last round of tasks leaves no worker idle for long (50 samples on 2
+        workers: 13 a task, 4 tasks, 2 rounds of 13; 16 a task gives 16 + 16 against 16 + 2)."""
+        if self.batch is not None:
+            return int(self.batch)
+        import os
+        w = self.workers or os.cpu_count() or 1
+        return max(1, min(MAX_BATCH, math.ceil(self.samples / (2 * w))))
 
     def __post_init__(self):
         from fjr_mujoco.sweep.runner import check_seed
         check_seed(self.seed)
         if self.samples < 1:
             raise ConfigError(f"--samples must be >= 1, got {self.samples}")
+        if self.batch is not None and (int(self.batch) != self.batch or self.batch < 1):
+            raise ConfigError(f"--batch must be a whole number >= 1, got {self.batch}")
         files = dict(self.gains_files)
         unknown = [c for c in files if c not in self.controllers]
         if unknown:
             raise ConfigError(f"--gains-file {unknown[0]}={files[unknown[0]]}: controller '{unknown[0]}' is not "
                               f"compared (controllers: {', '.join(self.controllers)})")
+        if self.gains_dir is not None and not Path(self.gains_dir).is_dir():
+            raise ConfigError(f"--gains-dir {self.gains_dir}: not a folder (it holds gains files named "
+                              "MODEL_CONTROLLER.json, as examples/gains/)")
         for a, b in self.pairs or ():
             for c in (a, b):
                 if c not in self.controllers:
@@ -170,6 +197,44 @@ def _run_dir(out: Path, model: str, controller: str) -> Path:
     return out / "runs" / Path(model).stem / controller
 
 
+def gains_file_for(cfg: CompareConfig, model: str, controller: str) -> str | None:
+    """The gains file of one pair: ``cfg.gains_files``' entry for the controller, else
+    ``cfg.gains_dir/<model stem>_<controller>.json`` when that file exists, else None (stated defaults)."""
+    path = dict(cfg.gains_files).get(controller)
+    if path is not None or cfg.gains_dir is None:
+        return path
+    p = Path(cfg.gains_dir) / f"{Path(model).stem}_{controller}.json"
+    return str(p) if p.is_file() else None
+
+
+def pair_key(cfg: CompareConfig, model: str, controller: str) -> str:
+    """What names one pair's saved runs (sha256, 16 hex digits): its run spec (gains applied), the gains file's
+    path and content, and the samples' spec file content and seed. A saved pair with another key is rerun."""
+    import hashlib
+    path = gains_file_for(cfg, model, controller)
+    try:
+        spec = _jsonable(pair_spec(cfg, model, controller).flat())
+    except FjrError as exc:  # a refused pair: its refusal is its identity
+        spec = f"refused: {exc}"
+    h = hashlib.sha256()
+    for part in (json.dumps(spec, sort_keys=True), str(path),
+                 Path(path).read_bytes() if path is not None else b"",
+                 Path(cfg.spec_path).read_bytes() if cfg.spec_path is not None else b"", str(cfg.seed)):
+        h.update(part if isinstance(part, bytes) else part.encode())
+        h.update(b"\0")
+    return h.hexdigest()[:16]
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return str(obj)
+    return obj
+
+
 def pair_spec(cfg: CompareConfig, model: str, controller: str):
     """The :class:`~fjr_mujoco.run.RunSpec` of one pair, the controller's gains file applied (read by
     :func:`fjr_mujoco.tune.load_gains_file`, as ``fjr run --gains-file``; a gain the controller does not have is
@@ -177,22 +242,44 @@ def pair_spec(cfg: CompareConfig, model: str, controller: str):
     from fjr_mujoco.run import RunSpec
     spec = RunSpec.from_options(model, controller=controller, duration=cfg.duration, max_steps=math.inf,
                                 control_rate=cfg.control_rate, torque_limit=cfg.torque_limit)
-    path = dict(cfg.gains_files).get(controller)
+    path = gains_file_for(cfg, model, controller)
     if path is None:
         return spec
     from fjr_mujoco.tune import gains_file_spec
     return gains_file_spec(spec, path)
 
 
-def run_pair(cfg: CompareConfig, model: str, controller: str, out: Path, *, progress: bool = False) -> dict:
-    """Run one (model, controller) pair into ``out/runs/...``; returns its status record (also saved there)."""
+def _resumable(rdir: Path, key: str) -> dict | None:
+    """The saved status record of a pair with this key whose nominal run is saved (or that was not run). A pair
+    saved with another key (other settings or gains) loses its samples, which belong to those settings."""
+    try:
+        rec = json.loads((rdir / "status.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    if rec.get("key") != key:
+        import shutil
+        shutil.rmtree(rdir / "sweep", ignore_errors=True)
+        return None
+    if rec["status"] != "not run" and not ((rdir / "nominal.npz").is_file() and (rdir / "timing.json").is_file()):
+        return None
+    return rec
+
+
+def run_pair(cfg: CompareConfig, model: str, controller: str, out: Path, *, progress: bool = False,
+             executor=None) -> dict:
+    """Run one (model, controller) pair into ``out/runs/...`` (resuming what a run with the same
+    :func:`pair_key` saved); returns its status record (also saved there). ``executor``: the sweep's worker pool
+    (None: the sweep makes its own)."""
     from fjr_mujoco.run import build_run, plan_run
     rdir = _run_dir(out, model, controller)
     rdir.mkdir(parents=True, exist_ok=True)
-    for stale in ("nominal.npz", "timing.json"):  # a previous run's, which this one may not replace
-        (rdir / stale).unlink(missing_ok=True)
-    path = dict(cfg.gains_files).get(controller)
-    rec: dict = {"model": model, "controller": controller,
+    key = pair_key(cfg, model, controller)
+    saved = _resumable(rdir, key)
+    if saved is not None and (saved["status"] == "not run" or cfg.spec_path is None
+                              or saved.get("perturbed", {}).get("samples") == cfg.samples):
+        return saved  # nothing left to do
+    path = gains_file_for(cfg, model, controller)
+    rec: dict = {"model": model, "controller": controller, "key": key,
                  "gains": f"tuned: {path}" if path is not None else "stated defaults"}
     try:
         plan = plan_run(pair_spec(cfg, model, controller))
@@ -209,18 +296,25 @@ def run_pair(cfg: CompareConfig, model: str, controller: str, out: Path, *, prog
                                           f"{cfg.duration:g} s (over the budget of {cfg.max_steps:.3g} steps)")
         write_json(rdir / "status.json", rec)
         return rec
-    run = build_run(plan)
-    rec["knowledge"] = plan.model_knowledge(run.controller)
-    r = run.simulate(meta={"compare": {"model": model, "controller": controller}})
-    r.save(rdir / "nominal.npz")
-    write_json(rdir / "timing.json", {"compute_us": compute_cost_us(run, r)})  # wall clock: not in status.json
-    if r.diverged:
-        dv = r.divergence
-        rec.update(status="diverged", note=f"diverged at t = {dv['time']:.4g} s ({dv['signal']}, {dv['reason']})")
-    elif r.interrupted:
-        raise KeyboardInterrupt
+    if saved is not None:  # the nominal run is saved: only the samples are left
+        rec = {k: v for k, v in saved.items() if k != "perturbed"}
     else:
-        rec.update(status="ok", note="")
+        for stale in ("nominal.npz", "timing.json"):  # a previous run's, which this one may not replace
+            (rdir / stale).unlink(missing_ok=True)
+        run = build_run(plan)
+        rec["knowledge"] = plan.model_knowledge(run.controller)
+        r = run.simulate(meta={"compare": {"model": model, "controller": controller}})
+        if r.interrupted:
+            raise KeyboardInterrupt
+        r.save(rdir / "nominal.npz")
+        write_json(rdir / "timing.json", {"compute_us": compute_cost_us(run, r)})  # wall clock: not in status.json
+        if r.diverged:
+            dv = r.divergence
+            rec.update(status="diverged",
+                       note=f"diverged at t = {dv['time']:.4g} s ({dv['signal']}, {dv['reason']})")
+        else:
+            rec.update(status="ok", note="")
+        write_json(rdir / "status.json", rec)  # the nominal run is done: a rerun resumes from here
     if cfg.spec_path is not None:  # every controller runs the samples, whatever its nominal run did: paired
         from fjr_mujoco.run import RunSpec
         from fjr_mujoco.sweep import SweepConfig, load_spec, run_sweep
@@ -231,7 +325,7 @@ def run_pair(cfg: CompareConfig, model: str, controller: str, out: Path, *, prog
                                    control_rate=cfg.control_rate, torque_limit=cfg.torque_limit, gain=s.gain)
         sweep = SweepConfig(run=run, spec=load_spec(cfg.spec_path), seed=cfg.seed)
         summary = run_sweep(sweep, cfg.samples, rdir / "sweep", workers=cfg.workers, progress=progress,
-                            figures=False, batch=cfg.batch)
+                            figures=False, batch=cfg.task_batch, executor=executor)
         rec["perturbed"] = {"success_rate": summary["success_rate"], "samples": summary["samples"],
                             "ok": summary["ok"]}
     write_json(rdir / "status.json", rec)
@@ -368,6 +462,32 @@ def rows_csv(rows: list[dict], columns: tuple[str, ...] = COLUMNS) -> str:
     return buf.getvalue()
 
 
+_INT_COLUMNS = ("samples", "successes", "a_ok", "b_ok", "both_ok")
+_TEXT_COLUMNS = ("model", "controller", "knowledge", "gains", "torque_limit", "status", "note", "a", "b", "statistic",
+                 "method")
+
+
+def read_rows_csv(text: str) -> list[dict]:
+    """The rows of a ``table.csv`` or ``pairs.csv`` (:func:`rows_csv`'s inverse: an empty cell is None, counts are
+    ints, True/False are bools, the other numbers floats, exactly: :func:`rows_csv` writes repr())."""
+    out = []
+    for r in csv.DictReader(io.StringIO(text)):
+        row = {}
+        for k, v in r.items():
+            if v == "":
+                row[k] = None
+            elif k in _TEXT_COLUMNS:
+                row[k] = v
+            elif v in ("True", "False"):
+                row[k] = v == "True"
+            elif k in _INT_COLUMNS:
+                row[k] = int(v)
+            else:
+                row[k] = float(v)
+        out.append(row)
+    return out
+
+
 def _differences(rows: list[dict]) -> list[str]:
     """Sentences naming the settings that differ between the controllers of a model (dt, control period,
     rating, gains)."""
@@ -454,18 +574,29 @@ def plot_compare(rows: list[dict], path: Path) -> Path:
     return _save(fig, path)
 
 
+def _report(rec: dict, model: str, controller: str) -> None:
+    print(f"fjr compare: {Path(model).stem} / {controller}: {rec['status']}"
+          + (f" ({rec['note']})" if rec.get("note") else "")
+          + (f"; {rec['perturbed']['ok']} of {rec['perturbed']['samples']} samples ran to the end"
+             if "perturbed" in rec else ""), flush=True)
+
+
 def run_compare(cfg: CompareConfig, out: str | Path, *, progress: bool = False) -> list[dict]:
-    """Run every pair (resuming nothing: each nominal run is rerun; their sweeps resume) and write table.md,
-    table.csv, pairs.csv, timings.csv, compare.png, compare.json. The output folder is checked before any work."""
+    """Run every pair (resuming what a killed run with the same settings saved: :func:`run_pair`) and write
+    table.md, table.csv, pairs.csv, timings.csv, compare.png, compare.json. The output folder is checked before any
+    work."""
     from fjr_mujoco.atomic import check_dir_target
     out = Path(out)
     check_dir_target(out, what="compare output folder", files=OUTPUT_FILES)
     pairs = [(m, c) for m in cfg.models for c in cfg.controllers]
-    for m, c in pairs:
-        rec = run_pair(cfg, m, c, out, progress=progress)
-        print(f"fjr compare: {Path(m).stem} / {c}: {rec['status']}" + (f" ({rec['note']})" if rec.get("note") else "")
-              + (f"; {rec['perturbed']['ok']} of {rec['perturbed']['samples']} samples ran to the end"
-                 if "perturbed" in rec else ""), flush=True)
+    from fjr_mujoco.sweep.runner import _make_executor
+    pool = _make_executor(cfg.workers, None)[0] if cfg.spec_path is not None else None
+    try:
+        for m, c in pairs:
+            _report(run_pair(cfg, m, c, out, progress=progress, executor=pool), m, c)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
     rows = table_rows(out, pairs, cfg.samples)
     prs = pair_rows(out, cfg)
     write_text(out / "table.csv", rows_csv(rows))
@@ -482,5 +613,6 @@ def run_compare(cfg: CompareConfig, out: str | Path, *, progress: bool = False) 
 
 __all__ = ["COLUMNS", "DEFAULT_PAIR", "DEFAULT_SAMPLES", "DEFAULT_SPEC", "OUTPUT_FILES", "PAIR_COLUMNS",
            "TIMING_COLUMNS", "CompareConfig", "check_paired", "compute_cost_us", "control_energy",
-           "default_spec_path", "pair_rows", "pair_spec", "perturbed_stats", "plot_compare", "run_compare",
-           "run_pair", "rows_csv", "rows_markdown", "sample_records", "table_rows", "timings_csv"]
+           "default_spec_path", "gains_file_for", "pair_key", "pair_rows", "pair_spec", "perturbed_stats",
+           "plot_compare", "read_rows_csv", "run_compare", "run_pair", "rows_csv", "rows_markdown", "sample_records",
+           "table_rows", "timings_csv"]

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from fjr_mujoco.cli import main
-from fjr_mujoco.compare import CompareConfig, control_energy, run_compare
+from fjr_mujoco.compare import CompareConfig, control_energy, gains_file_for, pair_spec, run_compare
 from fjr_mujoco.errors import ConfigError
 from fjr_mujoco.result import Result, metrics
 from fjr_mujoco.stats import median, p90, paired_bootstrap, wilson_interval
@@ -137,7 +137,7 @@ def test_knowledge_column_comes_from_the_classes(compared):
 
 def test_tables_are_byte_reproducible(compared, tmp_path):
     out, rows, cfg = compared
-    # rerun into a copy of the folder: the samples are resumed (kept), the nominal runs redone: identical files
+    # rerun into a copy of the folder: every pair is resumed (kept): identical files
     import shutil
     again = tmp_path / "again"
     shutil.copytree(out, again)
@@ -246,3 +246,99 @@ def test_default_spec_resolves_on_every_joint_with_model_relative_ranges():
     # the single link has no rating: its friction is fixed at 0, and the resolved spec says why
     assert one["joint1.rotor_friction"].kind == "fixed" and one["joint1.rotor_friction"].args["value"] == 0.0
     assert "not finite" in one["joint1.rotor_friction"].args["scaled_by"]
+
+
+def test_gains_dir_gives_each_pair_its_own_file(tmp_path):
+    d = tmp_path / "gains"
+    d.mkdir()
+    own = _gains_file(d / "single_link_pd_gravity.json", {"kp": 7.5, "kd": 1.25})
+    other = _gains_file(d / "two_link_paper_pd_gravity.json", {"kp": 3.0}, model="two_link_paper")
+    cfg = CompareConfig(models=("single_link", "two_link_paper"), controllers=("pd_gravity", "dsc"), spec=None,
+                        gains_dir=str(d))
+    # the file named after the model AND the controller; no file: the stated defaults
+    assert gains_file_for(cfg, "single_link", "pd_gravity") == str(own)
+    assert gains_file_for(cfg, "two_link_paper", "pd_gravity") == str(other)
+    assert gains_file_for(cfg, "single_link", "dsc") is None
+    assert dict(pair_spec(cfg, "single_link", "pd_gravity").gain) == {"kp": 7.5, "kd": 1.25}
+    assert dict(pair_spec(cfg, "two_link_paper", "pd_gravity").gain) == {"kp": 3.0}
+    assert pair_spec(cfg, "single_link", "dsc").gain == ()
+    # a --gains-file of the controller wins over the folder, for every model
+    single = _gains_file(tmp_path / "pd.json", {"kp": 2.0})
+    both = CompareConfig(models=("single_link",), controllers=("pd_gravity",), spec=None, gains_dir=str(d),
+                         gains_files=(("pd_gravity", str(single)),))
+    assert gains_file_for(both, "single_link", "pd_gravity") == str(single)
+    with pytest.raises(ConfigError, match="--gains-dir .*nowhere: not a folder"):
+        CompareConfig(models=("single_link",), controllers=("dsc",), gains_dir=str(tmp_path / "nowhere"))
+    rc = main(["compare", "--models", "single_link", "--controllers", "pd_gravity", "dsc", "--duration", "0.3",
+               "--spec", "none", "--gains-dir", str(d), "--out", str(tmp_path / "cmp")])
+    table = {row["controller"]: row for row in _table(tmp_path / "cmp")}
+    assert rc == 0 and table["pd_gravity"]["gains"] == f"tuned: {own}" and table["dsc"]["gains"] == "stated defaults"
+
+
+def _stamp(path: Path) -> tuple[int, int]:
+    st = path.stat()  # every file is written by an atomic rename: a rewrite changes the inode and the mtime
+    return st.st_ino, st.st_mtime_ns
+
+
+def test_a_rerun_reuses_the_saved_pairs_and_redoes_only_a_changed_or_unfinished_one(tmp_path):
+    d = tmp_path / "gains"
+    d.mkdir()
+    gfile = _gains_file(d / "single_link_pd_gravity.json", {"kp": 7.5, "kd": 1.25})
+    cfg = CompareConfig(models=("single_link",), controllers=("pd_gravity", "dsc"), duration=0.3, samples=2,
+                        workers=1, gains_dir=str(d))
+    out = tmp_path / "cmp"
+    run_compare(cfg, out)
+    runs = out / "runs/single_link"
+    files = [runs / c / f for c in cfg.controllers for f in ("nominal.npz", "sweep/sweep.json")]
+    before = {f: _stamp(f) for f in files}
+    table = (out / "table.csv").read_bytes()
+    run_compare(cfg, out)  # nothing changed: nothing rerun, the same table
+    assert {f: _stamp(f) for f in files} == before
+    assert (out / "table.csv").read_bytes() == table
+    # a pair killed before its status was saved is redone; the other is kept
+    (runs / "dsc/status.json").unlink()
+    run_compare(cfg, out)
+    assert _stamp(runs / "dsc/nominal.npz") != before[runs / "dsc/nominal.npz"]
+    assert _stamp(runs / "pd_gravity/nominal.npz") == before[runs / "pd_gravity/nominal.npz"]
+    assert (out / "table.csv").read_bytes() == table  # bit-reproducible runs: the same numbers
+    # new content in a gains file changes its pair's key: that pair is rerun, samples included, with the new gains
+    _gains_file(gfile, {"kp": 5.0, "kd": 1.25})
+    run_compare(cfg, out)
+    assert _stamp(runs / "pd_gravity/nominal.npz") != before[runs / "pd_gravity/nominal.npz"]
+    assert Result.load(runs / "pd_gravity/nominal.npz").meta["run"]["spec"]["gain"] == [["kd", 1.25], ["kp", 5.0]]
+    assert json.loads((runs / "pd_gravity/sweep/sweep.json").read_text())["gain"] == [["kd", 1.25], ["kp", 5.0]]
+
+
+def test_the_full_table_page_is_the_table_of_its_saved_csv():
+    """docs/results/compare_full.md holds fjr compare's table of docs/results/compare_full/table.csv and pairs.csv
+    (copied from the saved runs' folder by experiments/compare_full.py; that the csv equals the saved runs is
+    test_table_numbers_equal_the_saved_runs' and test_interval_columns_equal_the_stats_on_the_saved_samples'
+    claim): no number of the page is typed by hand."""
+    from fjr_mujoco.compare import read_rows_csv, rows_markdown
+    data = ROOT / "docs/results/compare_full"
+    page = (ROOT / "docs/results/compare_full.md").read_text()
+    conf = json.loads((data / "compare.json").read_text())["config"]
+    tl = conf["torque_limit"]
+    cfg = CompareConfig(models=tuple(conf["models"]), controllers=tuple(conf["controllers"]),
+                        duration=conf["duration"], spec=conf["spec"], samples=conf["samples"], seed=conf["seed"],
+                        control_rate=conf["control_rate"], torque_limit=tl if isinstance(tl, str) else tuple(tl),
+                        pairs=tuple(tuple(p) for p in conf["pairs"]))
+    rows = read_rows_csv((data / "table.csv").read_text())
+    prs = read_rows_csv((data / "pairs.csv").read_text())
+    assert cfg.samples >= 50 and len(rows) == len(cfg.models) * len(cfg.controllers)
+    assert rows_markdown(rows, cfg, prs) in page
+    # one number changed (the first finite median, by 10 %: a 3-digit table shows it) is no longer the page's table
+    i = next(k for k, r in enumerate(rows) if r["max_abs_error_p50"] not in (None, math.inf))
+    rows[i]["max_abs_error_p50"] *= 1.1
+    assert rows_markdown(rows, cfg, prs) not in page
+
+
+def test_default_task_batch_splits_a_pairs_samples_evenly_over_the_workers():
+    base = {"models": ("single_link",), "controllers": ("dsc",), "spec": None}
+    # 50 samples on 2 workers: ceil(50 / 4) = 13 a task (2 rounds of 13, against 16 + 16 and 16 + 2 at 16)
+    assert CompareConfig(**base, samples=50, workers=2).task_batch == 13
+    assert CompareConfig(**base, samples=50, workers=1).task_batch == 16  # capped at MAX_BATCH
+    assert CompareConfig(**base, samples=3, workers=4).task_batch == 1
+    assert CompareConfig(**base, samples=50, workers=2, batch=5).task_batch == 5  # an explicit --batch wins
+    with pytest.raises(ConfigError, match="--batch must be a whole number >= 1, got 0"):
+        CompareConfig(**base, batch=0)

@@ -53,8 +53,13 @@ def add_parser(sub) -> None:
                    help="tuned gains of one controller (a gains file of 'fjr tune', read as 'fjr run --gains-file' "
                         "reads it, for every model); repeatable, one per controller; the table says which gains "
                         "were tuned")
-    c.add_argument("--batch", type=int, default=16, metavar="N",
-                   help="samples per worker task (as fjr sweep --batch; the results are the same)")
+    c.add_argument("--gains-dir", default=None, metavar="DIR",
+                   help="a folder of gains files named MODEL_CONTROLLER.json (as examples/gains/): each pair uses "
+                        "its own file when there is one, else its stated defaults (said in the table); a "
+                        "--gains-file for a controller wins over the folder")
+    c.add_argument("--batch", type=int, default=None, metavar="N",
+                   help="samples per worker task (as fjr sweep --batch; the results are the same; default: the "
+                        "samples in two tasks per worker, at most 16)")
     c.add_argument("--seed", type=int, default=0, help="seed of the perturbation samples (default 0)")
     c.add_argument("--max-steps", type=float, default=2e7,
                    help="pairs needing more physics steps than this are listed as not run (default 2e7)")
@@ -95,7 +100,7 @@ def cmd(a: argparse.Namespace) -> int:
             if len(names) != 2 or not all(names):
                 raise ConfigError(f"--pair expects A,B (two controller names), got '{item}'")
             pairs.append(tuple(names))
-    if a.batch < 1:
+    if a.batch is not None and a.batch < 1:
         raise ConfigError(f"--batch must be >= 1, got {a.batch}")
     if a.samples < 1:
         raise ConfigError(f"--samples must be >= 1, got {a.samples}")
@@ -108,12 +113,16 @@ def cmd(a: argparse.Namespace) -> int:
     out = Path(a.out)
     cfg = CompareConfig(models=models, controllers=controllers, duration=a.duration, spec=spec, samples=a.samples,
                         seed=a.seed, max_steps=a.max_steps, workers=a.workers, gains_files=tuple(files.items()),
+                        gains_dir=a.gains_dir,
                         pairs=None if pairs is None else tuple(pairs), batch=a.batch,
                         **{k: v for k, v in run_options(a).items() if k in ("control_rate", "torque_limit")})
-    from fjr_mujoco.compare import pair_spec
+    from fjr_mujoco.compare import gains_file_for, pair_spec
     from fjr_mujoco.errors import FjrError
-    for ctl, path in files.items():  # every gains file read and checked before any run (one line: file and gain)
-        for m in models:
+    for m in models:  # every gains file read and checked before any run (one line: file and gain)
+        for ctl in controllers:
+            path = gains_file_for(cfg, m, ctl)
+            if path is None:
+                continue
             try:
                 pair_spec(cfg, m, ctl)
             except FjrError as exc:
