@@ -321,11 +321,13 @@ def make_sampler(cfg: TuneConfig, space: tuple[SearchParam, ...]):
     return TrialSeededSampler(make, cfg.seed)
 
 
-def fail_stale_trials(study) -> list[int]:
+def fail_stale_trials(study, *, orphaned_before=None) -> list[int]:
     """Mark FAIL the RUNNING trials whose worker process (host:pid, recorded when the trial started) is gone:
-    on this host, a pid that no longer exists; a trial that never recorded its worker and started over 60 s
-    ago; an enqueued one (the default gains) is enqueued again. Returns their numbers. Trials of live workers
-    (this host) and of other hosts are left alone."""
+    on this host, a pid that no longer exists; a trial that never recorded its worker (its process killed between
+    Optuna creating it and the sampler's ``before_trial``, a window of milliseconds) and started over 60 s ago, or
+    before ``orphaned_before`` (a time the caller knows every live worker has long passed that window: the start
+    of a worker that has since run trials); an enqueued one (the default gains) is enqueued again. Returns their
+    numbers. Trials of live workers (this host) and of other hosts are left alone."""
     import datetime
 
     from optuna.trial import TrialState
@@ -335,7 +337,8 @@ def fail_stale_trials(study) -> list[int]:
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         who = t.system_attrs.get(_WORKER_ATTR)
         if who is None:
-            dead = t.datetime_start is not None and (now - t.datetime_start).total_seconds() > 60
+            dead = t.datetime_start is not None and ((now - t.datetime_start).total_seconds() > 60 or (
+                orphaned_before is not None and t.datetime_start < orphaned_before))
         else:
             h, _, pid = who.rpartition(":")
             dead = h == host and not _pid_alive(int(pid))
@@ -391,6 +394,8 @@ def run_worker(cfg: TuneConfig, storage_path: str, *, stop_after: int | None = N
     space = search_space(base.gains, spread=cfg.spread, params=cfg.params)
     storage = _storage(storage_path)
     study = open_study(cfg, storage, space)
+    import datetime
+    started = datetime.datetime.now()
     fail_stale_trials(study)
 
     def objective(trial):
@@ -404,6 +409,8 @@ def run_worker(cfg: TuneConfig, storage_path: str, *, stop_after: int | None = N
     while _complete(study) < cfg.budget and (stop_after is None or ran < stop_after):
         study.optimize(objective, n_trials=1)
         ran += 1
+    if ran:  # a trial left without its worker before this one started (a kill in Optuna's window): not live
+        fail_stale_trials(study, orphaned_before=started)
     return ran
 
 

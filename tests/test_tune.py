@@ -118,6 +118,24 @@ def test_resume_after_a_killed_trial_loses_nothing_and_matches_the_uninterrupted
     assert [t.number for t in failed] == [killed.number]
 
 
+def test_trial_orphaned_before_its_worker_was_recorded_is_failed_by_the_next_worker(tmp_path):
+    """A kill between Optuna creating a trial and the sampler recording its worker leaves a RUNNING trial with no
+    owner (seen once under load 15: the kill -9 test below then found it RUNNING). The next worker fails it when it
+    is done: it was created before that worker started, and any live worker records itself within milliseconds.
+    Without ``orphaned_before`` it stays RUNNING for 60 s (the age rule alone)."""
+    import optuna
+    cfg = TuneConfig(spec=SPEC, budget=3, seed=5, n_startup_trials=3)
+    db = tmp_path / "o.db"
+    assert run_worker(cfg, str(db), stop_after=1) == 1
+    study, _ = _trials(db, cfg)
+    orphan = study._storage.create_new_trial(study._study_id)  # RUNNING, no fjr:worker attribute
+    run_worker(cfg, str(db))
+    study, done = _trials(db, cfg)
+    assert len(done) == 3
+    states = {t._trial_id: t.state for t in study.get_trials()}
+    assert states[orphan] == optuna.trial.TrialState.FAIL
+
+
 def test_kill_9_mid_study_then_rerun_completes_the_budget(tmp_path):
     out, db = tmp_path / "g.json", tmp_path / "g.db"
     cmd = [sys.executable, "-m", "fjr_mujoco.cli", "tune", "single_link", "--controller", "pd_gravity",
