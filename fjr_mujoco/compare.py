@@ -110,6 +110,7 @@ class CompareConfig:
     workers: int | None = None
     control_rate: float | None = None  # [Hz] every run's (fjr_mujoco.run.LoopSpec.control_rate; None: its default)
     torque_limit: str | tuple[float, ...] = "rated"  # fjr_mujoco.run.DriveSpec.torque_limit
+    actuator_delay: float = 0.0  # [s] fjr_mujoco.run.DriveSpec.actuator_delay
     gains_files: tuple[tuple[str, str], ...] = ()
     gains_dir: str | None = None  # DIR/<model>_<controller>.json per pair (gains_files wins)
     pairs: tuple[tuple[str, str], ...] | None = None
@@ -241,7 +242,8 @@ def pair_spec(cfg: CompareConfig, model: str, controller: str):
     refused naming the file and the gain)."""
     from fjr_mujoco.run import RunSpec
     spec = RunSpec.from_options(model, controller=controller, duration=cfg.duration, max_steps=math.inf,
-                                control_rate=cfg.control_rate, torque_limit=cfg.torque_limit)
+                                control_rate=cfg.control_rate, torque_limit=cfg.torque_limit,
+                                actuator_delay=cfg.actuator_delay)
     path = gains_file_for(cfg, model, controller)
     if path is None:
         return spec
@@ -322,7 +324,8 @@ def run_pair(cfg: CompareConfig, model: str, controller: str, out: Path, *, prog
         run = RunSpec.from_options(model, controller=controller, duration=cfg.duration, initial=plan.initial,
                                    transient=plan.transient, gains=s.gains,
                                    dsc_law=plan.dsc_options.law if plan.dsc_options else None,
-                                   control_rate=cfg.control_rate, torque_limit=cfg.torque_limit, gain=s.gain)
+                                   control_rate=cfg.control_rate, torque_limit=cfg.torque_limit, gain=s.gain,
+                                   actuator_delay=cfg.actuator_delay)
         sweep = SweepConfig(run=run, spec=load_spec(cfg.spec_path), seed=cfg.seed)
         summary = run_sweep(sweep, cfg.samples, rdir / "sweep", workers=cfg.workers, progress=progress,
                             figures=False, batch=cfg.task_batch, executor=executor)
@@ -509,6 +512,7 @@ def rows_markdown(rows: list[dict], cfg: CompareConfig, pairs: list[dict] | None
              + (f"{cfg.control_rate:g} Hz" if cfg.control_rate is not None else "the model's default (fjr run's)")
              + "; torque limit: " + (cfg.torque_limit if isinstance(cfg.torque_limit, str)
                                      else ",".join(f"{v:g}" for v in cfg.torque_limit) + " N m")
+             + (f"; actuator delay: {cfg.actuator_delay:g} s (MuJoCo's)" if cfg.actuator_delay > 0 else "")
              + ". Samples: " + (f"{cfg.samples} of {spec} (seed {cfg.seed}), the same samples for every controller "
                                 "(paired)." if cfg.spec_path else "none (nominal runs only)."), "",
              "Success: the sample ran to the end without diverging (95 % Wilson interval). max abs z1: median and 90th "

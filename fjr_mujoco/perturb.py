@@ -26,6 +26,10 @@ link_mass_scale      factor on ``body_mass`` and ``body_inertia`` of the link   
 link_mass            ``body_mass`` of the link body (inertia about the COM kept) kg
 link_inertia_scale   factor on ``body_inertia`` (about the COM) of the link body -
 com_x, com_y, com_z  offset added to ``body_ipos`` of the link body (body frame) m
+actuator_delay       ``actuator_delay`` of ``<joint>_motor``: MuJoCo applies its   s
+                     command this late; the model must carry a history buffer
+                     that holds it (``RunSpec.drive.delay_buffer``, which a
+                     sweep sizes for its spec's largest delay)
 rotor_body_inertia   the rotor as a real body: ``dof_armature`` of the rotor set  kg m^2
                      to 0 and the rotor body given inertia J about its axis and
                      J/2 about the two transverse axes (a disc)
@@ -84,6 +88,7 @@ PARAMETERS: dict[str, str] = {
     "com_y": "m",
     "com_z": "m",
     "rotor_body_inertia": "kg m^2",
+    "actuator_delay": "s",
 }
 PAYLOAD_PARAMETERS: dict[str, str] = {"mass": "kg", "x": "m", "y": "m", "z": "m"}
 DISTURBANCE_PARAMETERS: dict[str, str] = {
@@ -116,6 +121,7 @@ FIELDS: dict[str, frozenset[str]] = {
     "link_inertia_scale": frozenset({"body_inertia"}),
     "com_x": frozenset({"body_ipos"}), "com_y": frozenset({"body_ipos"}), "com_z": frozenset({"body_ipos"}),
     "rotor_body_inertia": frozenset({"dof_armature", "body_inertia", "body_iquat"}),
+    "actuator_delay": frozenset({"actuator_delay"}),
     "payload.mass": frozenset({"body_mass", "body_ipos", "body_inertia", "body_iquat"}),
 }
 
@@ -159,6 +165,8 @@ def nominal_value(robot: RobotModel, name: str) -> float:
         return float(m.dof_armature[robot.rotor_dof[i]])
     if param == "rotor_body_inertia":
         return float(robot.rotor_inertia[i])
+    if param == "actuator_delay":
+        return float(m.actuator_delay[robot.actuator_id[i]])
     if param == "motor_damping":
         return float(m.dof_damping[robot.rotor_dof[i]])
     if param == "link_damping":
@@ -216,7 +224,7 @@ def _set_tensor(m: mujoco.MjModel, b: int, inertia: np.ndarray) -> None:
 #: reused model equals a fresh copy on every field after any sequence of changes.
 CHANGED_FIELDS = ("tendon_stiffness", "tendon_stiffnesspoly", "dof_frictionloss", "actuator_ctrllimited",
                   "actuator_forcelimited", "actuator_forcerange", "dof_armature", "dof_damping", "body_mass",
-                  "body_inertia", "body_ipos", "body_iquat")
+                  "body_inertia", "body_ipos", "body_iquat", "actuator_delay")
 
 
 def reset_changes(robot: RobotModel, into: mujoco.MjModel) -> None:
@@ -269,6 +277,15 @@ def apply_changes(robot: RobotModel, changes: Mapping[str, float], *,
             m.actuator_ctrllimited[a] = 0  # the rating is the force range alone (no second clamp on ctrl)
             m.actuator_forcelimited[a] = 1
             m.actuator_forcerange[a] = (-v, v)
+        elif param == "actuator_delay":
+            a = int(robot.actuator_id[i])
+            dt = float(m.opt.timestep)
+            room = (int(m.actuator_history[a, 0]) - 2) * dt  # robot.with_actuator_delay's buffer: delay / dt + 2
+            if v > 0 and not v <= room * (1 + 1e-9):
+                raise ConfigError(f"perturbation '{name}' = {v:g} s: the motor's history buffer holds delays up "
+                                  f"to {max(room, 0.0):g} s ({int(m.actuator_history[a, 0])} samples at dt = {dt:g} "
+                                  "s); a run sizes it with delay_buffer (a sweep: for its spec's largest delay)")
+            m.actuator_delay[a] = v
         elif param == "rotor_inertia":
             if f"{robot.joint_names[i]}.rotor_body_inertia" in vals:
                 raise ConfigError(f"perturbation '{name}': cannot be combined with "

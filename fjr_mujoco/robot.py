@@ -148,14 +148,17 @@ class RobotModel:
             m.actuator_forcerange[a] = (-lim[i], lim[i]) if finite else (0.0, 0.0)
         return self.with_model(m)
 
-    def with_actuator_delay(self, delay: float) -> RobotModel:
+    def with_actuator_delay(self, delay: float, *, buffer: float = 0.0) -> RobotModel:
         """A copy recompiled from its MJCF file whose motors apply ``ctrl`` ``delay`` seconds late (MuJoCo's
-        actuator ``delay`` with a history buffer of ceil(delay / dt) + 2 samples, zero-order interpolation), at
+        actuator ``delay`` with a history buffer of ceil(max(delay, buffer) / dt) + 2 samples, zero-order
+        interpolation; MuJoCo needs at least delay / dt samples and applies a wrong, earlier command with fewer: the
+        buffer lets a perturbation raise ``actuator_delay`` of the compiled model up to ``buffer``), at
         this model's time step and torque limits. Other edits of the compiled model are not carried over: the
         model must be as loaded, apart from its time step and limits (a paper case or a perturbed model is
         refused by the run builder)."""
-        if not (math.isfinite(delay) and delay >= 0):
-            raise ConfigError(f"{self.source}: actuator delay must be >= 0 s and finite, got {delay}")
+        if not (math.isfinite(delay) and delay >= 0) or not (math.isfinite(buffer) and buffer >= 0):
+            raise ConfigError(f"{self.source}: actuator delay and its buffer must be >= 0 s and finite, got {delay}, "
+                              f"{buffer}")
         if self.path is None:
             raise ConfigError("an actuator delay needs a model loaded from a file (it is recompiled from it)")
         spec = mujoco.MjSpec.from_file(str(self.path))
@@ -172,7 +175,8 @@ class RobotModel:
             act.forcerange = m.actuator_forcerange[a].copy()
             if delay > 0:
                 act.delay = float(delay)
-                act.nsample = int(math.ceil(delay / dt - 1e-9)) + 2
+            if max(delay, buffer) > 0:
+                act.nsample = int(math.ceil(max(delay, buffer) / dt - 1e-9)) + 2
         return index_robot(_compile_with_userdata(spec), self.path)
 
     @property

@@ -49,6 +49,8 @@ MODEL_BOUNDS = ("design", "paper")  # without --case: designed from the model, o
 #: whose command reaches the rating; "spring_bias_gravity" adds the nominal gravity feed-forward K^-1 h(qd) in x3*
 #: (model-based: reads h; Python loop only).
 DRIVE_TERMS = ("none", "spring_bias", "spring_bias_gravity")
+#: DSCSpec.command_limits: none, or the rotor filter input limited to margin x rating / K ("Command limits")
+COMMAND_LIMITS = ("none", "rated")
 DEFAULT_BLEND = 2.0  # [s] the soft start from rest on an arm (RunSpec.blend; reference.Blended)
 #: Where a derived DSC variant's two rule knobs (link bandwidth, bias rate) come from when neither is given
 #: (``RunSpec.dsc.knobs``): "auto" = a shipped nominal-model search for this model and run, else the rule
@@ -168,11 +170,15 @@ class DriveSpec:
 
     torque_limit: "rated" (the motors' rating in the model, which MuJoCo enforces: ``actuator_forcerange``),
     "none", or values [N m] (one for every motor or one per motor) that replace the rating.
-    actuator_delay [s]: every motor applies its command this late (MuJoCo's actuator delay; the Python loop).
+    actuator_delay [s]: every motor applies its command this late (MuJoCo's actuator delay; both loops run it).
+    delay_buffer [s]: the motors' history buffer holds delays up to max(this, actuator_delay), so that a
+    perturbation ``<joint>.actuator_delay`` (:mod:`fjr_mujoco.perturb`) can set one up to it; a sweep sizes it for
+    its spec's largest delay. It changes nothing of the run itself (MuJoCo applies a zero delay at once).
     """
 
     torque_limit: str | tuple[float, ...] = "rated"
     actuator_delay: float = 0.0
+    delay_buffer: float = 0.0
 
     def __post_init__(self):
         if isinstance(self.torque_limit, str):
@@ -186,6 +192,8 @@ class DriveSpec:
             object.__setattr__(self, "torque_limit", vals)
         if not (math.isfinite(self.actuator_delay) and self.actuator_delay >= 0):
             raise ConfigError(f"actuator_delay (--actuator-delay) must be >= 0 s and finite, got {self.actuator_delay}")
+        if not (math.isfinite(self.delay_buffer) and self.delay_buffer >= 0):
+            raise ConfigError(f"delay_buffer must be >= 0 s and finite, got {self.delay_buffer}")
 
 
 @dataclass(frozen=True)
@@ -224,6 +232,11 @@ class DSCSpec:
     real drive, else "none"). bias_rate [rad/s]: kappa_b of the deflection estimate (None:
     :data:`DEFAULT_BIAS_RATE`). x4bar_feedforward: None (the printed eq. 54) or b2 [kg m^2], the named reading
     "x4bar' in u" (u += b2 x4bar'; :class:`~fjr_mujoco.controllers.DSCOptions`), not the printed law.
+    command_limits: "none" (the default) or "rated": the rotor filter's input limited to the deflection a rated motor
+    can hold, |x3c - x1| <= deflection_margin x rating / K per joint, with the compensated errors of command-filtered
+    backstepping (docs/theory/derivations.md, "Command limits"; DSCOptions.deflection_limit). rotor_speed_limit
+    [rad/s]: None or |x4c| <= that on every joint. filter_rate_limit: None or (R3 [rad/s], R4 [rad/s^2]), the
+    filters' rate limits. Any of them needs a derived (scaled) DSC variant.
     knobs: where a derived variant's link bandwidth and bias rate come from when neither is given, one of
     :data:`KNOBS`: "auto" (the nominal-model search's choice shipped for this model and run in
     ``examples/designs/`` when one matches, :func:`fjr_mujoco.designs.shipped_choice`, else the rule for the
@@ -236,6 +249,10 @@ class DSCSpec:
     drive_terms: str | None = None
     bias_rate: float | None = None
     x4bar_feedforward: float | None = None
+    command_limits: str = "none"
+    deflection_margin: float = 1.0
+    rotor_speed_limit: float | None = None
+    filter_rate_limit: tuple[float, float] | None = None
     knobs: str = "auto"
 
     def __post_init__(self):
@@ -254,6 +271,27 @@ class DSCSpec:
         if b2 is not None and not (isinstance(b2, (int, float)) and not isinstance(b2, bool) and math.isfinite(b2)
                                    and b2 > 0):
             raise ConfigError(f"x4bar_feedforward must be None or b2 > 0 kg m^2 and finite, got {b2!r}")
+        if self.command_limits not in COMMAND_LIMITS:
+            raise ConfigError(f"command limits '{self.command_limits}' (--command-limits) are unknown; choose one of "
+                              f"{', '.join(COMMAND_LIMITS)}")
+        if not (math.isfinite(self.deflection_margin) and self.deflection_margin > 0):
+            raise ConfigError(f"deflection_margin (--deflection-margin) must be > 0 and finite, got "
+                              f"{self.deflection_margin}")
+        v = self.rotor_speed_limit
+        if v is not None and not v > 0:
+            raise ConfigError(f"rotor_speed_limit (--rotor-speed-limit) must be > 0 rad/s, got {v}")
+        r = self.filter_rate_limit
+        if r is not None:
+            r = tuple(float(x) for x in r)
+            if len(r) != 2 or not all(x > 0 for x in r):
+                raise ConfigError(f"filter_rate_limit (--filter-rate-limit) must be two rates R3,R4 > 0 [rad/s, "
+                                  f"rad/s^2] (inf: none), got {list(r)}")
+            object.__setattr__(self, "filter_rate_limit", r)
+
+    @property
+    def limits_commands(self) -> bool:
+        """Any command limit is asked for (command_limits "rated", a rotor speed or a filter rate limit)."""
+        return self.command_limits != "none" or self.rotor_speed_limit is not None or self.filter_rate_limit is not None
 
     @property
     def kappa_b(self) -> float:
@@ -301,7 +339,10 @@ RUN_OPTIONS: dict[str, tuple[tuple[str, ...], ...]] = {
     "bias_rate": (("dsc", "bias_rate"),),
     "link_bandwidth": (("dsc", "first", "link_bandwidth"), ("backstepping", "first", "link_bandwidth")),
     "blend": (("blend",),), "actuator_delay": (("drive", "actuator_delay"),),
+    "delay_buffer": (("drive", "delay_buffer"),),
     "x4bar_feedforward": (("dsc", "x4bar_feedforward"),), "knobs": (("dsc", "knobs"),),
+    "command_limits": (("dsc", "command_limits"),), "deflection_margin": (("dsc", "deflection_margin"),),
+    "rotor_speed_limit": (("dsc", "rotor_speed_limit"),), "filter_rate_limit": (("dsc", "filter_rate_limit"),),
 }
 _PARTS = ("loop", "drive", "reference", "dsc", "backstepping")
 
@@ -393,7 +434,7 @@ class RunSpec:
         if self.backstepping.first.law is not None and self.controller != "backstepping":
             raise ConfigError(f"x3 law (--x3-law) applies to the backstepping controller, not to '{self.controller}' "
                               "(the DSC's variants: --dsc-law)")
-        if self.drive.actuator_delay > 0 and self.case is not None:
+        if (self.drive.actuator_delay > 0 or self.drive.delay_buffer > 0) and self.case is not None:
             raise ConfigError("actuator_delay (--actuator-delay) recompiles the model from its file; it is not "
                               "available with a paper case (--case)")
         if self.blend is not None and not (math.isfinite(self.blend) and self.blend >= 0):
@@ -447,7 +488,9 @@ class RunSpec:
                 "bias_rate": DEFAULT_BIAS_RATE if self.dsc.bias_rate is None else self.dsc.bias_rate,
                 "link_bandwidth": fam.first.link_bandwidth, "blend": self.blend,
                 "actuator_delay": self.drive.actuator_delay, "x4bar_feedforward": self.dsc.x4bar_feedforward,
-                "knobs": self.dsc.knobs}
+                "knobs": self.dsc.knobs, "delay_buffer": self.drive.delay_buffer,
+                "command_limits": self.dsc.command_limits, "deflection_margin": self.dsc.deflection_margin,
+                "rotor_speed_limit": self.dsc.rotor_speed_limit, "filter_rate_limit": self.dsc.filter_rate_limit}
 
     def with_gains(self, overrides: Mapping[str, float]) -> RunSpec:
         """This spec with more gain overrides (later values win)."""
@@ -981,6 +1024,38 @@ def _drive_terms(s: RunSpec, robot, derived_dsc: bool, options, gains, control_e
     return out
 
 
+def _command_limits(s: RunSpec, robot, derived_dsc: bool, options, notes: list[str]):
+    """The DSC options with the command limits of ``s.dsc`` (docs/theory/derivations.md, "Command limits")."""
+    d = s.dsc
+    if not d.limits_commands:
+        return options
+    if not derived_dsc or options is None or not options.scaled:
+        raise ConfigError(f"command limits (--command-limits, --rotor-speed-limit, --filter-rate-limit) apply to the "
+                          f"derived (scaled) DSC variants (--dsc-law {ARM_LAW}), not to controller '{s.controller}' "
+                          "with this law")
+    K, lim = robot.stiffness, robot.torque_limit
+    deflection = None
+    if d.command_limits == "rated":
+        if not np.all(np.isfinite(lim)):
+            raise ConfigError("command limits 'rated' (--command-limits) need a rated motor on every joint (the "
+                              f"deflection limit is margin x rating / K); ratings {lim.tolist()} N m")
+        deflection = tuple(float(x) for x in d.deflection_margin * lim / K)
+    speed = None if d.rotor_speed_limit is None else (float(d.rotor_speed_limit),)
+    out = replace(options, deflection_limit=deflection, rotor_speed_limit=speed,
+                  filter_rate_limit=d.filter_rate_limit)
+    parts = []
+    if deflection is not None:
+        parts.append(f"|x3c - x1| <= {d.deflection_margin:g} x rating / K = "
+                     + " / ".join(f"{x:.3g}" for x in deflection) + " rad")
+    if speed is not None:
+        parts.append(f"|x4c| <= {speed[0]:g} rad/s")
+    if d.filter_rate_limit is not None:
+        parts.append(f"|x3bar'| <= {d.filter_rate_limit[0]:g} rad/s, |x4bar'| <= {d.filter_rate_limit[1]:g} rad/s^2")
+    notes.append("command limits (not the printed law; docs/theory/derivations.md, 'Command limits'): "
+                 + "; ".join(parts) + "; theta-hat and b-hat driven by the compensated error v2 = z2 - xi2")
+    return out
+
+
 @lru_cache(maxsize=16)
 def plan_run(spec: RunSpec) -> RunPlan:
     """Decide everything about ``spec`` on the nominal model; raises ConfigError/GainError/ModelError on bad input.
@@ -1053,14 +1128,16 @@ def plan_run(spec: RunSpec) -> RunPlan:
     gains = apply_overrides(entry.default_gains(parts), dict(s.gain), s.controller)
     robot = apply_torque_limit(robot, s.drive.torque_limit, notes)
     dsc_options = _drive_terms(s, robot, planning.derived_dsc, planning.dsc_options, gains, control_every, notes)
+    dsc_options = _command_limits(s, robot, planning.derived_dsc, dsc_options, notes)
     if dt is not None:
         robot = robot.with_timestep(dt)
     delay = s.drive.actuator_delay
+    if delay > 0 or s.drive.delay_buffer > 0:
+        robot = robot.with_actuator_delay(delay, buffer=s.drive.delay_buffer)
     if delay > 0:
-        robot = robot.with_actuator_delay(delay)
         steps_late = delay / float(robot.model.opt.timestep)
         notes.append(f"actuator delay: every motor applies its command {delay:g} s late (MuJoCo's "
-                     f"actuator delay, {steps_late:.3g} physics steps; the Python loop runs it)")
+                     f"actuator delay, {steps_late:.3g} physics steps)")
     if not s.loop.allow_large_dt:
         check_timestep(robot)
     dt = float(robot.model.opt.timestep)

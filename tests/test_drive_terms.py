@@ -264,12 +264,12 @@ def test_actuator_delay_applies_the_command_late():
     """MuJoCo's actuator delay as a drive setting (RunSpec.actuator_delay): two_link_planar, dt 5e-4 s, a 2 ms
     delay = 4 physics steps. The applied torque of step k is the command of step k - 4, clamped to the rating,
     exactly (MuJoCo copies ctrl into its history buffer; zero-order interpolation); read 3 or 5 steps late it
-    differs (the check would pass a wrong delay otherwise). The run says so in its notes and, as the compiled
-    callback does not mirror a delayed motor, runs on the Python loop (said in backend_notes)."""
+    differs (the check would pass a wrong delay otherwise). The run says so in its notes; it runs on the compiled
+    loop, which equals the Python loop's there (tests/test_delay_compiled.py)."""
     plan = _plan(duration=0.05, actuator_delay=0.002, record_rate=math.inf)
     assert any("actuator delay" in n for n in plan.notes)
     r = build_run(plan).simulate()
-    assert r.meta["backend"] == "python"
+    assert r.meta["backend"] == "compiled"
     u, ua = np.asarray(r["u"])[:-1], np.asarray(r["u_applied"])[:-1]
     lim = plan.robot.torque_limit
     k = int(round(0.002 / plan.dt))

@@ -43,12 +43,23 @@ def _fields(m: mujoco.MjModel) -> dict[str, np.ndarray]:
 VALUES = {"stiffness": 7.0, "rotor_inertia": 0.7, "motor_damping": 3.0, "link_damping": 0.2, "link_friction": 0.1,
           "link_mass_scale": 1.3, "link_mass": 0.8, "link_inertia_scale": 1.2, "com_x": 0.01, "com_y": 0.02,
           "com_z": -0.03, "rotor_body_inertia": 0.9, "stiffness_quadratic": 0.5, "stiffness_cubic": 40.0,
-          "rotor_friction": 0.05, "torque_limit": 3.0}
+          "rotor_friction": 0.05, "torque_limit": 3.0, "actuator_delay": 0.002}
 OPTIONAL = {"body_iquat", "actuator_ctrllimited"}  # may stay: a still-principal tensor, a ctrllimited already off
+
+
+def _with_history(nsample: int):
+    """The inline model with a history buffer of ``nsample`` samples on every motor (what
+    RobotModel.with_actuator_delay compiles for a delay buffer), built with MjSpec."""
+    spec = mujoco.MjSpec.from_string(TWO_LINK_XML)
+    for act in spec.actuators:
+        act.nsample = nsample
+    return robot_from_xml_string(spec.to_xml())
 
 
 @pytest.mark.parametrize("param", [*PARAMETERS, "payload.mass"])
 def test_only_intended_fields_change(robot, param):
+    if param == "actuator_delay":  # needs a history buffer that holds it: 2 ms at dt 1 ms, 4 samples
+        robot = _with_history(4)
     name = "payload.mass" if param == "payload.mass" else f"joint2.{param}"
     changes = {name: 0.2} if param == "payload.mass" else {name: VALUES[param]}
     if param == "payload.mass":
@@ -195,3 +206,15 @@ def test_nonideal_noise_seeded():
     assert 0 < np.std(a - q) < 0.05  # std 0.01 noise on 12 readings: well inside (0, 5 sigma)
     with pytest.raises(ConfigError, match=r"nonideal.delay must be a whole number >= 0, got 1.5"):
         NonIdeal(delay=1.5)
+
+
+def test_actuator_delay_needs_a_buffer_that_holds_it(robot):
+    """MuJoCo applies a wrong (earlier) command when its history buffer is shorter than the delay (checked on
+    MuJoCo 4.1: delay / dt samples are needed), so a delay beyond (nsample - 2) dt is refused, naming the buffer."""
+    with pytest.raises(ConfigError, match="history buffer holds delays up to 0 s"):
+        apply_changes(robot, {"joint1.actuator_delay": 0.001})
+    buffered = _with_history(4)
+    assert float(apply_changes(buffered, {"joint1.actuator_delay": 0.002}).model.actuator_delay[0]) == 0.002
+    with pytest.raises(ConfigError, match="holds delays up to 0.002 s"):
+        apply_changes(buffered, {"joint1.actuator_delay": 0.003})
+    assert np.all(apply_changes(robot, {"joint1.actuator_delay": 0.0}).model.actuator_delay == 0)

@@ -244,3 +244,10 @@ def test_check_dt_reruns_the_same_controller_and_reports_in_metrics(tmp_path, ca
     assert held.steps == 4 * plan.steps and held.gains == plan.gains
     with pytest.raises(ConfigError, match="whole number"):
         plan.at_dt(plan.dt * 0.3, hold_control_period=True)
+
+
+def test_flat_holds_every_run_option():
+    """RunSpec.flat() is the provenance of every run and the source of cache and resume keys (rule search, shipped
+    designs, sweeps, compare): an option missing there would let two different runs share a key."""
+    from fjr_mujoco.run import RUN_OPTIONS
+    assert set(RunSpec(model="two_link_planar").flat()) == set(RUN_OPTIONS)

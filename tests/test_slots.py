@@ -40,7 +40,9 @@ def test_the_laws_layouts_keep_their_places():
     n = 3
     assert (dsc.P_C2, dsc.P_PHI0, dsc.P_A3, dsc.P_W) == (1, 15, 30, 36)
     assert at.py_func(dsc.P_B2, n) == 36 + n and at.py_func(dsc.P_BC, n) == 37 + n + 3 * n + 7
-    assert dsc.PARAMS.size(n) == 45 + 4 * n and dsc.STATE.size(n) == 3 * n + 1
+    # + the command limits (issue 22 part 4): 7 words and 2 a joint of parameters (after bc), xi1..xi3 in the state
+    assert dsc.PARAMS.size(n) == 45 + 4 * n + 7 + 2 * n and dsc.STATE.size(n) == 3 * n + 1 + 3 * n
+    assert at.py_func(dsc.P_LIMITED, n) == 38 + 4 * n + 7 and at.py_func(dsc.P_B3, n) == 45 + 4 * n + 7 + 2 * n - 1
     assert at.py_func(dsc.G_EXTRA, n) == 10 * n + 3
     assert bs.PARAMS.slot("ff") == 15 and at.py_func(bs.P_C4, n) == 16 + n and at.py_func(bs.P_B, n) == 43 + n
     assert bs.INPUT.size(n) == 8 * n + 1 + 16 + n

@@ -36,13 +36,17 @@ def torque_limit_arg(text: str) -> str | tuple[float, ...]:
 
 
 def add_drive_options(p, *, default_rate: str) -> None:
-    """--control-rate and --torque-limit, the same on run, sweep and compare (their defaults: the RunSpec's)."""
+    """--control-rate, --torque-limit and --actuator-delay, the same on run, sweep and compare (their defaults: the
+    RunSpec's)."""
     p.add_argument("--control-rate", type=float, default=None, metavar="HZ",
                    help="control rate [Hz], separate from the physics step (zero-order hold; the period must be a "
                         f"whole number of physics steps; inf: every step); default: {default_rate}")
     p.add_argument("--torque-limit", type=torque_limit_arg, default=None, metavar="rated|none|VALUE[,VALUE...]",
                    help="motor torque limit enforced by MuJoCo: rated (default: the model's rating, see its "
                         "README), none, or values [N m] (one for every motor or one per motor)")
+    p.add_argument("--actuator-delay", type=float, default=None, metavar="SECONDS",
+                   help="every motor applies its command this late (MuJoCo's actuator delay); default "
+                        f"{option_default('actuator_delay'):g}")
 
 
 def run_options(a: argparse.Namespace) -> dict:

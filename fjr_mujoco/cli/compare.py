@@ -115,7 +115,8 @@ def cmd(a: argparse.Namespace) -> int:
                         seed=a.seed, max_steps=a.max_steps, workers=a.workers, gains_files=tuple(files.items()),
                         gains_dir=a.gains_dir,
                         pairs=None if pairs is None else tuple(pairs), batch=a.batch,
-                        **{k: v for k, v in run_options(a).items() if k in ("control_rate", "torque_limit")})
+                        **{k: v for k, v in run_options(a).items()
+                           if k in ("control_rate", "torque_limit", "actuator_delay")})
     from fjr_mujoco.compare import gains_file_for, pair_spec
     from fjr_mujoco.errors import FjrError
     for m in models:  # every gains file read and checked before any run (one line: file and gain)

@@ -66,14 +66,23 @@ def add_parser(sub) -> None:
                         "no adaptation while the command is at the rating; spring_bias_gravity adds the nominal "
                         "gravity K^-1 h(qd) (model-based, --backend python); none = the variant alone; default: "
                         "spring_bias on a real drive (control period > physics step or a rated motor), else none")
+    r.add_argument("--command-limits", default=None, metavar="none|rated",
+                   help="the derived DSC variants' command limits (docs/theory/derivations.md, 'Command limits'; not "
+                        "the printed law): rated = the rotor filter's input held within the deflection a rated motor "
+                        "can hold, |x3c - x1| <= margin x rating / K, with the compensated errors of "
+                        "command-filtered backstepping driving the adaptation; default none")
+    r.add_argument("--deflection-margin", type=float, default=None, metavar="X",
+                   help="--command-limits rated: the margin on rating / K (default 1)")
+    r.add_argument("--rotor-speed-limit", type=float, default=None, metavar="RAD_S",
+                   help="command limits: |x4c| <= this on every joint (default none)")
+    r.add_argument("--filter-rate-limit", type=lambda t: _pair(t, "--filter-rate-limit"), default=None,
+                   metavar="R3,R4", help="command limits: |x3bar'| <= R3 [rad/s], |x4bar'| <= R4 [rad/s^2] (inf: "
+                                         "none; default none)")
     r.add_argument("--bias-rate", type=float, default=None, metavar="RAD_S",
                    help="kappa_b of the deflection estimate, gamma_b = kappa_b / (c1 + 1) [rad/s] (default 3)")
     r.add_argument("--blend", type=float, default=None, metavar="SECONDS",
                    help="soft start: the reference blends in from the initial link angles over this time (quintic; "
                         "0: none); default 2 s from --initial rest on an arm, else 0")
-    r.add_argument("--actuator-delay", type=float, default=None, metavar="SECONDS",
-                   help="every motor applies its command this late (MuJoCo's actuator delay; the Python loop runs "
-                        f"it); default {option_default('actuator_delay'):g}")
     r.add_argument("--link-bandwidth", type=_bandwidth, default=None, metavar="RAD_S|auto|rule|search",
                    help="the DSC variants' link bandwidth w_l [rad/s] for their gain rule; 'rule': the fastest the "
                         "control period allows; 'search': chosen with the bias rate for the rate and the rating "
@@ -132,6 +141,16 @@ def add_parser(sub) -> None:
     v.add_argument("--height", type=int, default=480, help="video height [px] (default 480)")
     v.add_argument("--camera", default=None, metavar="NAME",
                    help="model camera (default: 'front' if the model has it, else a free camera)")
+
+
+def _pair(text: str, option: str) -> tuple[float, float]:
+    try:
+        vals = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != 2:
+        raise argparse.ArgumentTypeError(f"{option} expects two numbers A,B, got '{text}'")
+    return vals
 
 
 def _bandwidth(text: str):

@@ -23,7 +23,8 @@ userdata) is left untouched by the callback. The model needs ``nuserdata >= 2``:
 exact copy of any compiled model with that size (its MJB image with the one size field changed, checked).
 
 Raw pointers. The callback gets ``mjModel*``/``mjData*``; the offsets of ``time``, ``warning[BADQACC].number``,
-``ctrl``, ``qfrc_applied``, ``userdata`` and ``sensordata`` inside ``mjData`` are found once per process by
+``ctrl``, ``qfrc_applied``, ``userdata``, ``sensordata`` and ``actuator_force`` (read on a motor with MuJoCo's
+actuator delay, :data:`~fjr_mujoco.compiled.buffer.H_DELAYED`) inside ``mjData`` are found once per process by
 scanning a probe MjData for the numpy arrays' addresses (and for sentinel values written into ``time`` and the
 counter), and :func:`~fjr_mujoco.compiled.layout.verify_layout` checks them against every simulation's own MjData
 before its first step; a
@@ -43,7 +44,8 @@ others, so the torque and disturbance are held over the step and the law's state
 as the Python loop's mj_forward + mj_step; a call at a time that is not the next stage's stops the run with
 SimulationError), and disturbances given as
 :class:`~fjr_mujoco.stepping.TorqueTerms` (those of :func:`~fjr_mujoco.perturb.make_disturbance` and the paper's
-case b). The non-ideal sensing wrapper compiles around any of these (:mod:`fjr_mujoco.compiled.laws.nonideal`: its numpy
+case b), on motors with or without MuJoCo's actuator delay (the callback writes the command, MuJoCo applies the
+delayed one; the record's applied torque is read back from ``actuator_force``). The non-ideal sensing wrapper compiles around any of these (:mod:`fjr_mujoco.compiled.laws.nonideal`: its numpy
 noise is drawn in Python between chunks, ``Kernel.before_chunk``; one simulation at a time). A controller class
 can be added with :func:`~fjr_mujoco.compiled.kernel.register_kernel` (a builder returning a
 :class:`~fjr_mujoco.compiled.kernel.Kernel`) or by giving the controller a ``fast_kernel()`` method.

@@ -28,6 +28,7 @@ from fjr_mujoco.compiled.buffer import (
     make_buffer,
     outcome,
     reset_state,
+    settle_delayed,
 )
 from fjr_mujoco.compiled.codegen import compiled_callback, law_entry
 from fjr_mujoco.compiled.kernel import compiled_kernel
@@ -172,6 +173,7 @@ def simulate_batch(
         else:  # ran to the end, or was running at Ctrl-C: its counters are the batch's
             batch.get_data(i, scratch)
             w, qacc = counts_by_name(warning_numbers(layout, scratch)), False
+            settle_delayed(buffers[i], scratch.actuator_force, robots[i].actuator_id)
         out = outcome(robots[i], buffers[i], w, limits, interrupted=interrupted and not stopped, qacc=qacc)
         results.append(build_result(robots[i], controllers[i], reference, out, x0=x0s[i], initial=inits[i],
                                      duration=duration, control_every=control_every, record_every=record_every,

@@ -23,8 +23,15 @@ from fjr_mujoco.stepping import BASE_SIGNALS, LoopOutcome, check_row, qacc_diver
 # header words
 (H_STATUS, H_K, H_J, H_ROWS, H_REC_EVERY, H_CTRL_EVERY, H_N, H_BADQACC0, H_LAST_T, H_DT_CTRL, H_REC_ADDR, H_WIDTH,
  H_PARAMS, H_STATE, H_IDX, H_REF, H_PEAK, H_U, H_SIG, H_NSIG, H_LIM, H_SCRATCH, H_SIZE, H_JERK, H_STEPS,
- H_DIST, H_WARN, H_CLAMP, H_PEAK_APPLIED, H_SAT, H_PERIODS, H_SAT_ANY, H_STAGES, H_STAGE, H_DT, H_LAW) = range(36)
-HEADER = 36
+ H_DIST, H_WARN, H_CLAMP, H_PEAK_APPLIED, H_SAT, H_PERIODS, H_SAT_ANY, H_STAGES, H_STAGE, H_DT, H_LAW, H_DELAYED,
+ H_PREV_ROW, H_PREV_PERIOD, H_RATED) = range(40)
+HEADER = 40
+#: ``H_DELAYED`` (a motor with MuJoCo's actuator delay): the applied torque of a step is not the clamped command but
+#: the clamped command of ``delay`` earlier, which MuJoCo reads from its history buffer. The callback then takes it
+#: from ``actuator_force`` in the NEXT step (which MuJoCo has not yet overwritten when the callback runs): the
+#: record row of the previous step (``H_PREV_ROW``, -1: none), the peak applied torque and, if the previous step
+#: was a control period (``H_PREV_PERIOD``), the saturated count as the Python loop counts it on a delayed motor
+#: (|applied| >= the rating, section ``H_RATED``). The last step's is settled after the run (:func:`settle_delayed`).
 #: Control-callback calls per physics step: MuJoCo's RK4 calls it at each of its 4 stages (once inside the step's
 #: mj_forward, then once per further stage with the stage's time and the sensors of the step's start, which it does
 #: not recompute); every other integrator once. ``H_STAGE`` counts the calls within the current step.
@@ -135,12 +142,13 @@ def make_buffer(robot: RobotModel, kernel: Kernel, reference: Reference, state: 
                 ("u", np.zeros(n)), ("sig", np.zeros(kernel.nsig)),
                 ("lim", np.array([limits.angle, limits.rate, limits.torque, th_at])), ("scratch", np.zeros(9 * n)),
                 ("dist", _dist_params(disturbance, n)), ("warn", np.zeros(NWARNING)),
-                ("clamp", actuator_clamp(robot).ravel()), ("peak_applied", np.zeros(n)), ("sat", np.zeros(n))]
+                ("clamp", actuator_clamp(robot).ravel()), ("peak_applied", np.zeros(n)), ("sat", np.zeros(n)),
+                ("rated", np.asarray(robot.torque_limit, dtype=float))]
     size = HEADER + sum(len(a) for _, a in sections)
     buf = np.zeros(size)
     at = HEADER
     for (_name, a), h in zip(sections, (H_PARAMS, H_STATE, H_IDX, H_REF, H_PEAK, H_U, H_SIG, H_LIM, H_SCRATCH,
-                                         H_DIST, H_WARN, H_CLAMP, H_PEAK_APPLIED, H_SAT), strict=True):
+                                         H_DIST, H_WARN, H_CLAMP, H_PEAK_APPLIED, H_SAT, H_RATED), strict=True):
         buf[h] = at
         buf[at:at + len(a)] = a
         at += len(a)
@@ -155,9 +163,38 @@ def make_buffer(robot: RobotModel, kernel: Kernel, reference: Reference, state: 
         kernel.nsig, size, 2.0 if kernel.needs_snap else float(kernel.needs_jerk), steps, stages, 0, dt]
     buf[H_REC_ADDR] = float(rec.ctypes.data)
     buf[H_LAW] = float(law)
+    buf[H_DELAYED] = float(delayed(robot))
+    buf[H_PREV_ROW] = -1.0
     if int(buf[H_REC_ADDR]) != rec.ctypes.data or int(buf[H_SIZE]) != size or int(buf[H_LAW]) != law or not law:
         raise LayoutError("record or law address not representable in the sim buffer")
     return SimBuffer(buf, rec, kernel, n)
+
+
+def delayed(robot: RobotModel) -> bool:
+    """Whether any of the robot's motors has MuJoCo's actuator delay (its applied torque is an earlier command's)."""
+    return bool(np.any(np.asarray(robot.model.actuator_delay)[robot.actuator_id] > 0))
+
+
+def settle_delayed(sb: SimBuffer, actuator_force: np.ndarray, actuator_id: np.ndarray) -> None:
+    """After the last step of a run on a delayed motor (``H_DELAYED``) that stopped neither on a divergence nor on a
+    bad acceleration: what the callback would have done with that step's applied torque (``actuator_force`` of the
+    MjData after the step) at the start of the next one, with the same arithmetic."""
+    b = sb.buf
+    if b[H_DELAYED] == 0.0 or sb.status != STATUS_RUNNING or sb.steps_done == 0:
+        return
+    n = sb.n
+    x = np.asarray(actuator_force, dtype=float)[actuator_id]
+    row, pa0, st0, ra0 = int(b[H_PREV_ROW]), int(b[H_PEAK_APPLIED]), int(b[H_SAT]), int(b[H_RATED])
+    if row >= 0:
+        sb.rec[row, 1 + 8 * n:1 + 9 * n] = x
+    for i in range(n):
+        if abs(x[i]) > b[pa0 + i]:
+            b[pa0 + i] = abs(x[i])
+    if b[H_PREV_PERIOD] != 0.0:
+        clamped = np.abs(x) >= b[ra0:ra0 + n]
+        b[st0:st0 + n] += clamped
+        b[H_SAT_ANY] += float(clamped.any())
+    b[H_PREV_ROW], b[H_PREV_PERIOD] = -1.0, 0.0
 
 
 def reset_state(robot: RobotModel, controller: Controller, reference: Reference, kernel: Kernel,

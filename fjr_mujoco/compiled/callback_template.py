@@ -16,6 +16,7 @@ from fjr_mujoco.compiled.buffer import (
     H_BADQACC0,
     H_CLAMP,
     H_CTRL_EVERY,
+    H_DELAYED,
     H_DIST,
     H_DT,
     H_IDX,
@@ -30,6 +31,9 @@ from fjr_mujoco.compiled.buffer import (
     H_PEAK,
     H_PEAK_APPLIED,
     H_PERIODS,
+    H_PREV_PERIOD,
+    H_PREV_ROW,
+    H_RATED,
     H_REC_ADDR,
     H_REC_EVERY,
     H_REF,
@@ -57,7 +61,7 @@ from fjr_mujoco.compiled.layout import MAGIC
 from fjr_mujoco.compiled.reference import ref_eval, ref_eval_order4
 from fjr_mujoco.robot import USERDATA_WORDS
 
-TIME, NUM, CTRL, QFRC, UD, SENS, WORDS, WARN, NW = 0, 0, 0, 0, 0, 0, 1, 0, 0  # @LAYOUT
+TIME, NUM, CTRL, QFRC, UD, SENS, ACTF, WORDS, WARN, NW = 0, 0, 0, 0, 0, 0, 0, 1, 0, 0  # @LAYOUT
 
 
 MAXVAL = 1e10  # mujoco.mjMAXVAL: a control beyond it (or NaN) is "bad", and MuJoCo zeroes every control
@@ -95,7 +99,7 @@ def applied(b, c0, n, i, x):
 # pieces) stay calls. The numpy error
 # model (a division by zero gives inf/nan, as numpy does in the Python reference) applies to all the inlined code.
 @njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
-def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
+def step(b, t, sens, ctrl, qfrc, nbad, rec, di, actf):
     if b[H_STATUS] != STATUS_RUNNING:
         return
     k = int(b[H_K])
@@ -118,6 +122,22 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
     i0, r0, pk0, u0, g0, l0, sc0 = (int(b[H_IDX]), int(b[H_REF]), int(b[H_PEAK]), int(b[H_U]), int(b[H_SIG]),
                                     int(b[H_LIM]), int(b[H_SCRATCH]))
     nsig = int(b[H_NSIG])
+    delayed = b[H_DELAYED] != 0.0
+    if delayed and k > 0:  # the previous step's applied torque (buffer.py, H_DELAYED): actuator_force still holds it
+        prow, c0, pa0, st0, ra0 = (int(b[H_PREV_ROW]), int(b[H_IDX]) + 4 * n, int(b[H_PEAK_APPLIED]), int(b[H_SAT]),
+                                   int(b[H_RATED]))
+        clamped = False
+        for i in range(n):
+            x = actf[int(b[c0 + i])]
+            if prow >= 0:
+                rec[prow, 1 + 8 * n + i] = x
+            if abs(x) > b[pa0 + i]:
+                b[pa0 + i] = abs(x)
+            if b[H_PREV_PERIOD] != 0.0 and abs(x) >= b[ra0 + i]:  # a delayed motor: clamped = at its rating
+                b[st0 + i] += 1
+                clamped = True
+        if clamped:
+            b[H_SAT_ANY] += 1
     meas = carray(_ptr(b.ctypes.data + 8 * sc0), (4, n), np.float64)  # views into the scratch words (no reshape)
     ref = carray(_ptr(b.ctypes.data + 8 * (sc0 + 4 * n)), (5, n), np.float64)
     idx = b[i0:i0 + 7 * n]
@@ -147,6 +167,7 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
             if a > b[pk0 + i]:
                 b[pk0 + i] = a
     j = int(b[H_J])
+    row = -1
     if (not ok or k % int(b[H_REC_EVERY]) == 0) and j < int(b[H_ROWS]):
         rec[j, 0] = t
         for r in range(4):
@@ -159,11 +180,13 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
             rec[j, 1 + 7 * n + i] = u[i]
         c0 = int(b[H_CLAMP])
         zeroed = bad_ctrl(u, n)  # MuJoCo applies nothing then
-        for i in range(n):  # the applied torque (none at the row a run stops at: the Python loop takes no step)
-            rec[j, 1 + 8 * n + i] = (0.0 if zeroed else applied(b, c0, n, i, u[i])) if ok else math.nan
+        for i in range(n):  # the applied torque (none at the row a run stops at: the Python loop takes no step; on
+            # a delayed motor it is filled in the next step)
+            rec[j, 1 + 8 * n + i] = (0.0 if zeroed else applied(b, c0, n, i, u[i])) if ok and not delayed else math.nan
         for i in range(nsig):
             rec[j, 1 + 9 * n + i] = sig[i]
         b[H_J] = j + 1
+        row = j
     b[H_LAST_T] = t
     b[H_K] = k + 1
     if not ok:
@@ -180,9 +203,12 @@ def step(b, t, sens, ctrl, qfrc, nbad, rec, di):
     period = k % int(b[H_CTRL_EVERY]) == 0
     if period:
         b[H_PERIODS] += 1
+    if delayed:  # its applied torque is known in the next step
+        b[H_PREV_ROW] = row
+        b[H_PREV_PERIOD] = 1.0 if period else 0.0
     clamped = False
     zeroed = bad_ctrl(u, n)
-    for i in range(n):  # peak applied torque over every step, control periods in which MuJoCo clamps
+    for i in range(0 if delayed else n):  # peak applied torque over every step, periods in which MuJoCo clamps
         x = 0.0 if zeroed else applied(b, c0, n, i, u[i])
         if abs(x) > b[pa0 + i]:
             b[pa0 + i] = abs(x)
@@ -227,4 +253,5 @@ def callback(m, d):
     sens = carray(_ptr(dw[SENS]), (UNSIZED,), np.float64)  # read only at the robot's sensor addresses
     ctrl = carray(_ptr(dw[CTRL]), (UNSIZED,), np.float64)  # written only at the robot's actuator ids
     qfrc = carray(_ptr(dw[QFRC]), (UNSIZED,), np.float64)  # written only at the robot's link and rotor dofs
-    step(b, df[TIME], sens, ctrl, qfrc, di[NUM], rec, di)
+    actf = carray(_ptr(dw[ACTF]), (UNSIZED,), np.float64)  # read only at the robot's actuator ids
+    step(b, df[TIME], sens, ctrl, qfrc, di[NUM], rec, di, actf)

@@ -45,14 +45,18 @@ _HEADER = "# fjr-cache body-sha256="
 #: What is compiled and how long it took, at INFO level: silent in library use, shown by ``fjr`` (cli.main).
 COMPILE_LOG = logging.getLogger("fjr_mujoco.compile")
 _PACKAGE = Path(__file__).parent
+#: Files outside this subpackage whose functions a compiled law runs (njit-ed there): the DSC's command-limit steps
+INLINED = (_PACKAGE.parent / "controllers" / "dsc.py",)
 
 
 @cache
 def source_digest() -> str:
-    """SHA-256 over every source file of :mod:`fjr_mujoco.compiled` (path and bytes, in path order) and the versions
-    of numba, MuJoCo and CasADi: what a generated module's compiled form may depend on."""
+    """SHA-256 over every source file of :mod:`fjr_mujoco.compiled` (path and bytes, in path order), the plain-layer
+    files whose functions the compiled laws inline (:data:`INLINED`) and the versions of numba, MuJoCo and CasADi:
+    what a generated module's compiled form may depend on."""
     import casadi
-    return sources_digest(_PACKAGE, (numba.__version__, mujoco.__version__, casadi.__version__))
+    inlined = tuple(hashlib.sha256(f.read_bytes()).hexdigest() for f in INLINED)
+    return sources_digest(_PACKAGE, (numba.__version__, mujoco.__version__, casadi.__version__, *inlined))
 
 
 def _note(text: str) -> None:
@@ -207,11 +211,11 @@ def _callback_text(layout: DataLayout) -> str:
             or layout.warning % 4):
         raise LayoutError(f"mjData offsets are not aligned: {layout}")
     TIME, NUM, WARN = layout.time // 8, layout.badqacc_number // 4, layout.warning // 4
-    CTRL, QFRC, UD, SENS = (getattr(layout, f) // 8 for f in DataLayout.POINTERS)
-    words = max(TIME, CTRL, QFRC, UD, SENS, NUM // 2, (WARN + 2 * NWARNING) // 2) + 1
+    CTRL, QFRC, UD, SENS, ACTF = (getattr(layout, f) // 8 for f in DataLayout.POINTERS)
+    words = max(TIME, CTRL, QFRC, UD, SENS, ACTF, NUM // 2, (WARN + 2 * NWARNING) // 2) + 1
     return _fill((_PACKAGE / "callback_template.py").read_text(),  # read, never imported: cfuncs compile eagerly
-                 "# @LAYOUT", f"TIME, NUM, CTRL, QFRC, UD, SENS, WORDS, WARN, NW = {TIME}, {NUM}, {CTRL}, {QFRC}, "
-                 f"{UD}, {SENS}, {words}, {WARN}, {NWARNING}  # @LAYOUT")
+                 "# @LAYOUT", f"TIME, NUM, CTRL, QFRC, UD, SENS, ACTF, WORDS, WARN, NW = {TIME}, {NUM}, {CTRL}, "
+                 f"{QFRC}, {UD}, {SENS}, {ACTF}, {words}, {WARN}, {NWARNING}  # @LAYOUT")
 
 
 def _make_callback(layout: DataLayout):

@@ -102,7 +102,9 @@ def actuator_clamp(robot: RobotModel) -> np.ndarray:
     callback applies to the commanded torque to get MuJoCo's ``actuator_force`` (ctrl clipped to ctrlrange when
     ctrllimited, force = ctrl for a plain motor of gain 1, then clipped to forcerange when forcelimited, each clip
     as MuJoCo's ``mju_clip``). ConfigError for a motor whose force is not that (activation dynamics, a bias, a gain
-    other than 1, a delay, actuator damping, or clamping disabled), which the callback cannot mirror."""
+    other than 1, actuator damping, or clamping disabled), which the callback cannot mirror. A motor with MuJoCo's
+    actuator ``delay`` applies the clamp to an earlier command, read from MuJoCo's history buffer; the callback
+    then reads the applied torque from ``actuator_force`` instead (:data:`fjr_mujoco.compiled.buffer.H_DELAYED`)."""
     m = robot.model
     a = np.asarray(robot.actuator_id)
     if m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL):
@@ -110,7 +112,6 @@ def actuator_clamp(robot: RobotModel) -> np.ndarray:
     for what, bad in (("activation dynamics", m.actuator_dyntype[a] != 0),
                       ("a bias", m.actuator_biastype[a] != 0),
                       ("a gain other than 1", (m.actuator_gaintype[a] != 0) | (m.actuator_gainprm[a, 0] != 1.0)),
-                      ("a delay", np.asarray(getattr(m, "actuator_delay", np.zeros(m.nu)))[a] != 0),
                       ("actuator damping", np.asarray(getattr(m, "actuator_damping", np.zeros(m.nu)))[a] != 0)):
         if np.any(bad):
             raise ConfigError(f"a motor with {what}: the callback does not mirror MuJoCo's applied torque")

@@ -35,9 +35,11 @@ class DataLayout:
     qfrc_applied: int
     userdata: int
     sensordata: int
+    actuator_force: int
 
-    POINTERS = ("ctrl", "qfrc_applied", "userdata", "sensordata")
-    """``warning``: of ``warning[0]`` (mjWarningStat {int lastinfo; int number}[NWARNING]), from
+    POINTERS = ("ctrl", "qfrc_applied", "userdata", "sensordata", "actuator_force")
+    """``actuator_force``: read by the callback on a delayed motor (the torque MuJoCo applied in the previous step).
+    ``warning``: of ``warning[0]`` (mjWarningStat {int lastinfo; int number}[NWARNING]), from
     ``badqacc_number`` and MuJoCo's declaration; verified with a sentinel in every counter."""
 
 

@@ -16,6 +16,7 @@ from fjr_mujoco.compiled.buffer import (
     make_buffer,
     outcome,
     reset_state,
+    settle_delayed,
 )
 from fjr_mujoco.compiled.codegen import compiled_callback, law_entry
 from fjr_mujoco.compiled.kernel import CHUNK, Kernel, kernel_for
@@ -93,10 +94,13 @@ def run_loop(robot: RobotModel, controller: Controller, reference: Reference, x0
         except KeyboardInterrupt:
             interrupted = True
     d.userdata[:USERDATA_WORDS] = 0.0  # detach: the buffer may go away
+    qacc = badqacc(d).number > badqacc0
+    if not qacc:  # a delayed motor's last applied torque (MuJoCo reset the data after a bad acceleration)
+        settle_delayed(sb, d.actuator_force, robot.actuator_id)
     if sb.status == STATUS_DIVERGED:
         return outcome(robot, sb, sb.stop_warnings, limits, interrupted=interrupted, qacc=False)
     return outcome(robot, sb, counts_by_name(warning_numbers(layout, d)), limits, interrupted=interrupted,
-                   qacc=badqacc(d).number > badqacc0)
+                   qacc=qacc)
 
 
 def replay_to_stop(m, d, saved, sb: SimBuffer, buf0: np.ndarray, k0: int, badqacc0: int) -> None:

@@ -166,7 +166,36 @@ def nominal_plan(cfg: SweepConfig):
     """The sweep's nominal :class:`~fjr_mujoco.run.RunPlan`: bounds and gains designed once on the nominal model
     (cached per process by :func:`fjr_mujoco.run.plan_run`); the controller never learns the perturbed plant."""
     from fjr_mujoco.run import plan_run
-    return plan_run(cfg.run)
+    return plan_run(_with_delay_buffer(cfg))
+
+
+def _with_delay_buffer(cfg: SweepConfig):
+    """The sweep's run, its motors' history buffer sized for the largest ``<joint>.actuator_delay`` the spec can
+    draw (:class:`fjr_mujoco.run.DriveSpec` ``delay_buffer``; the plan is otherwise the run's: a zero delay is
+    applied at once). ConfigError for an unbounded delay distribution."""
+    run = cfg.run
+    need = 0.0
+    for name, dist in cfg.spec.parameters.items():
+        if not name.endswith(".actuator_delay"):
+            continue
+        a = dist.args
+        nominal = float(a.get("nominal", run.drive.actuator_delay))
+        if dist.kind == "fixed":
+            top = float(a["value"])
+        elif dist.kind == "uniform" and "of" not in a:
+            top = float(a["high"])
+        elif dist.kind == "choice":
+            top = max(float(v) for v in a["values"])
+        elif dist.kind == "uniform_rel":
+            top = nominal * (1 + abs(float(a["range"])))
+        else:
+            raise ConfigError(f"{cfg.spec.source}: '{name}' draws from {dist.kind!r}, which has no largest value; an "
+                              "actuator delay needs fixed, uniform (without 'of'), uniform_rel or choice (its history "
+                              "buffer is sized for the largest)")
+        need = max(need, top)
+    if need <= max(run.drive.delay_buffer, run.drive.actuator_delay):
+        return run
+    return run.with_options(delay_buffer=need)
 
 
 class ModelPool:
