@@ -156,19 +156,23 @@ def search(spec, *, horizon: float | None = None, ratio: float = DEFAULT_RATIO,
            max_rungs: int = DEFAULT_MAX_RUNGS, bias_rates: tuple[float, ...] = DEFAULT_BIAS_RATES,
            use_cache: bool = True, progress=None) -> SearchResult:
     """The search of the module docstring for a DSC-family ``spec`` whose law is a derived variant (the rule's
-    bandwidth exists only there). ``progress(candidate)`` is called after each simulation."""
+    bandwidth exists only there), or a backstepping one with its rule's variant (tuning.suggest_backstepping: the
+    same two knobs, docs/theory/derivations.md, "Real-drive elements for backstepping"). ``progress(candidate)`` is
+    called after each simulation."""
     from fjr_mujoco.run import plan_run
     spec = spec.with_options(knobs="rule")  # the search starts from the rule, never from a shipped choice
-    if spec.dsc.first.link_bandwidth is not None:
+    fam = spec.backstepping if spec.controller == "backstepping" else spec.dsc
+    if fam.first.link_bandwidth is not None:
         raise ConfigError("rule search: the spec already fixes link_bandwidth "
-                          f"({spec.dsc.first.link_bandwidth:g} rad/s); the search chooses it")
+                          f"({fam.first.link_bandwidth:g} rad/s); the search chooses it")
     if not (ratio > 1 and math.isfinite(ratio)) or max_rungs < 1 or not bias_rates:
         raise ConfigError(f"rule search: ratio must be > 1, max_rungs >= 1 and bias_rates non-empty, got "
                           f"{ratio!r}, {max_rungs!r}, {bias_rates!r}")
     horizon = float(DEFAULT_HORIZON if horizon is None else horizon)
     base = plan_run(replace(spec, duration=horizon))
     sug = base.suggestion
-    if base.dsc_options is None or sug is None or not hasattr(sug, "bandwidth"):
+    options = base.bs_options if spec.controller == "backstepping" else base.dsc_options
+    if options is None or sug is None or not hasattr(sug, "bandwidth"):
         raise ConfigError(f"rule search: controller '{spec.controller}' with this spec has no link bandwidth to "
                           "choose (it applies to the DSC controllers' derived laws: the arms' default, or "
                           "--dsc-law feedforward_scaled)")
@@ -187,19 +191,19 @@ def search(spec, *, horizon: float | None = None, ratio: float = DEFAULT_RATIO,
             progress(c)
         return c
 
-    best = run(rate_bw, spec.dsc.kappa_b)
+    best = run(rate_bw, fam.kappa_b)
     for direction in (ratio, 1 / ratio):  # both ways: the objective is not unimodal in the bandwidth (three_link)
         since = 0
         for k in range(1, max_rungs):
-            c = run(rate_bw * direction**k, spec.dsc.kappa_b)
+            c = run(rate_bw * direction**k, fam.kappa_b)
             if c.score < best.score:
                 best, since = c, 0
             else:
                 since += 1
                 if since >= 2:
                     break
-    for br in bias_rates if base.dsc_options.adapts_bias else ():  # no deflection estimate: no bias rate to choose
-        if br != spec.dsc.kappa_b:
+    for br in bias_rates if options.adapts_bias else ():  # no deflection estimate: no bias rate to choose
+        if br != fam.kappa_b:
             c = run(best.link_bandwidth, br)
             if c.score < best.score:
                 best = c

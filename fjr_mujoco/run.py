@@ -306,17 +306,33 @@ class BacksteppingSpec:
     first: the first virtual control x3* (its law is ``--x3-law``; printed = eq. 19). law: the step-4 law,
     "corrected" | "printed" | "knownB". cancel_a2: cancel the known part A2 of x3*' in x4* instead of dominating
     it (a departure). theta_bounds: (lo, hi) projection of theta-hat.
+    drive_terms, bias_rate: as :class:`DSCSpec`'s (the same flags; "spring_bias" only: the nominal gravity
+    feed-forward has no backstepping form), for the rule's variants (docs/theory/derivations.md, "Real-drive
+    elements for backstepping"). bias_init: b-hat(0), "deflection" (the measured x3(0) - x1(0); None: this) or
+    "zero" (``--bias-init``).
     """
 
     first: FirstControlSpec = field(default_factory=FirstControlSpec)
     law: str = "corrected"
     cancel_a2: bool = False
     theta_bounds: tuple[float, float] | None = None
+    drive_terms: str | None = None
+    bias_rate: float | None = None
+    bias_init: str | None = None
 
     def __post_init__(self):
-        from fjr_mujoco.controllers.backstepping import X3_LAWS
+        from fjr_mujoco.controllers.backstepping import BIAS_INITS, X3_LAWS
         if self.first.law is not None and self.first.law not in X3_LAWS:
             raise ConfigError(f"x3 law '{self.first.law}' (--x3-law) is unknown; choose one of {', '.join(X3_LAWS)}")
+        if self.bias_init is not None and self.bias_init not in BIAS_INITS:
+            raise ConfigError(f"bias init '{self.bias_init}' (--bias-init) is unknown; choose one of "
+                              f"{', '.join(BIAS_INITS)}")
+        # drive_terms and bias_rate are shared with DSCSpec (one flag each), which checks them
+
+    @property
+    def kappa_b(self) -> float:
+        """[rad/s] the bias rate in force (:data:`DEFAULT_BIAS_RATE` when none is given)."""
+        return DEFAULT_BIAS_RATE if self.bias_rate is None else self.bias_rate
 
 
 #: The flat option names of a run (the command line's, ``fjr tune --set``'s and :meth:`RunSpec.from_options`'s),
@@ -335,12 +351,13 @@ RUN_OPTIONS: dict[str, tuple[tuple[str, ...], ...]] = {
     "reference": (("reference",),), "transient": (("transient",),),
     "record_every": (("loop", "record_every"),), "record_rate": (("loop", "record_rate"),),
     "backend": (("loop", "backend"),), "allow_large_dt": (("loop", "allow_large_dt"),),
-    "max_steps": (("loop", "max_steps"),), "drive_terms": (("dsc", "drive_terms"),),
-    "bias_rate": (("dsc", "bias_rate"),),
+    "max_steps": (("loop", "max_steps"),), "drive_terms": (("dsc", "drive_terms"), ("backstepping", "drive_terms")),
+    "bias_rate": (("dsc", "bias_rate"), ("backstepping", "bias_rate")),
     "link_bandwidth": (("dsc", "first", "link_bandwidth"), ("backstepping", "first", "link_bandwidth")),
     "blend": (("blend",),), "actuator_delay": (("drive", "actuator_delay"),),
     "delay_buffer": (("drive", "delay_buffer"),),
     "x4bar_feedforward": (("dsc", "x4bar_feedforward"),), "knobs": (("dsc", "knobs"),),
+    "bias_init": (("backstepping", "bias_init"),),
     "command_limits": (("dsc", "command_limits"),), "deflection_margin": (("dsc", "deflection_margin"),),
     "rotor_speed_limit": (("dsc", "rotor_speed_limit"),), "filter_rate_limit": (("dsc", "filter_rate_limit"),),
 }
@@ -431,6 +448,9 @@ class RunSpec:
         elif self.bounds is not None and self.bounds not in MODEL_BOUNDS:
             raise ConfigError(f"bounds '{self.bounds}' is unknown without a paper case; choose one of "
                               f"{', '.join(MODEL_BOUNDS)} ({', '.join(CASE_BOUNDS)} go with a case)")
+        if self.backstepping.bias_init is not None and self.controller != "backstepping":
+            raise ConfigError(f"bias init (--bias-init) applies to the backstepping controller, not to "
+                              f"'{self.controller}' (the DSC's b-hat starts at 0)")
         if self.backstepping.first.law is not None and self.controller != "backstepping":
             raise ConfigError(f"x3 law (--x3-law) applies to the backstepping controller, not to '{self.controller}' "
                               "(the DSC's variants: --dsc-law)")
@@ -484,13 +504,13 @@ class RunSpec:
                 "reference": asdict(self.reference), "transient": self.transient,
                 "record_every": self.loop.record_every, "record_rate": self.loop.record_rate,
                 "backend": self.loop.backend, "allow_large_dt": self.loop.allow_large_dt,
-                "max_steps": self.loop.max_steps, "drive_terms": self.dsc.drive_terms,
-                "bias_rate": DEFAULT_BIAS_RATE if self.dsc.bias_rate is None else self.dsc.bias_rate,
+                "max_steps": self.loop.max_steps, "drive_terms": fam.drive_terms, "bias_rate": fam.kappa_b,
                 "link_bandwidth": fam.first.link_bandwidth, "blend": self.blend,
                 "actuator_delay": self.drive.actuator_delay, "x4bar_feedforward": self.dsc.x4bar_feedforward,
                 "knobs": self.dsc.knobs, "delay_buffer": self.drive.delay_buffer,
                 "command_limits": self.dsc.command_limits, "deflection_margin": self.dsc.deflection_margin,
-                "rotor_speed_limit": self.dsc.rotor_speed_limit, "filter_rate_limit": self.dsc.filter_rate_limit}
+                "rotor_speed_limit": self.dsc.rotor_speed_limit, "filter_rate_limit": self.dsc.filter_rate_limit,
+                "bias_init": self.backstepping.bias_init}
 
     def with_gains(self, overrides: Mapping[str, float]) -> RunSpec:
         """This spec with more gain overrides (later values win)."""
@@ -785,7 +805,12 @@ def _plan_backstepping(p: Planning) -> None:
     from fjr_mujoco.tuning import suggest_backstepping
     _afford(p, f"backstepping {law} x3 law", ", as the DSC variants; set dt to trade error for speed")
     sug = suggest_backstepping(robot, p.design, dt=p.rule_dt, x3_law=law,
-                               per_joint=o.first.link_weight == "per-joint", cancel_a2=o.cancel_a2)
+                               per_joint=o.first.link_weight == "per-joint", cancel_a2=o.cancel_a2,
+                               bandwidth=o.first.link_bandwidth)
+    if o.first.link_bandwidth is not None:
+        notes.append(f"link bandwidth {o.first.link_bandwidth:g} rad/s (given: --link-bandwidth), not the rule's: "
+                     f"its sampled linearised loop has min damping {sug.report['linear_min_damping']:.3f} (the rule "
+                     f"asks >= {sug.report['zeta_min']:g})")
     p.suggestion, p.bounds, p.bs_options = sug, sug.bounds, sug.options
     what = ("a derived variant of Theorem 1 (not the printed eq. 19; --x3-law printed for the paper's)"
             if law != "printed" else "the printed eq. (19)")
@@ -994,7 +1019,7 @@ def _drive_terms(s: RunSpec, robot, derived_dsc: bool, options, gains, control_e
     """The DSC options with the real-drive elements of ``s.dsc.drive_terms`` (None: "spring_bias" for a derived DSC
     variant on a real drive, a control period longer than the physics step or a rated motor, else "none")."""
     if not derived_dsc:
-        if s.dsc.drive_terms not in (None, "none"):
+        if s.dsc.drive_terms not in (None, "none") and s.controller != "backstepping":  # its own: _bs_drive_terms
             raise ConfigError(f"drive terms '{s.dsc.drive_terms}' (--drive-terms) apply to the derived DSC variants "
                               f"(--dsc-law {ARM_LAW} and the others), not to controller '{s.controller}' with "
                               f"this law")
@@ -1053,6 +1078,43 @@ def _command_limits(s: RunSpec, robot, derived_dsc: bool, options, notes: list[s
         parts.append(f"|x3bar'| <= {d.filter_rate_limit[0]:g} rad/s, |x4bar'| <= {d.filter_rate_limit[1]:g} rad/s^2")
     notes.append("command limits (not the printed law; docs/theory/derivations.md, 'Command limits'): "
                  + "; ".join(parts) + "; theta-hat and b-hat driven by the compensated error v2 = z2 - xi2")
+    return out
+
+
+def _bs_drive_terms(s: RunSpec, robot, options, gains, control_every: int, notes: list[str]):
+    """The backstepping options with the real-drive elements of ``s.backstepping.drive_terms`` (None: "spring_bias"
+    for a variant with the rule's gains on a real drive, as :func:`_drive_terms` for the DSC; docs/theory/
+    derivations.md, "Real-drive elements for backstepping")."""
+    o = s.backstepping
+    if o.drive_terms == "spring_bias_gravity":
+        raise ConfigError("drive terms 'spring_bias_gravity' (--drive-terms) have no backstepping form (x4* would "
+                          "need the derivatives of h(qd)); choose spring_bias or none")
+    if options is None:  # the printed law with the paper's gains
+        if o.drive_terms not in (None, "none"):
+            raise ConfigError(f"drive terms '{o.drive_terms}' (--drive-terms) apply to backstepping with its rule's "
+                              f"gains (--x3-law {ARM_LAW} and the others, or --gains suggested)")
+        return options
+    rated = bool(np.any(np.isfinite(robot.torque_limit)))
+    real = control_every > 1 or rated
+    drive = o.drive_terms or ("spring_bias" if real else "none")
+    if drive == "none":
+        if o.drive_terms is None:
+            notes.append("drive terms: none (an ideal drive: control every physics step, no rating; --drive-terms "
+                         "spring_bias for the real-drive elements)")
+        return options
+    gamma_b = o.kappa_b / (gains.c1 + 1)
+    K, lim = robot.stiffness, robot.torque_limit
+    bound = float(np.max((lim / K)[np.isfinite(lim)])) if rated else None
+    out = replace(options, spring_feedforward=tuple(float(k) for k in K), bias_gain=gamma_b, bias_bound=bound,
+                  bias_init=o.bias_init or "deflection",
+                  saturation_freeze=tuple(float(x) for x in lim) if rated else None)
+    why = "" if o.drive_terms else " (the default on a real drive; --drive-terms none for the variant alone)"
+    notes.append(f"drive terms: {drive}{why}: u += K^ (x3 - x1) with the model's K; x3* += b-hat, b-hat' = "
+                 f"-gamma_b z2, gamma_b = {o.kappa_b:g} / (c1 + 1) = {gamma_b:.4g}, and x4* += b-hat'"
+                 + (f", |b-hat| <= max(rating / K) = {bound:.3g} rad" if rated else "")
+                 + f", b-hat(0) = {'0' if o.bias_init == 'zero' else 'the measured deflection'} (--bias-init)"
+                 + ("; theta-hat and b-hat held in a period whose command reaches the rating" if rated else "")
+                 + f". Law reads: {out.reads()}")
     return out
 
 
@@ -1129,6 +1191,8 @@ def plan_run(spec: RunSpec) -> RunPlan:
     robot = apply_torque_limit(robot, s.drive.torque_limit, notes)
     dsc_options = _drive_terms(s, robot, planning.derived_dsc, planning.dsc_options, gains, control_every, notes)
     dsc_options = _command_limits(s, robot, planning.derived_dsc, dsc_options, notes)
+    bs_options = planning.bs_options if s.controller != "backstepping" else \
+        _bs_drive_terms(s, robot, planning.bs_options, gains, control_every, notes)
     if dt is not None:
         robot = robot.with_timestep(dt)
     delay = s.drive.actuator_delay
@@ -1179,7 +1243,7 @@ def plan_run(spec: RunSpec) -> RunPlan:
     plan = RunPlan(spec=s, robot=robot, bounds=bounds, design=design, suggestion=suggestion, gains=gains,
                    reference=reference, disturbance=disturbance, initial=initial, transient=transient,
                    dsc_options=dsc_options, record_every=record_every, steps=steps, notes=tuple(notes),
-                   bs_options=planning.bs_options, control_every=control_every, knob_search=knob_search)
+                   bs_options=bs_options, control_every=control_every, knob_search=knob_search)
     if steps > s.loop.max_steps:
         cost = measured_step_cost(plan)
         estimate = (f"about {steps * cost / 3600:.3g} h at the {cost * 1e6:.3g} us/step measured on this machine"

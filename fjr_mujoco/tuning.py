@@ -495,15 +495,22 @@ def _box_max_single(design: BoundDesign, which: str, n_samples: int = 2000) -> f
 
 # ---- Theorem 1 (adaptive backstepping) with the same x3* variants (docs/theory/derivations.md, "Theorem 1 variants")
 def linear_loop_backstepping(I: float, K: float, J: float, W: float, G1: float, a1: float, k3: float, k4: float, *,
-                             feedforward: bool = True, cancel_a2: bool = False, dt: float | None = None) -> np.ndarray:
+                             feedforward: bool = True, cancel_a2: bool = False, dt: float | None = None,
+                             spring_feedforward: bool = False, hold: str = "euler") -> np.ndarray:
     """Eigenvalues of the linearised single-joint backstepping loop (state q1, q1', q2, q2'), theta-hat frozen,
     Lemma 2's psi's left out (large nu), qd = 0: z2 = q1' + a1 q1, x3* = [q1] - W G1 z2, z3 = q2 - x3*,
-    x4* = -k3 z3 [+ A2], A2 = (ff - W G1 a1) q1' (the known part of x3*'), u = -k4 z4, z4 = q2' - x4*;
-    plant I q1'' = K (q2 - q1), J q2'' = u - K (q2 - q1). k3 = c3 + 1, k4 = c4 + 1/2 (+ omega2 theta-hat).
+    x4* = -k3 z3 [+ A2], A2 = (ff - W G1 a1) q1' (the known part of x3*'), u = -k4 z4 [+ K (q2 - q1)],
+    z4 = q2' - x4*; plant I q1'' = K (q2 - q1), J q2'' = u - K (q2 - q1). k3 = c3 + 1, k4 = c4 + 1/2
+    (+ omega2 theta-hat). ``spring_feedforward``: u carries the spring torque (the real-drive element, with the
+    plant's K), which leaves the rotor equation J q2'' = -k4 z4: the rotor no longer sees the link through the
+    spring. The deflection estimate (a slow integral action, derivations.md) is left out.
 
-    dt None: the continuous loop's eigenvalues [1/s]. dt: the sampled loop as the simulation runs it (zero-order
-    hold u, MuJoCo's semi-implicit Euler: q1', q2' first, then q1, q2 with the new rates), eigenvalues of the
-    one-step map (stable when all |z| < 1).
+    dt None: the continuous loop's eigenvalues [1/s]. dt: the sampled loop, eigenvalues of the one-step map
+    (stable when all |z| < 1), with u held over dt: ``hold="euler"`` as the simulation runs it when the control
+    period is one physics step (MuJoCo's semi-implicit Euler: q1', q2' first, then q1, q2 with the new rates);
+    ``hold="zoh"`` the plant integrated exactly over the period (x+ = e^(A0 dt) x + int_0^dt e^(A0 s) ds b u), the
+    limit of a control period of many physics steps (a real drive: the plant's own spring mode is then resolved by
+    the physics step, not by the control period, which a one-step Euler map would charge to the law).
     """
     ff = 1.0 if feedforward else 0.0
     e = np.eye(4)
@@ -515,9 +522,19 @@ def linear_loop_backstepping(I: float, K: float, J: float, W: float, G1: float, 
     A = np.zeros((4, 4))
     A[0, 1] = A[2, 3] = 1.0
     A[1] = K / I * (e[2] - e[0])
-    A[3] = (u - K * (e[2] - e[0])) / J
+    A[3] = (u - (0.0 if spring_feedforward else K) * (e[2] - e[0])) / J
     if dt is None:
         return np.linalg.eigvals(A)
+    if hold == "zoh":
+        from scipy.linalg import expm
+        A0 = A.copy()  # the plant alone (u = 0) and the input column b = e_3 / J
+        A0[3] = -(0.0 if spring_feedforward else K) * (e[2] - e[0]) / J
+        Mx = np.zeros((5, 5))
+        Mx[:4, :4], Mx[3, 4] = A0, 1.0 / J
+        E = expm(Mx * dt)
+        return np.linalg.eigvals(E[:4, :4] + np.outer(E[:4, 4], u))
+    if hold != "euler":
+        raise GainError(f"linear_loop_backstepping: hold must be 'euler' or 'zoh', got {hold!r}")
     P = np.eye(4)
     P[1] += dt * A[1]
     P[3] += dt * A[3]
@@ -572,7 +589,9 @@ class BacksteppingSuggestion:
 
 def suggest_backstepping(robot, design: BoundDesign, *, dt: float, x3_law: str = ARM_LAW, per_joint: bool = True,
                          stage3: float = 0.25, rotor: float = 1.0, nu: float = 1e8, zeta_min: float = 0.05,
-                         cancel_a2: bool = False, n_lam: int = 5, **rule) -> BacksteppingSuggestion:
+                         cancel_a2: bool = False, n_lam: int = 5, bandwidth: float | None = None,
+                         hold: str = "euler", spring_feedforward: bool = False, per_joint_rotor: bool = False,
+                         **rule) -> BacksteppingSuggestion:
     """Gains for Theorem 1's backstepping with an x3* variant (``BacksteppingOptions.x3_law``) at the step ``dt`` [s].
 
     The law has no filters: x3*' and x4*' are differentiated analytically, but only their known parts can be
@@ -597,6 +616,13 @@ def suggest_backstepping(robot, design: BoundDesign, *, dt: float, x3_law: str =
          (diverges within 1 ms), at 1e8 it stays below 1 (measured). Theorem 1's d grows by 2 nu (vacuous anyway).
     ``rule`` goes to :func:`suggest` (c1, damping, c1_max, fast_separation, phi_share, adapt_rate, theta_growth,
     qdd_max). Uses M(q) and K of the model for the weight (as :func:`link_modes`).
+    ``bandwidth`` [rad/s]: the link bandwidth given instead of searched (the check is still made and reported, not
+    enforced). ``hold``, ``spring_feedforward``: the sampled loop of :func:`linear_loop_backstepping` ("zoh" for a
+    control period of many physics steps; the spring-torque feed-forward of the real-drive elements in u).
+    ``per_joint_rotor``: c4_i = ``rotor`` J_i / dt for each joint's own rotor inertia J_i (reads J of the model;
+    ``BacksteppingOptions.rotor_gain``), and joint i is checked with its own J_i instead of b1 and b2: the rotor
+    stage of a heavy rotor is then as fast as that of a light one (c4 = b1 / dt leaves c4 / J = b1 / (b2 dt) on
+    the heaviest, slower than the z3 stage on panda_flex: b1 / b2 = 0.23 < stage3).
     """
     from fjr_mujoco.controllers.backstepping import X3_LAWS, BacksteppingGains, BacksteppingOptions
 
@@ -616,6 +642,8 @@ def suggest_backstepping(robot, design: BoundDesign, *, dt: float, x3_law: str =
     if c3 <= 0:
         raise GainError(f"suggest_backstepping: c3 = stage3 / dt - 1 = {c3:.4g} must be > 0 (dt = {dt:.3g} s)")
     c4 = rotor * des.b1 / dt
+    Jr = np.asarray(robot.rotor_inertia, float)
+    c4j = rotor * Jr / dt if per_joint_rotor else np.full(robot.n, c4)
     K = np.asarray(robot.stiffness, float)
     if modes is not None:
         Wn, W, lam_min = np.asarray(modes.weight), np.asarray(modes.weight), modes.lam_min
@@ -631,6 +659,8 @@ def suggest_backstepping(robot, design: BoundDesign, *, dt: float, x3_law: str =
         except GainError:
             return None  # the unscaled laws' floor G1 >= c2 + 1/2: this bandwidth is out of reach
 
+    binding: list = [None]  # the least damped mode of the last check: (joint, lambda, J, s [1/s])
+
     def sampled(s: LawSuggestion) -> tuple[float, float]:
         """(max |z|, min damping ratio) of the sampled linearised loop over the joints, modes, rotors and G1."""
         g = s.gains
@@ -638,13 +668,17 @@ def suggest_backstepping(robot, design: BoundDesign, *, dt: float, x3_law: str =
         zmax, zeta = 0.0, np.inf
         for i in range(robot.n):
             for lam in lams:
-                for J in (des.b1, des.b2):
+                for J in ((Jr[i],) if per_joint_rotor else (des.b1, des.b2)):
                     for G in (g.c2 + 0.5, G1):
-                        z = linear_loop_backstepping(K[i] * Wn[i] / lam, K[i], J, W[i], G, g.c1 + 1, k3, c4 + 0.5,
-                                                     feedforward=ff, cancel_a2=cancel_a2, dt=dt)
+                        z = linear_loop_backstepping(K[i] * Wn[i] / lam, K[i], J, W[i], G, g.c1 + 1, k3, c4j[i] + 0.5,
+                                                     feedforward=ff, cancel_a2=cancel_a2, dt=dt, hold=hold,
+                                                     spring_feedforward=spring_feedforward)
                         zmax = max(zmax, float(np.max(np.abs(z))))
                         sc = np.log(z.astype(complex)) / dt
-                        zeta = min(zeta, float(np.min(-sc.real / np.abs(sc))))
+                        d = -sc.real / np.abs(sc)
+                        if float(np.min(d)) < zeta:
+                            zeta = float(np.min(d))
+                            binding[0] = (i, float(lam), float(J), complex(sc[int(np.argmin(d))]))
         return zmax, zeta
 
     def stable(w_l: float) -> bool:
@@ -652,16 +686,32 @@ def suggest_backstepping(robot, design: BoundDesign, *, dt: float, x3_law: str =
         return s is not None and sampled(s)[1] >= zeta_min
 
     hi = 1.0 / dt
-    if stable(hi):
+    if bandwidth is not None:
+        if not (np.isfinite(bandwidth) and bandwidth > 0) or link(bandwidth) is None:
+            raise GainError(f"suggest_backstepping: link bandwidth {bandwidth!r} rad/s must be > 0 and reachable by "
+                            f"x3 law {x3_law!r}")
+        w_l = float(bandwidth)
+    elif stable(hi):
         w_l = hi
     else:
         lo = hi
         while lo > 1e-6 * hi and not stable(lo):
             lo /= 2
         if not stable(lo):
+            s_lo = link(lo)
+            if s_lo is not None:
+                sampled(s_lo)
+            where = ""
+            if binding[0] is not None:
+                i, lam, J, sb = binding[0]
+                where = (f"; least damped at {lo:.3g} rad/s: joint {i + 1}, lambda(W M^-1 K) = {lam:.3g} (link "
+                         f"spring mode sqrt(K / I) = {np.sqrt(lam / Wn[i]):.4g} rad/s), rotor {J:.4g} kg m^2, "
+                         f"s = {sb.real:.3g} {'+-'} {abs(sb.imag):.4g}j 1/s")
             raise GainError(f"suggest_backstepping: no link bandwidth up to 1/dt = {hi:.4g} rad/s gives a sampled "
                             f"linearised loop with damping >= {zeta_min:g} for x3 law {x3_law!r} at dt = {dt:.3g} s "
-                            f"(c3 = {c3:.4g}, c4 = {c4:.4g}); use a scaled law or a smaller dt")
+                            f"(c3 = {c3:.4g}, c4 = {c4:.4g}"
+                            f"{' per joint ' + _fmt_w(tuple(c4j)) if per_joint_rotor else ''})"
+                            f"{where}; use a scaled law or a smaller dt")
         for _ in range(30):
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if stable(mid) else (lo, mid)
@@ -671,16 +721,21 @@ def suggest_backstepping(robot, design: BoundDesign, *, dt: float, x3_law: str =
     gains = BacksteppingGains(c1=g.c1, c2=g.c2, c3=c3, c4=c4, delta1=g.delta1, delta2=g.delta2, eps1=g.eps1,
                               eps2=g.eps2, sigma=g.sigma, gamma=g.gamma, theta_hat0=g.theta_hat0, nu=nu)
     lw = s.options.link_weight if scaled else None
-    options = BacksteppingOptions(cancel_a2=cancel_a2, x3_law=x3_law, link_weight=lw)
+    options = BacksteppingOptions(cancel_a2=cancel_a2, x3_law=x3_law, link_weight=lw,
+                                  rotor_gain=tuple(float(x) for x in c4j) if per_joint_rotor else None)
     zmax, zeta = sampled(s)
     report = {"rule": "fjr_mujoco.tuning.suggest_backstepping", "x3_law": x3_law, "dt": dt, "bandwidth": s.bandwidth,
+              "bandwidth_given": bandwidth is not None, "hold": hold, "spring_feedforward": spring_feedforward,
               "zeta_min": zeta_min, "stage3": stage3, "rotor": rotor,
               "c3": c3, "c4": c4, "nu": nu, "cancel_a2": cancel_a2, "link_weight": lw if scaled else 1.0,
               "lam_min": lam_min, "linear_max_abs_z": zmax, "linear_min_damping": zeta,
               "linear_max_real_continuous": max(
                   float(np.max(linear_loop_backstepping(K[i] * Wn[i] / lam, K[i], J, W[i], s.report["G1_max"],
-                                                        g.c1 + 1, k3, c4 + 0.5, feedforward=ff,
-                                                        cancel_a2=cancel_a2).real))
-                  for i in range(robot.n) for lam in lams for J in (des.b1, des.b2)),
+                                                        g.c1 + 1, k3, c4j[i] + 0.5, feedforward=ff,
+                                                        cancel_a2=cancel_a2,
+                                                        spring_feedforward=spring_feedforward).real))
+                  for i in range(robot.n) for lam in lams
+                  for J in ((Jr[i],) if per_joint_rotor else (des.b1, des.b2))),
+              "per_joint_rotor": per_joint_rotor, "rotor_gain": c4j.tolist() if per_joint_rotor else None,
               "predicted_error": s.predicted_error, "gains": asdict(gains), "link_rule": s.report}
     return BacksteppingSuggestion(x3_law, gains, options, dt, s.bandwidth, s.predicted_error, s, report)

@@ -123,8 +123,12 @@ def test_knowledge_column_comes_from_the_classes(compared):
     assert drive == "K (spring torque feed-forward), the torque rating"
     assert table["dsc"] == (f"gain rule: {LawSuggestion.rule_reads}; bounds: {BoundDesign.model_reads}; "
                             f"law: {drive}; its bounds phi0, phi1, phi2")
+    # backstepping's rule variant carries the same elements there (docs/theory/derivations.md, "Real-drive elements
+    # for backstepping"): its law reads K and the rating too (BacksteppingOptions.reads, the same words)
+    from fjr_mujoco.controllers.backstepping import BacksteppingOptions
+    assert BacksteppingOptions(spring_feedforward=(1.0,), bias_gain=1.0, saturation_freeze=(1.0,)).reads() == drive
     assert table["backstepping"] == (f"gain rule: {BacksteppingSuggestion.rule_reads}; bounds: "
-                                     f"{BoundDesign.model_reads}; law: {BacksteppingController.model_reads}")
+                                     f"{BoundDesign.model_reads}; law: {drive}; {BacksteppingController.model_reads}")
     # the DSC variants' rule reads M and K, their law none of the model; PD + gravity's law reads h(q)
     assert "M(q), K" in LawSuggestion.rule_reads and DSCController.model_reads.startswith("none")
     assert "h(q)" in pd_cls.model_reads

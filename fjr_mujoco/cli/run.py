@@ -64,8 +64,12 @@ def add_parser(sub) -> None:
                    help="the DSC variants' real-drive elements (docs/theory/derivations.md, 'Real-drive elements'): "
                         "spring_bias = spring-torque feed-forward (reads K), a learnt per-joint deflection in x3*, "
                         "no adaptation while the command is at the rating; spring_bias_gravity adds the nominal "
-                        "gravity K^-1 h(qd) (model-based, --backend python); none = the variant alone; default: "
-                        "spring_bias on a real drive (control period > physics step or a rated motor), else none")
+                        "gravity K^-1 h(qd) (model-based, --backend python; DSC only); none = the variant alone; "
+                        "default: spring_bias on a real drive (control period > physics step or a rated motor), else "
+                        "none. Backstepping too (its rule's variants; x4* gets b-hat')")
+    r.add_argument("--bias-init", default=None, metavar="deflection|zero",
+                   help="backstepping with drive terms: b-hat(0), the measured deflection x3(0) - x1(0) within its "
+                        "bound (no start-up burst) or zero; default deflection")
     r.add_argument("--command-limits", default=None, metavar="none|rated",
                    help="the derived DSC variants' command limits (docs/theory/derivations.md, 'Command limits'; not "
                         "the printed law): rated = the rotor filter's input held within the deflection a rated motor "

@@ -45,8 +45,9 @@ as the Python loop's mj_forward + mj_step; a call at a time that is not the next
 SimulationError), and disturbances given as
 :class:`~fjr_mujoco.stepping.TorqueTerms` (those of :func:`~fjr_mujoco.perturb.make_disturbance` and the paper's
 case b), on motors with or without MuJoCo's actuator delay (the callback writes the command, MuJoCo applies the
-delayed one; the record's applied torque is read back from ``actuator_force``). The non-ideal sensing wrapper compiles around any of these (:mod:`fjr_mujoco.compiled.laws.nonideal`: its numpy
-noise is drawn in Python between chunks, ``Kernel.before_chunk``; one simulation at a time). A controller class
+delayed one; the record's applied torque is read back from ``actuator_force``). The non-ideal sensing wrapper
+compiles around any of these (:mod:`fjr_mujoco.compiled.laws.nonideal`: its numpy noise is drawn in Python
+between chunks, ``Kernel.before_chunk``; one simulation at a time). A controller class
 can be added with :func:`~fjr_mujoco.compiled.kernel.register_kernel` (a builder returning a
 :class:`~fjr_mujoco.compiled.kernel.Kernel`) or by giving the controller a ``fast_kernel()`` method.
 

@@ -27,6 +27,11 @@ the first virtual control, ``x3_law`` (the same step as the DSC's ``DSCOptions.l
 Gains for the variants (and the printed x3*) from an affordable time step:
 :func:`fjr_mujoco.tuning.suggest_backstepping`.
 
+The real-drive elements (``BacksteppingOptions``, the DSC's, docs/theory/derivations.md, "Real-drive elements for
+backstepping"): u += K^ (x3 - x1); x3* += b-hat with b-hat' = -gamma_b z2 - sigma_b b-hat, whose known rate x4*
+cancels (the CasADi graph with ``drive``), b-hat(0) optionally the measured deflection (no start-up burst); theta-hat
+and b-hat held in a period whose command reaches the rating; c4 per joint (``rotor_gain``).
+
 s = +1 in the corrected law (the printed minus sign in (26) adds the theta-hat' term instead of cancelling it).
 Lemma 2's functions, constructed explicitly (x2' = M^-1 (K x3 - C x2 - h - K x1 - f1) is the only unknown
 signal; |x2'|^2 <= kappa (|x3|^2 + phi0 + phi1), kappa = 3 max(k2^2, theta0, theta1)/m1^2 <= theta; the
@@ -63,6 +68,7 @@ from fjr_mujoco.errors import ConfigError, GainError
 from fjr_mujoco.reference import Reference, RefSample
 
 LAWS = ("corrected", "printed", "knownB")
+BIAS_INITS = ("zero", "deflection")  # BacksteppingOptions.bias_init
 BACKENDS = ("auto", "casadi")  # "auto" is CasADi for every n (the one source, module docstring)
 X3_LAWS = FIRST_LAWS  # the names of DSCOptions.law (controllers/virtual_control.py)
 
@@ -82,6 +88,22 @@ class BacksteppingOptions(FirstVirtualControl):
         ``link_weight``; ``"feedforward_scaled"`` does both.
     link_weight: W [s^2] for the scaled laws (required there, refused otherwise): a positive number, or a tuple
         of n positive numbers for a per-joint (diagonal) weight (:func:`fjr_mujoco.tuning.link_modes`).
+
+    The real-drive elements (docs/theory/derivations.md, "Real-drive elements for backstepping"; the DSC's
+    ``DSCOptions`` names and meanings):
+    spring_feedforward: ``None`` or K^ (n,) [N m/rad]: u += K^ (x3 - x1), the spring torque (reads K).
+    bias_gain: 0 (off) or gamma_b (a number or (n,)) [rad/(rad/s) per s]: the per-joint deflection estimate,
+        x3* += b-hat, b-hat' = -gamma_b z2 - bias_leakage b-hat, projected onto |b-hat_i| <= ``bias_bound``; x4*
+        gets the known rate b-hat' (backstepping differentiates x3* analytically).
+    bias_init: b-hat(0), ``"zero"`` or ``"deflection"`` (the measured x3(0) - x1(0), clipped to the bound): from a
+        start at the static deflection z3(0) is then 0 instead of K^-1 g, so u(0) has no burst.
+    saturation_freeze: ``None`` or the rating (n,) [N m]: theta-hat and b-hat are not updated in a control period
+        whose command reaches the rating on any joint (|u_i| >= rating_i).
+    rotor_gain: ``None`` (c4 of the gains for every joint, eq. 32) or c4_i (n,) per joint [N m s/rad], each
+        joint's rotor velocity loop sized for its own rotor (:func:`fjr_mujoco.tuning.suggest_backstepping`
+        reads the rotor inertias J_i of the model for it: a departure from Assumption 2's b1, b2). Theorem 1 holds
+        for any positive c4; with c4 = diag(c4_i) V3's derivative keeps -z4^T (diag(c4_i) + 1/2) z4 <=
+        -(min c4_i + 1/2) |z4|^2, so c = min(..., min c4_i, ...).
     """
 
     cancel_a2: bool = False
@@ -89,6 +111,13 @@ class BacksteppingOptions(FirstVirtualControl):
     rotor_inertia: tuple[float, ...] | None = None
     x3_law: str = "printed"
     link_weight: float | tuple[float, ...] | None = None
+    spring_feedforward: tuple[float, ...] | None = None
+    bias_gain: float | tuple[float, ...] = 0.0
+    bias_leakage: float = 0.0
+    bias_bound: float | None = None
+    bias_init: str = "zero"
+    saturation_freeze: tuple[float, ...] | None = None
+    rotor_gain: tuple[float, ...] | None = None
 
     _LAW_FIELD = "x3_law"
     _LAWS_NAME = "x3 laws"
@@ -98,6 +127,57 @@ class BacksteppingOptions(FirstVirtualControl):
         if self.rotor_inertia is not None and not all(np.isfinite(b) and b > 0 for b in self.rotor_inertia):
             raise GainError(f"BacksteppingOptions: rotor_inertia must be > 0, got {self.rotor_inertia}")
         self.check_first_virtual_control()
+        for name in ("spring_feedforward", "saturation_freeze", "rotor_gain"):
+            v = getattr(self, name)
+            if v is not None:
+                vals = tuple(v) if isinstance(v, (tuple, list)) else (v,)
+                ok = (lambda x: _positive(x) or x == np.inf) if name == "saturation_freeze" else _positive
+                if not vals or not all(ok(x) for x in vals):
+                    raise GainError(f"BacksteppingOptions: {name} must be None or a tuple of per-joint values > 0, "
+                                    f"got {v!r}")
+                object.__setattr__(self, name, tuple(float(x) for x in vals))
+        bg = self.bias_gain
+        if isinstance(bg, (tuple, list)):
+            if not bg or not all(_positive(x) for x in bg):
+                raise GainError(f"BacksteppingOptions: bias_gain must be a number >= 0 or a tuple of per-joint "
+                                f"values > 0 [rad/(rad/s) per s], got {bg!r}")
+            object.__setattr__(self, "bias_gain", tuple(float(x) for x in bg))
+        elif not (isinstance(bg, (int, float)) and not isinstance(bg, bool) and np.isfinite(bg) and bg >= 0):
+            raise GainError(f"BacksteppingOptions: bias_gain must be a finite number >= 0 or a tuple of per-joint "
+                            f"values, got {bg!r}")
+        v = self.bias_leakage
+        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v >= 0):
+            raise GainError(f"BacksteppingOptions: bias_leakage must be a finite number >= 0 [1/s], got {v!r}")
+        if self.bias_bound is not None and not _positive(self.bias_bound):
+            raise GainError(f"BacksteppingOptions: bias_bound must be None or > 0 [rad], got {self.bias_bound!r}")
+        if self.bias_init not in BIAS_INITS:
+            raise GainError(f"BacksteppingOptions: bias_init must be one of {BIAS_INITS}, got {self.bias_init!r}")
+        if not self.adapts_bias and (self.bias_leakage != 0 or self.bias_bound is not None
+                                     or self.bias_init != "zero"):
+            raise GainError("BacksteppingOptions: bias_leakage, bias_bound and bias_init apply only with bias_gain > 0")
+
+    @property
+    def adapts_bias(self) -> bool:
+        """The per-joint deflection estimate b-hat is on (bias_gain > 0)."""
+        return isinstance(self.bias_gain, tuple) or self.bias_gain > 0
+
+    @property
+    def adds_drive_terms(self) -> bool:
+        """Any of the real-drive elements is on."""
+        return self.spring_feedforward is not None or self.adapts_bias or self.saturation_freeze is not None
+
+    def reads(self) -> str:
+        """What the law reads of the model at run time, beyond b2 and the bounds."""
+        parts = []
+        if self.spring_feedforward is not None:
+            parts.append("K (spring torque feed-forward)")
+        if self.saturation_freeze is not None:
+            parts.append("the torque rating")
+        return ", ".join(parts) if parts else "none"
+
+
+def _positive(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and bool(np.isfinite(x)) and x > 0
 
 
 @dataclass(frozen=True)
@@ -268,17 +348,33 @@ class BacksteppingLaw:
                 raise ConfigError("backstepping knownB: give BacksteppingOptions(rotor_inertia=...) or constants "
                                   "with b1 == b2 (B = J known; a departure from Assumption 2)")
         from fjr_mujoco.controllers._bs_casadi import CasadiPieces
-        self._fn = CasadiPieces(n)
+        for name in ("spring_feedforward", "saturation_freeze", "bias_gain", "rotor_gain"):
+            v = getattr(options, name)
+            if isinstance(v, tuple) and len(v) not in (1, n):
+                raise GainError(f"BacksteppingOptions: {name} has {len(v)} entries, the robot {n} joints")
+        self.drive = options.adapts_bias  # the graph with the deflection estimate b-hat (_bs_casadi.build)
+        self._fn = CasadiPieces(n, drive=self.drive)
         self._layout, self._shapes = self._fn.layout, self._fn.shapes
         g = gains
         self._ff = 1.0 if options.feedforward else 0.0
         self._p = (g.c1, g.c2, g.c3, g.delta1, g.k_omega1, g.gamma, g.sigma, g.nu,
                    -1.0 if law == "printed" else 1.0, 1.0 if options.cancel_a2 else 0.0,
                    *_phi_sum_coefficients(bounds), self._ff, *(float(w) for w in options.weights(n)))
+        self.gamma_b = None
+        if self.drive:
+            self.gamma_b = np.broadcast_to(np.asarray(options.bias_gain, float), (n,)).copy()
+            self._p = self._p + (float(options.bias_leakage), *(float(x) for x in self.gamma_b))
+        self.k_spring = None if options.spring_feedforward is None else \
+            np.broadcast_to(options.spring_feedforward, (n,)).copy()
+        # c4, or c4_i per joint (BacksteppingOptions.rotor_gain): u's -(c4 + 1/2 + ...) z4 element by element
+        self.c4 = gains.c4 if options.rotor_gain is None else np.broadcast_to(options.rotor_gain, (n,)).copy()
 
-    def pieces(self, x1, x2, x3, x4, r0, r1, r2, r3, th: float) -> dict[str, np.ndarray | float]:
-        """All of CasADi's outputs (``_bs_casadi.OUTPUTS``) as arrays of their shapes."""
-        flat = self._fn(x1, x2, x3, x4, r0, r1, r2, r3, th, self._p)
+    def pieces(self, x1, x2, x3, x4, r0, r1, r2, r3, th: float, bh=None) -> dict[str, np.ndarray | float]:
+        """All of CasADi's outputs (``_bs_casadi.OUTPUTS``) as arrays of their shapes; bh: b-hat (n,) when the
+        deflection estimate is on (None: zeros)."""
+        if self.drive and bh is None:
+            bh = np.zeros(self.n)
+        flat = self._fn(x1, x2, x3, x4, r0, r1, r2, r3, th, self._p, bh if self.drive else None)
         out, i = {}, 0
         for name, size in self._layout:
             shape = self._shapes[name]
@@ -287,10 +383,11 @@ class BacksteppingLaw:
             i += size
         return out
 
-    def evaluate(self, meas: Measurement, r: tuple, th: float) -> dict:
+    def evaluate(self, meas: Measurement, r: tuple, th: float, bh=None) -> dict:
+        """The law at one point; bh: b-hat (n,) of the deflection estimate (None: zeros)."""
         g, b2 = self.gains, self.constants.b2
         x1, x2, x3, x4 = (np.asarray(v, float) for v in meas)
-        P = self.pieces(x1, x2, x3, x4, *r, np.float64(th))  # numpy's scalar: th**2 overflows to inf, where a
+        P = self.pieces(x1, x2, x3, x4, *r, np.float64(th), bh)  # numpy's scalar: th**2 overflows to inf, where a
         # Python float raises OverflowError (a run whose theta-hat blows up is a divergence, not a crash)
         z3, dx3 = P["z3"], P["dx3s_dth"]
         z4 = x4 - P["x4s"]
@@ -304,16 +401,18 @@ class BacksteppingLaw:
         if self.law == "corrected":
             w = P["A3"] + P["dx4s_dth"] * thdot
             psi4 = b2**2 * float(w @ w) / (2 * g.nu)
-            u = -(g.c4 + 0.5 + psi4 + omega2 * th - g.gamma * omega2 * cross) * z4
+            u = -(self.c4 + 0.5 + psi4 + omega2 * th - g.gamma * omega2 * cross) * z4
         elif self.law == "knownB":
             # B known: -z4^T B (A3 + dx4*/dth th') is cancelled, only -z4^T B J4 x2' is dominated (psi3 theta)
             psi4 = 0.0
-            u = -(g.c4 + 0.5 + omega2 * th - g.gamma * omega2 * cross) * z4 \
+            u = -(self.c4 + 0.5 + omega2 * th - g.gamma * omega2 * cross) * z4 \
                 + self.B * (P["A3"] + P["dx4s_dth"] * thdot)
         else:
             psi4 = b2**2 * float(P["A3"] @ P["A3"]) / (2 * g.nu)
             psi3bar = psi3 - g.gamma * psi3 * cross
-            u = -(g.c4 + 0.5 + psi3bar + omega2 * th) * z4 - P["dx4s_dth"] * thdot
+            u = -(self.c4 + 0.5 + psi3bar + omega2 * th) * z4 - P["dx4s_dth"] * thdot
+        if self.k_spring is not None:  # BacksteppingOptions.spring_feedforward: the spring torque K^ (x3 - x1)
+            u = u + self.k_spring * (x3 - x1)
         return {**P, "z4": z4, "psi3": psi3, "psi4": psi4, "omega2": omega2, "Psi": Psi, "u": u}
 
 
@@ -346,10 +445,18 @@ class BacksteppingController(Controller):
                 raise ConfigError(f"backstepping needs q_d''' from its reference: {exc}") from None
         self.reference = reference
         self.theta_hat = float(self.gains.theta_hat0)
-        self._pending: float | None = None
+        self.bias_hat = np.zeros(self.n)
+        o = self.options
+        self._u_rated = None if o.saturation_freeze is None else np.broadcast_to(o.saturation_freeze, (self.n,)).copy()
+        self._pending: tuple | None = None
 
     def reset(self, t: float, meas: Measurement, ref: RefSample) -> None:
         self.theta_hat = float(self.gains.theta_hat0)
+        self.bias_hat = np.zeros(self.n)
+        o = self.options
+        if o.adapts_bias and o.bias_init == "deflection":  # b-hat(0) = the measured deflection, within its bound
+            d = np.asarray(meas.q2, float) - np.asarray(meas.q1, float)
+            self.bias_hat = d if o.bias_bound is None else np.clip(d, -o.bias_bound, o.bias_bound)
         self._pending = None
 
     def compute(self, t: float, meas: Measurement, ref: RefSample) -> ControlOutput:
@@ -358,35 +465,63 @@ class BacksteppingController(Controller):
             if self.reference is None:
                 raise ConfigError("backstepping needs q_d''': hand it reference.sample(t, 3) (RefSample.d3qd)")
             r3 = self.reference.derivatives(t, 3)[3]
-        ev = self.law.evaluate(meas, (ref.qd, ref.dqd, ref.ddqd, r3), self.theta_hat)
-        self._pending = ev["Psi"]
+        ev = self.law.evaluate(meas, (ref.qd, ref.dqd, ref.ddqd, r3), self.theta_hat,
+                               self.bias_hat if self.law.drive else None)
+        u = ev["u"]
+        saturated = self._u_rated is not None and bool(np.any(np.abs(u) >= self._u_rated))
+        self._pending = (ev["Psi"], ev["z2"], saturated)
         sig = {"z1": ev["z1"], "z2": ev["z2"], "z3": ev["z3"], "z4": ev["z4"], "x3_star": ev["x3s"],
                "x4_star": ev["x4s"], "theta_hat": self.theta_hat, "omega1": ev["omega1"], "omega2": ev["omega2"],
                "psi1": ev["psi1"], "psi2": ev["psi2"], "psi3": ev["psi3"], "psi4": ev["psi4"], "Psi": ev["Psi"]}
-        return ControlOutput(ev["u"], sig)
+        if self.law.drive:
+            sig["bias_hat"] = self.bias_hat.copy()
+        if self._u_rated is not None:
+            sig["adaptation_frozen"] = float(saturated)
+        return ControlOutput(u, sig)
 
     def advance(self, dt: float) -> None:
-        """theta-hat' = Psi - sigma theta-hat with Psi held over dt: exact exponential solution."""
+        """theta-hat' = Psi - sigma theta-hat with Psi held over dt: exact exponential solution; likewise b-hat'
+        = -gamma_b z2 - sigma_b b-hat with z2 held. Neither moves in a period whose command reached the rating
+        (``saturation_freeze``)."""
         if self._pending is None:
             raise RuntimeError("advance() called before compute()")
+        Psi, z2, frozen = self._pending
+        self._pending = None
+        if frozen:  # BacksteppingOptions.saturation_freeze: no adaptation in a period whose command hit the rating
+            return
         s = self.gains.sigma
         decay = np.exp(-s * dt)
-        self.theta_hat = float(self.theta_hat * decay + self._pending * (1 - decay) / s)
-        if self.options.theta_bounds is not None:
-            lo, hi = self.options.theta_bounds
+        self.theta_hat = float(self.theta_hat * decay + Psi * (1 - decay) / s)
+        o = self.options
+        if o.theta_bounds is not None:
+            lo, hi = o.theta_bounds
             self.theta_hat = min(max(self.theta_hat, lo), hi)
-        self._pending = None
+        if self.law.drive:  # b' = -gamma_b z2 - sigma_b b, exact with z2 held (as DSCController.advance)
+            gb = self.law.gamma_b
+            if o.bias_leakage > 0:
+                db = np.exp(-o.bias_leakage * dt)
+                self.bias_hat = self.bias_hat * db - gb * z2 * ((1 - db) / o.bias_leakage)
+            else:
+                self.bias_hat = self.bias_hat - gb * z2 * dt
+            if o.bias_bound is not None:
+                self.bias_hat = np.clip(self.bias_hat, -o.bias_bound, o.bias_bound)
 
     @property
     def state(self) -> dict[str, np.ndarray]:
-        return {"theta_hat": np.array(self.theta_hat)}
+        out = {"theta_hat": np.array(self.theta_hat)}
+        if self.law.drive:
+            out["bias_hat"] = self.bias_hat.copy()
+        return out
 
     def knowledge(self) -> str:
+        reads = self.options.reads()
         if self.law.law == "knownB":
-            return "B (the rotor inertias, known: law knownB) and its bounds phi0, phi1, phi2"
-        return self.model_reads
+            base = "B (the rotor inertias, known: law knownB) and its bounds phi0, phi1, phi2"
+        else:
+            base = self.model_reads
+        return base if reads == "none" else f"{reads}; {base}"
 
     def describe(self) -> dict:
         return {"name": self.name, "law": self.law.law, "backend": self.law.backend,
-                "options": asdict(self.options), "gains": asdict(self.gains),
+                "options": asdict(self.options), "law_reads": self.options.reads(), "gains": asdict(self.gains),
                 "constants": asdict(self.law.constants), "bounds": self.law.bounds.description}

@@ -39,7 +39,8 @@ PIECES = ("z1", "z2", "omega1", "x3s", "dx3s_dth", "psi1", "psi2", "Psi2", "z3",
           "A3", "Phi")  # what bs_finish reads: the compiled graph's only outputs
 N_PIECES = len(PIECES)
 LAWS = ("corrected", "printed", "knownB")
-KNOWN_OPTIONS = ("cancel_a2", "theta_bounds", "rotor_inertia", "x3_law", "link_weight")
+KNOWN_OPTIONS = ("cancel_a2", "theta_bounds", "rotor_inertia", "x3_law", "link_weight", "spring_feedforward",
+                 "bias_gain", "bias_leakage", "bias_bound", "bias_init", "saturation_freeze", "rotor_gain")
 
 #: the law's parameters of CasADi's graph (``_bs_casadi.params(n)``: its scalars, then the link weights w)
 GRAPH_PARAMS = tuple((k, 1) for k in _bs_casadi.PARAMS) + (("w", N),)
@@ -47,13 +48,24 @@ GRAPH_PARAMS = tuple((k, 1) for k in _bs_casadi.PARAMS) + (("w", N),)
 #: in LAWS, theta-hat's projection, phi2's polynomial coefficients, where each of PIECES starts in the pieces'
 #: block, in PIECES order, and B of knownB). Then, outside the layout (sizes not affine in n), the block the
 #: pieces are written to and CasADi's input INPUT.
+#: Then the real-drive elements (BacksteppingOptions): K^ of spring_feedforward, the rating of saturation_freeze,
+#: gamma_b of bias_gain, their on flags, the leakage sigma_b and bias_bound.
 PARAMS = Layout("backstepping parameters", GRAPH_PARAMS + (
     ("c4", 1), ("eps1", 1), ("eps2", 1), ("b2", 1), ("law", 1), ("bounded", 1), ("lo", 1), ("hi", 1),
-    ("phi2", 5), ("pieces", len(PIECES)), ("B", N)))
+    ("phi2", 5), ("pieces", len(PIECES)), ("B", N),
+    ("k_spring", N), ("u_rated", N), ("gamma_b", N), ("spring", 1), ("freeze", 1), ("bias", 1),
+    ("bias_leakage", 1), ("bias_bounded", 1), ("bias_bound", 1), ("c4j", N)))  # c4j: c4 per joint (rotor_gain)
 #: CasADi's packed input (_bs_casadi.build): x1 .. x4, r0 .. r3, theta-hat, the graph's parameters
 INPUT = Layout("backstepping CasADi input", tuple((k, N) for k in ("x1", "x2", "x3", "x4", "r0", "r1", "r2", "r3"))
                + (("th", 1),) + GRAPH_PARAMS)
-STATE = Layout("backstepping states", (("theta_hat", 1),))
+#: the graph with the deflection estimate (``_bs_casadi.build(drive=True)``): its parameters sigma_b, gamma_b after
+#: the link weights, then b-hat
+GRAPH_PARAMS_DRIVE = GRAPH_PARAMS + (("sb", 1), ("gb", N))
+INPUT_DRIVE = Layout("backstepping CasADi input (deflection estimate)", INPUT.fields[:-len(GRAPH_PARAMS)]
+                     + GRAPH_PARAMS_DRIVE + (("bh", N),))
+STATE = Layout("backstepping states", (("theta_hat", 1), ("bias_hat", N)))
+#: the logged signals; then bias_hat (n) with the deflection estimate on and adaptation_frozen with
+#: saturation_freeze
 SIGNALS = Layout("backstepping signals", (
     ("z1", N), ("z2", N), ("z3", N), ("z4", N), ("x3_star", N), ("x4_star", N), ("theta_hat", 1), ("omega1", 1),
     ("omega2", 1), ("psi1", 1), ("psi2", 1), ("psi3", 1), ("psi4", 1), ("Psi", 1)))
@@ -61,9 +73,14 @@ SIGNALS = Layout("backstepping signals", (
 P_GAMMA, P_SIGMA, P_NU, P_FF = (PARAMS.slot(k) for k in ("gamma", "sigma", "nu", "ff"))
 P_C4, P_EPS1, P_EPS2, P_B2, P_LAW, P_BOUNDED, P_LO, P_HI, P_PHI2, P_PIECES, P_B = (
     PARAMS.at(k) for k in ("c4", "eps1", "eps2", "b2", "law", "bounded", "lo", "hi", "phi2", "pieces", "B"))
+(P_K_SPRING, P_U_RATED, P_GAMMA_B, P_SPRING, P_FREEZE, P_BIAS, P_LEAK, P_BIAS_BOUNDED, P_BIAS_BOUND, P_C4J) = (
+    PARAMS.at(k) for k in ("k_spring", "u_rated", "gamma_b", "spring", "freeze", "bias", "bias_leakage",
+                           "bias_bounded", "bias_bound", "c4j"))
 S_THETA = STATE.slot("theta_hat")
+S_BIAS = STATE.slot("bias_hat")
 (G_Z1, G_Z2, G_Z3, G_Z4, G_X3S, G_X4S, G_THETA, G_OMEGA1, G_OMEGA2, G_PSI1, G_PSI2, G_PSI3, G_PSI4, G_PSI) = (
     SIGNALS.at(k) for k in SIGNALS.names)
+G_EXTRA = SIGNALS.end()
 
 
 @njit(cache=True, inline="always")
@@ -78,7 +95,7 @@ def bs_finish(flat, meas, p, st, u, sig, dt):
     z1_, z2_, om1_, x3s_, dx3_, psi1_, psi2_, Psi2_, z3_, x4s_, dx4_, J4_, A3_, Phi_ = (  # PIECES' order
         int(o[0]), int(o[1]), int(o[2]), int(o[3]), int(o[4]), int(o[5]), int(o[6]), int(o[7]), int(o[8]),
         int(o[9]), int(o[10]), int(o[11]), int(o[12]), int(o[13]))
-    c4, eps1, eps2, b2, law = p[at(P_C4, n)], p[at(P_EPS1, n)], p[at(P_EPS2, n)], p[at(P_B2, n)], int(p[at(P_LAW, n)])
+    eps1, eps2, b2, law = p[at(P_EPS1, n)], p[at(P_EPS2, n)], p[at(P_B2, n)], int(p[at(P_LAW, n)])  # c4: c4j below
     gamma, sigma, nu, ff = p[P_GAMMA], p[P_SIGMA], p[P_NU], p[P_FF]
     th = st[S_THETA]
     ee = 0.0
@@ -108,22 +125,30 @@ def bs_finish(flat, meas, p, st, u, sig, dt):
         ww += w * w
         aa += flat[A3_ + i] * flat[A3_ + i]
     psi4 = 0.0
+    c4j = at(P_C4J, n)  # c4 per joint (BacksteppingOptions.rotor_gain; else c4 in every word): the same arithmetic
     if law == 0:
         psi4 = b2**2 * ww / (2 * nu)
-        g = -(c4 + 0.5 + psi4 + omega2 * th - gamma * omega2 * cross)
         for i in range(n):
+            g = -(p[c4j + i] + 0.5 + psi4 + omega2 * th - gamma * omega2 * cross)
             u[i] = g * (x4[i] - flat[x4s_ + i])
     elif law == 2:
-        g = -(c4 + 0.5 + omega2 * th - gamma * omega2 * cross)
         B = at(P_B, n)
         for i in range(n):
+            g = -(p[c4j + i] + 0.5 + omega2 * th - gamma * omega2 * cross)
             u[i] = g * (x4[i] - flat[x4s_ + i]) + p[B + i] * (flat[A3_ + i] + flat[dx4_ + i] * thdot)
     else:
         psi4 = b2**2 * aa / (2 * nu)
         psi3bar = psi3 - gamma * psi3 * cross
-        g = -(c4 + 0.5 + psi3bar + omega2 * th)
         for i in range(n):
+            g = -(p[c4j + i] + 0.5 + psi3bar + omega2 * th)
             u[i] = g * (x4[i] - flat[x4s_ + i]) - flat[dx4_ + i] * thdot
+    spring, freeze, bias = p[at(P_SPRING, n)] != 0.0, p[at(P_FREEZE, n)] != 0.0, p[at(P_BIAS, n)] != 0.0
+    saturated = False
+    for i in range(n):
+        if spring:  # BacksteppingOptions.spring_feedforward: u += K^ (x3 - x1)
+            u[i] = u[i] + p[at(P_K_SPRING, n) + i] * (x3[i] - x1[i])
+        if freeze and abs(u[i]) >= p[at(P_U_RATED, n) + i]:  # BacksteppingOptions.saturation_freeze
+            saturated = True
     for i in range(n):
         sig[at(G_Z1, n) + i] = flat[z1_ + i]
         sig[at(G_Z2, n) + i] = flat[z2_ + i]
@@ -139,11 +164,33 @@ def bs_finish(flat, meas, p, st, u, sig, dt):
     sig[at(G_PSI3, n)] = psi3
     sig[at(G_PSI4, n)] = psi4
     sig[at(G_PSI, n)] = Psi
+    k = at(G_EXTRA, n)
+    if bias:
+        for i in range(n):
+            sig[k + i] = st[S_BIAS + i]
+        k += n
+    if freeze:
+        sig[k] = 1.0 if saturated else 0.0
+    if saturated:  # BacksteppingOptions.saturation_freeze: theta-hat and b-hat held in this period
+        return
     decay = np.exp(-sigma * dt)
     th = th * decay + Psi * (1 - decay) / sigma
     if p[at(P_BOUNDED, n)] != 0.0:
         th = min(max(th, p[at(P_LO, n)]), p[at(P_HI, n)])
     st[S_THETA] = th
+    if bias:  # b' = -gamma_b z2 - sigma_b b, exact with z2 held (BacksteppingController.advance)
+        leak = p[at(P_LEAK, n)]
+        bounded, bound = p[at(P_BIAS_BOUNDED, n)] != 0.0, p[at(P_BIAS_BOUND, n)]
+        gb = at(P_GAMMA_B, n)
+        db, bc = 1.0, dt  # without leakage b * 1 - ... is the controller's b - ... exactly
+        if leak > 0.0:
+            db = np.exp(-leak * dt)
+            bc = (1 - db) / leak
+        for i in range(n):
+            b = st[S_BIAS + i] * db - p[gb + i] * flat[z2_ + i] * bc
+            if bounded:
+                b = min(max(b, -bound), bound)
+            st[S_BIAS + i] = b
 
 def backstepping_kernel(c) -> Kernel:
     """Every law (corrected, printed, knownB) and option (cancel_a2, theta_bounds, x3_law, link_weight) of
@@ -159,57 +206,85 @@ def backstepping_kernel(c) -> Kernel:
     if law.law not in LAWS:
         raise ConfigError(f"backstepping: law {law.law!r} has no compiled form (compiled: {LAWS})")
     n = c.n
+    drive = law.drive
     size, offsets = 0, {}
-    for name, k in layout(n):
+    for name, k in layout(n, drive):
         offsets[name] = size
         size += k
-    names = _bs_casadi.params(n)
-    if len(law._p) != len(names) or names != _bs_casadi.PARAMS + tuple(f"w_{i}" for i in range(n)):
+    names = _bs_casadi.params(n, drive)
+    if len(law._p) != len(names) or names[:len(_bs_casadi.PARAMS) + n] != \
+            _bs_casadi.PARAMS + tuple(f"w_{i}" for i in range(n)):
         raise ConfigError("backstepping: the law's parameters do not match CasADi's graph (_bs_casadi.params)")
-    graph = dict(zip(_bs_casadi.PARAMS, law._p, strict=False)) | {"w": law._p[len(_bs_casadi.PARAMS):]}
+    m = len(_bs_casadi.PARAMS)
+    graph = dict(zip(_bs_casadi.PARAMS, law._p, strict=False)) | {"w": law._p[m:m + n]}
+    graph_in = graph | ({"sb": law._p[m + n], "gb": law._p[m + n + 1:]} if drive else {})
     g = c.gains
     tb = c.options.theta_bounds
+    o, zeros = c.options, np.zeros(n)
     poly_coeffs(law.bounds.phi0, "phi0", "backstepping")
     poly_coeffs(law.bounds.phi1, "phi1", "backstepping")
     p = PARAMS.pack(n, graph | dict(
         c4=g.c4, eps1=g.eps1, eps2=g.eps2, b2=law.constants.b2, law=float(LAWS.index(law.law)),
         bounded=1.0 if tb is not None else 0.0, lo=tb[0] if tb is not None else 0.0,
         hi=tb[1] if tb is not None else 0.0, phi2=poly_coeffs(law.bounds.phi2, "phi2", "backstepping"),
-        pieces=[float(offsets[k]) for k in PIECES], B=law.B if law.B is not None else np.zeros(n)))
-    x_in = INPUT.pack(n, dict.fromkeys(("x1", "x2", "x3", "x4", "r0", "r1", "r2", "r3"), np.zeros(n))
-                      | {"th": 0.0} | graph)  # the graph's parameters filled once, the rest by bs_law
+        pieces=[float(offsets[k]) for k in PIECES], B=law.B if law.B is not None else np.zeros(n),
+        k_spring=law.k_spring if law.k_spring is not None else zeros,
+        u_rated=c._u_rated if c._u_rated is not None else zeros,
+        gamma_b=law.gamma_b if drive else zeros, spring=float(law.k_spring is not None),
+        freeze=float(c._u_rated is not None), bias=float(drive), bias_leakage=o.bias_leakage,
+        bias_bounded=float(o.bias_bound is not None), bias_bound=o.bias_bound or 0.0,
+        c4j=np.broadcast_to(np.asarray(law.c4, dtype=float), (n,))))
+    inp = INPUT_DRIVE if drive else INPUT
+    x_in = inp.pack(n, dict.fromkeys(("x1", "x2", "x3", "x4", "r0", "r1", "r2", "r3"), np.zeros(n))
+                    | {"th": 0.0} | graph_in | ({"bh": np.zeros(n)} if drive else {}))  # the graph's parameters
+    # filled once, the rest by bs_law
     flat0 = p.size
     p = np.concatenate([p, np.zeros(size), x_in])  # + the pieces' block and CasADi's input
-    fn, key = module(n, (flat0, size, flat0 + size)).bs_law, f"backstepping_casadi{n}"
-    return Kernel(key, fn, p, STATE.size(n), lambda ctl: STATE.pack(n, {"theta_hat": ctl.theta_hat}),
-                  SIGNALS.signals(n), needs_jerk=True)
+    fn = module(n, (flat0, size, flat0 + size), drive).bs_law
+    key = f"backstepping_casadi{n}" + ("_drive" if drive else "")
+    signals = SIGNALS.signals(n)
+    if drive:
+        signals += (("bias_hat", (n,)),)
+    if c._u_rated is not None:
+        signals += (("adaptation_frozen", ()),)
+    return Kernel(key, fn, p, STATE.size(n),
+                  lambda ctl: STATE.pack(n, {"theta_hat": ctl.theta_hat, "bias_hat": ctl.bias_hat}),
+                  signals, needs_jerk=True)
 
 
 _MODULES: dict[int, object] = {}
 
 
-def source(n: int, offsets: tuple[int, int, int]) -> tuple[str, tuple]:
-    """The module text for n joints and the kernel's parameter offsets (flat, its size, X), and the layout."""
+def source(n: int, offsets: tuple[int, int, int], drive: bool = False) -> tuple[str, tuple]:
+    """The module text for n joints and the kernel's parameter offsets (flat, its size, X), and the layout;
+    ``drive``: the graph with the deflection estimate b-hat (``_bs_casadi.build``), read from the state."""
     import casadi as ca
 
     from fjr_mujoco.compiled.sx_numba import numba_source
 
-    f, layout, _ = _bs_casadi.build(n, PIECES)
+    f, layout, _ = _bs_casadi.build(n, PIECES, drive)
+    inp = INPUT_DRIVE if drive else INPUT
     flat, size, x0 = offsets
     nx = f.nnz_in(0)
-    if f.numel_out(0) != size or f.sparsity_in(0).nnz() != f.numel_in(0) or nx != INPUT.size(n):
+    if f.numel_out(0) != size or f.sparsity_in(0).nnz() != f.numel_in(0) or nx != inp.size(n):
         raise ConfigError(f"backstepping n = {n}: CasADi function sizes do not match the kernel's layout")
-    x_meas, x_ref, x_th = (INPUT.span(k, n).start for k in ("x1", "r0", "th"))
-    if (INPUT.span("x4", n).start, INPUT.span("r3", n).start) != (x_meas + 3 * n, x_ref + 3 * n):
+    x_meas, x_ref, x_th = (inp.span(k, n).start for k in ("x1", "r0", "th"))
+    if (inp.span("x4", n).start, inp.span("r3", n).start) != (x_meas + 3 * n, x_ref + 3 * n):
         raise ConfigError("backstepping: INPUT's rows x1 .. x4 and r0 .. r3 must each be consecutive")
-    text = f'''"""Generated by compiled.laws.backstepping from CasADi {ca.__version__}: backstepping's pieces, n = {n}.
+    bias_lines = ""
+    if drive:
+        bias_lines = f"""
+    for i in range(N):  # b-hat, the deflection estimate (INPUT_DRIVE's last n words)
+        X[{inp.span("bh", n).start} + i] = st[S_BIAS + i]"""
+    text = f'''"""Generated by compiled.laws.backstepping from CasADi {ca.__version__}: backstepping's pieces, n = {n}{
+        ", with the deflection estimate" if drive else ""}.
 Do not edit."""
 # ruff: noqa
 import math
 
 from numba import njit
 
-from fjr_mujoco.compiled.laws.backstepping import S_THETA, bs_finish
+from fjr_mujoco.compiled.laws.backstepping import {"S_BIAS, " if drive else ""}S_THETA, bs_finish
 
 N, OFF_FLAT, AT, OFF_X, NX = {n}, {flat}, {size}, {x0}, {nx}
 X_MEAS, X_REF, X_TH = {x_meas}, {x_ref}, {x_th}  # INPUT's x1 .. x4, r0 .. r3 and theta-hat
@@ -224,32 +299,33 @@ def bs_law(t, meas, ref, p, st, u, sig, dt):
         for i in range(N):
             X[X_MEAS + r * N + i] = meas[r, i]
             X[X_REF + r * N + i] = ref[r, i]
-    X[X_TH] = st[S_THETA]  # the graph's parameters follow, written once by backstepping_kernel
+    X[X_TH] = st[S_THETA]  # the graph's parameters follow, written once by backstepping_kernel{bias_lines}
     pieces(X, p[OFF_FLAT:OFF_FLAT + AT])
     bs_finish(p[OFF_FLAT:], meas, p, st, u, sig, dt)
 '''
     return text, layout
 
 
-def module(n: int, offsets: tuple[int, int, int]):
+def module(n: int, offsets: tuple[int, int, int], drive: bool = False):
     """The compiled module for n joints (``pieces(X, Y)``, ``bs_law``), written to the cache folder and imported
-    once per process; ``offsets`` = (start of the pieces in the kernel's parameters, their size, start of X)."""
-    key = (n, offsets)
+    once per process; ``offsets`` = (start of the pieces in the kernel's parameters, their size, start of X);
+    ``drive``: with the deflection estimate."""
+    key = (n, offsets, drive)
     if key in _MODULES:
         return _MODULES[key]
     import casadi
 
-    text, _ = source(n, offsets)
-    mod = cached_module(text, f"fjr_bs_casadi_n{n}", "laws", (casadi.__version__,))
+    text, _ = source(n, offsets, drive)
+    mod = cached_module(text, f"fjr_bs_casadi_n{n}" + ("_drive" if drive else ""), "laws", (casadi.__version__,))
     _MODULES[key] = mod
     return mod
 
 
-def params(n: int) -> tuple[str, ...]:
+def params(n: int, drive: bool = False) -> tuple[str, ...]:
     """Names of the law's parameters for n joints (CasADi's packed input after x1 .. r3 and theta-hat)."""
-    return _bs_casadi.params(n)
+    return _bs_casadi.params(n, drive)
 
 
-def layout(n: int) -> tuple:
+def layout(n: int, drive: bool = False) -> tuple:
     """(name, size) of the pieces for n joints, in output order (as ``_bs_generated.META[n]['layout']``)."""
-    return _bs_casadi.build(n, PIECES)[1]
+    return _bs_casadi.build(n, PIECES, drive)[1]
