@@ -109,42 +109,40 @@ TABLE_HEAD = ("| model | controller | control period [s] | max \\|z1\\| [rad] | 
 FOOTER = """
 Reading:
 
+- **The DSC's knobs by default** (`--link-bandwidth auto`): for each shipped arm's default run the link bandwidth
+  and bias rate come from the nominal-model search shipped in `examples/designs/MODEL.json`
+  (fjr_mujoco/rule_search.py: simulations of the nominal model at the run's rate, rating and task; it reads the
+  whole nominal model at design time, said in the notes and metrics.json's `plan.knob_search`). The row
+  `dsc --link-bandwidth rule` is the rule for the control period alone. `dsc --drive-terms none` is another run
+  than the searched one, so it runs at the rule's knobs.
 - **panda_flex: target met.** The default DSC (the `feedforward_scaled` variant with the real-drive elements of
   docs/theory/derivations.md, "Real-drive elements": spring-torque feed-forward reading K, a learnt per-joint
   deflection, adaptation held at the rating) tracks to 3.3e-4 rad over 10 s at Franka's 1 kHz. It never
-  saturates and peaks at 76 N m against 87 N m. PD + gravity reaches 9.3e-3 rad. The same variant without the
-  elements (`--drive-terms none`) commands 440 N m and tracks to 3.9 rad. The backstepping rule still refuses a
-  1 ms period (message in the table).
-- **The rule for the rating** (`--link-bandwidth search`, fjr_mujoco/rule_search.py: the DSC rule's link
-  bandwidth and bias rate chosen by simulating the nominal model at the run's rate, rating and task; opt-in, it
-  costs 7-13 simulations the first time and is cached). It meets the target where the rate-based rule misses it,
-  on two_link_planar (7.0e-3 -> 4.0e-3 rad, bias rate 10 rad/s) and three_link (0.53 -> 1.8e-3 rad at 26 rad/s
-  instead of 89, no saturation), and keeps panda_flex's rule choice (3.3e-4 rad). The search reads the whole
-  nominal model at design time, said in metrics.json (`rule_search`); the law itself reads what it read before.
-- **two_link_planar: 7.0e-3 rad by default, target (0.005) missed; met with the search.** Backstepping diverges
-  at 5.7 s with its command at the rating in every period.
-- **three_link: target missed by default, met with the search.** At the rule's link bandwidth (89 rad/s, chosen
-  for the rate, not the rating) the default DSC reaches 0.53 rad with 23 % of the periods saturated.
-- **two_link_paper: the paper family misses the target.** Its soft springs (K = 5 N m/rad, spring modes near
-  3 rad/s) need deflections of order a radian against ratings of 20 / 10 N m. The default DSC saturates in every
-  period (4.5 rad); without the elements it diverges at 2 s, and backstepping diverges at 0.72 s. The search
-  brings the DSC to 0.029 rad at 44 rad/s (0.55 % saturated), 10 times better than PD + gravity (0.29 rad, a
-  regulator without feed-forward) and six times above 0.005 rad: at 66 rad/s the error is 0.017 rad with 3.2 % of
-  the periods saturated, so the rating against the soft springs is what limits it.
-- **Actuator delay** (`--actuator-delay`, MuJoCo's actuator delay; Python loop; measured separately, default
-  settings, two_link_planar and three_link 4 s, panda_flex 2 s). Max |z1| for no delay / 1 ms / 2 ms:
-  - panda_flex: DSC 2.8e-3 / 2.8e-3 / 0.090 rad; PD + gravity 7.7e-3 / 0.030 / 0.48 rad (peak 1.2e4 N m commanded
-    at 2 ms).
-  - two_link_planar: DSC 5.7e-3 rad at all three delays.
-  - three_link: DSC 0.25 / 0.26 / 0.28 rad; PD + gravity 0.016 rad at all three.
-
-  On the Panda the DSC law tolerates one control period of delay better than PD + gravity does.
+  saturates and peaks at 76 N m against 87 N m; the search keeps the rule's own choice. PD + gravity reaches
+  9.3e-3 rad. Without the elements (`--drive-terms none`) the variant commands 440 N m and tracks to 3.9 rad.
+  Backstepping is refused at 1 kHz (message in the table; why in derivations.md, "Real-drive elements for
+  backstepping": the link-side spring modes sit at 0.45-0.72 of the Nyquist rate and the unfiltered law turns the
+  hold's delay into negative damping).
+- **two_link_planar: target met** by the default DSC (4.0e-3 rad; the rule's knobs give 7.0e-3) and, just
+  missed, by backstepping with its real-drive elements (5.2e-3 rad; 2.4e-3 with `--link-bandwidth search`,
+  derivations.md).
+- **three_link: target met** by the default DSC (1.8e-3 rad at the searched 26 rad/s; the rule's 89 rad/s gives
+  0.53 rad with 23 % of the periods saturated) and by backstepping (9.3e-4 rad, no saturation).
+- **two_link_paper: the target (0.005) is missed by the default DSC.** Its soft springs (K = 5 N m/rad, spring
+  modes near 3 rad/s) need deflections of order a radian against ratings of 20 / 10 N m. The searched knobs give
+  0.029 rad at 44 rad/s (0.55 % saturated), 10 times better than PD + gravity (0.29 rad, a regulator without
+  feed-forward); the rule's 222 rad/s saturates in every period (4.5 rad). Backstepping diverges at 0.84 s by
+  default and reaches 3.9e-3 rad with its own search (derivations.md).
+- **Actuator delay** (`--actuator-delay`, MuJoCo's actuator delay, now on the compiled loop too):
+  [actuator_delay.md](actuator_delay.md) (panda_flex, 4 s: the DSC 4.7e-4 / 5.0e-4 / 0.73 rad at 0 / 1 / 2 ms,
+  PD + gravity 9.3e-3 / 0.055 / 0.88 rad).
 - "refused": the run builder could not make the run; the message is the builder's. From rest, the default
   2 s soft start (`--blend`) keeps two_link_planar within its rating (docs/theory/derivations.md). On panda_flex
   from rest (joint 4 at the end of its range, -0.07 rad, the rest of the arm at 0: 1.6-1.8 rad from the task's
-  centre) the default DSC does not recover: 2.05 rad with the 2 s soft start (370 N m commanded, 1.8 % of the
-  periods saturated; joint 4 reaches its limit) and 1.58 rad with a 5 s one; PD + gravity reaches 0.016 rad with
-  11.5 % of the periods saturated (3 s and 8 s runs).
+  centre) the default DSC does not recover: 2.5 rad over t >= 1.5 s of a 6 s run with the 2 s soft start (371 N m
+  commanded, 3.1 % of the periods saturated; joints 4 and 6 overshoot by 1-2 rad during the move), unchanged by a
+  design box of [-3, 3] rad (2.5 rad) or by theta-hat held in [0.01, 0.3] (2.6 rad); PD + gravity reaches 0.016
+  rad with 11.5 % of the periods saturated (3 s and 8 s runs).
 """
 
 
