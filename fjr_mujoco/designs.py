@@ -18,12 +18,15 @@ from fjr_mujoco.memo import model_digest
 
 #: The folder of ``examples/`` holding the records, one JSON file each
 DESIGNS = "designs"
-_IGNORED = ("model", "duration", "knobs", "link_bandwidth", "bias_rate")  # not part of what a search is for
+#: not part of what a search is for: the model's name (its digest is), the duration (the search has its horizon),
+#: the two knobs it chooses, and how the loop is run and recorded (the backends agree, the record does not steer)
+_IGNORED = ("model", "duration", "knobs", "link_bandwidth", "bias_rate", "backend", "record_every", "record_rate",
+            "max_steps")
 
 
 def ship_ident(spec, robot) -> dict:
     """What a record is the search of, as JSON-able data: the run ``spec`` (every option but the model's name, the
-    duration and the knobs it chooses; ``dsc_nonadaptive`` as ``dsc``, so that the frozen-theta-hat ablation runs at
+    duration, the knobs it chooses and the loop's backend and record settings; ``dsc_nonadaptive`` as ``dsc``, so that the frozen-theta-hat ablation runs at
     the adaptive law's gains) and the digest of ``robot``'s compiled model (loaded from ``spec.model``, before the
     run's step is set)."""
     s = spec.flat()

@@ -47,6 +47,8 @@ def test_auto_takes_the_shipped_knobs_and_says_so():
     from fjr_mujoco.run import build_run
     run = build_run(plan)
     assert "knobs: the nominal model, simulated through MuJoCo" in plan.model_knowledge(run.controller)
+    # how the loop is run does not change the task: the compiled backend takes the same record
+    assert shipped_choice(RunSpec.from_options("three_link", backend="compiled"), load_robot("three_link"))
     # the frozen-theta-hat ablation runs at the adaptive law's knobs
     nonad = plan_run(RunSpec(model="three_link", controller="dsc_nonadaptive", duration=1.0))
     assert nonad.suggestion.bandwidth == bw
