@@ -1,18 +1,17 @@
 """Sweep throughput against open-loop MuJoCo stepping, and how sweep wall time grows with samples and workers.
 
-Section 1 (the issue-26 figure): ``run_sweep`` of SAMPLES perturbed single-link samples, DURATION s each, on a pool of
-WORKERS processes, ``--batch`` BATCH, no figures; against ``mujoco.rollout`` stepping the same perturbed models open
-loop (zero torque) on WORKERS threads. Two specs: PLANT_SPEC (the plant part of
+Section 1 (the issue-26 figure): ``run_sweep`` of SAMPLES perturbed single-link samples, DURATION s each, on a pool
+of WORKERS processes, ``--batch`` BATCH, no figures; against ``mujoco.rollout`` stepping the same perturbed models
+open loop (zero torque) on WORKERS threads. Two specs: PLANT_SPEC (the plant part of
 examples/specs/moderate_uncertainty.toml, no sensor noise, so every sample compiles and a task's samples share one
-``mujoco.batch``) and moderate_uncertainty.toml itself (noise: each sample runs on its own). Start-up is left out by
-construction: the pool is started and its workers set up (imports, nominal design, compiled law, model copies) by a
-warm-up sweep of the same settings, then the timed sweeps run on the warm pool. A sample that diverges stops early
-in the sweep, so the open-loop time is taken for the steps the sweep really took: (rollout time per member-step) x
-(sum over samples of t_end / dt). Ratio = open-loop time / sweep time: 1 means the sweep costs what bare stepping
-costs.
-
-Section 2: wall time for samples x workers of examples/specs/moderate_uncertainty.toml (sensor noise: those run one at
-a time, compiled) and the parallel efficiency E = T(1 worker) / (W T(W workers)).
+``mujoco.batch``) and moderate_uncertainty.toml itself (noise: batched too, each sample's own stream). Start-up is
+left out by construction: the pool is started and its workers set up (imports, nominal design, compiled law, model
+copies) by a warm-up sweep of the same settings, then the timed sweeps run on the warm pool. A sample that diverges
+stops early in the sweep, so the open-loop time is taken for the steps the sweep really took: (rollout time per
+member-step) x (sum over samples of t_end / dt). Ratio = open-loop time / sweep time: 1 means the sweep costs what
+bare stepping costs.
+Section 2: wall time for samples x workers of examples/specs/moderate_uncertainty.toml (sensor noise, batched) and the
+parallel efficiency E = T(1 worker) / (W T(W workers)).
 
 Every measurement prints the 1-minute load average (os.getloadavg) before and after it: on a shared machine a load
 above the cores' number means the times are upper bounds. Writes benchmarks/results/sweep_scaling.md.
@@ -126,8 +125,9 @@ def section_throughput(a, lines: list[str], which: str) -> None:
                   f"load {l0:.2f}/{l1:.2f}/{l2:.2f}")
     what = (f"the plant part of `{SPEC.relative_to(ROOT)}` (no sensor noise: every sample compiles and a task's "
             f"{a.batch} samples step as one `mujoco.batch`)" if which == "plant" else
-            f"`{SPEC.relative_to(ROOT)}` itself (sensor noise and quantisation: each sample runs compiled on its "
-            f"own, {a.batch} per task)")
+            f"`{SPEC.relative_to(ROOT)}` itself (sensor noise and quantisation: a task's {a.batch} samples step "
+            f"as one `mujoco.batch` too, each drawing its noise from its own seeded stream between the batch's "
+            f"chunks)")
     lines += [
         f"## 1{'ab'[which != 'plant']}. Throughput against open-loop stepping, {which} spec ({a.samples} samples, "
         f"{a.duration:g} s, {a.workers} workers)", "",
@@ -165,7 +165,7 @@ def section_scaling(a, lines: list[str]) -> None:
             times[n, w] = best, max(l0, load())
             print(f"samples {n:3d} workers {w}: {best:.2f} s")
     lines += [
-        "## 2. Wall time against samples and workers (sensor noise: run one at a time)", "",
+        "## 2. Wall time against samples and workers (sensor noise, batched)", "",
         f"Spec `{SPEC.relative_to(ROOT)}` on `single_link`, {a.duration:g} s per sample, `--batch {a.batch}`, best of "
         f"2, wall time including pool start-up, records and table (no figures). Efficiency E = T(1) / (W T(W)) at "
         f"the same sample count. Some samples diverge and stop early, so sample costs are uneven.", "",

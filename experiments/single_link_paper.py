@@ -259,8 +259,9 @@ def basin_jobs() -> list[tuple[str, str]]:
 def c1_task(case: str, c1: float, duration: float):
     """The default variant with gain c1, at dt = 1 ms and its dt check."""
     run = runner(_variant(DEFAULT), case, duration, gain=(("c1", c1),))
-    verdict = check_dt(run, DT_PAPER, factor=0.5, tol_rad=TOL_RAD, t_transient=min(T_TRANSIENT, duration / 4))
     r = run(DT_PAPER)
+    verdict = check_dt(run, DT_PAPER, factor=0.5, tol_rad=TOL_RAD, t_transient=min(T_TRANSIENT, duration / 4),
+                       base=r)
     met = metrics(r, t_transient=min(T_TRANSIENT, duration / 4))
     row = {"case": case, "c1": c1, "diverged": r.diverged, "max_abs_error": met["max_abs_error"],
            "peak_torque": met["peak_torque"], "status": verdict.status}

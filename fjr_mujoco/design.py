@@ -45,14 +45,16 @@ theta (``theta``, a = m2/k1^2) and the one with the largest admissible a = k1^2/
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.optimize import linprog
 
 from fjr_mujoco.bounds import BoundingFunctions, PolynomialBounds, polynomial_bounds
-from fjr_mujoco.dynamics import LinkDynamics
 from fjr_mujoco.errors import ConfigError
 from fjr_mujoco.robot import RobotModel
+
+if TYPE_CHECKING:  # imported where used: a memoized design (fjr_mujoco.memo) needs no Pinocchio
+    from fjr_mujoco.dynamics import LinkDynamics
 
 METHODS = ("lp", "split")
 PHI_TERMS = ("const", "q2", "sin2", "v2", "v4")
@@ -196,6 +198,8 @@ def _mass_eigs(dyn: LinkDynamics, q1: np.ndarray) -> np.ndarray:
 # ---- fitting -------------------------------------------------------------------------------------------
 def fit_lp(F: np.ndarray, g: np.ndarray) -> np.ndarray:
     """Coefficients c >= 0 (5,) with F c >= g on every row, minimising the mean relative excess."""
+    from scipy.optimize import linprog  # here: a memoized design (fjr_mujoco.memo) never needs scipy.optimize
+
     if not np.any(g > 0):
         return np.zeros(F.shape[1])
     scale = np.max(np.abs(F), axis=0)
@@ -313,6 +317,8 @@ def design_bounds(robot: RobotModel, *, v_max=3.0, rotor_v_max=None, n_samples: 
 
 def _design_bounds(robot: RobotModel, box: DesignBox, n_samples, seed, margin, method, f1_extra, f2_extra,
                    q_range) -> BoundDesign:
+    from fjr_mujoco.dynamics import LinkDynamics
+
     fr = FrictionModel.of(robot, f1_extra, f2_extra)
     dyn = LinkDynamics(robot)
     K = robot.stiffness
@@ -398,6 +404,8 @@ def check_bounds(design: BoundDesign, robot: RobotModel, states=None, *, n_sampl
     fr_d = design.friction
     fr = FrictionModel.of(robot, fr_d["f1_extra"] if f1_extra is None else f1_extra,
                           fr_d["f2_extra"] if f2_extra is None else f2_extra)
+    from fjr_mujoco.dynamics import LinkDynamics
+
     dyn = LinkDynamics(robot)
     K, B = robot.stiffness, robot.rotor_inertia
 

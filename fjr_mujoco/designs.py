@@ -26,9 +26,9 @@ _IGNORED = ("model", "duration", "knobs", "link_bandwidth", "bias_rate", "backen
 
 def ship_ident(spec, robot) -> dict:
     """What a record is the search of, as JSON-able data: the run ``spec`` (every option but the model's name, the
-    duration, the knobs it chooses and the loop's backend and record settings; ``dsc_nonadaptive`` as ``dsc``, so that the frozen-theta-hat ablation runs at
-    the adaptive law's gains) and the digest of ``robot``'s compiled model (loaded from ``spec.model``, before the
-    run's step is set)."""
+    duration, the knobs it chooses and the loop's backend and record settings; ``dsc_nonadaptive`` as ``dsc``, so
+    that the frozen-theta-hat ablation runs at the adaptive law's gains) and the digest of ``robot``'s compiled model
+    (loaded from ``spec.model``, before the run's step is set)."""
     s = spec.flat()
     for k in _IGNORED:
         s.pop(k)

@@ -46,10 +46,18 @@ def code_digest() -> str:
     set-up value may depend on."""
     import mujoco
     import numpy
-    import pinocchio
-    import scipy
-    return sources_digest(_PACKAGE, (numpy.__version__, scipy.__version__, pinocchio.__version__,
-                                     mujoco.__version__))
+    return sources_digest(_PACKAGE, (numpy.__version__, installed_version("scipy"),
+                                     installed_version("pin", "pinocchio"), mujoco.__version__))
+
+
+def installed_version(dist: str, module: str | None = None) -> str:
+    """The installed version of distribution ``dist`` from its metadata (importing Pinocchio or SciPy only for their
+    version would cost a command that needs neither), else ``module.__version__``."""
+    from importlib import import_module, metadata
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return import_module(module or dist).__version__
 
 
 def model_digest(model) -> str:

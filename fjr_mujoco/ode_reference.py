@@ -30,6 +30,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+from numba import njit
 from scipy.integrate import solve_ivp
 
 from fjr_mujoco.errors import ConfigError
@@ -85,55 +86,92 @@ def _ref(t: float):
     return AMPLITUDE * np.sin(OMEGA * t), AMPLITUDE * OMEGA * np.cos(OMEGA * t)
 
 
-def _make_law(spec: LoopSpec):
-    """law(t, s) -> (u, x3bar', x4bar', theta-hat', x3*, x4*) at state s (7,), gains bound as floats."""
-    g = spec.g
-    c1, c2, c3, c4 = g["c1"], g["c2"], g["c3"], g["c4"]
-    delta1, tau3, tau4, eps1, eps2, gamma, sigma = (g[k] for k in ("delta1", "tau3", "tau4", "eps1", "eps2",
-                                                                    "gamma", "sigma"))
+#: The constants of one closed loop, in the order of the array that the compiled law and right-hand side read
+#: (:func:`_constants`): the gains, the bound terms phi1 and the constant of phi2, omega1's and u's constant parts,
+#: the projection interval of theta-hat and the plant.
+CONSTANTS = ("c1", "c2", "c3", "delta1", "tau3", "tau4", "eps1", "eps2", "gamma", "sigma", "ph1", "ph2c", "k_omega1",
+             "k_u", "lo", "hi", "I", "Mgl", "K", "J", "B", "dist")
+_C1, _C2, _C3, _DELTA1, _TAU3, _TAU4, _EPS1, _EPS2, _GAMMA, _SIGMA, _PH1, _PH2C, _KOM1, _KU, _LO, _HI, _I, _MGL, _K, \
+    _J, _B, _DIST = range(len(CONSTANTS))
+
+
+def _constants(spec: LoopSpec) -> np.ndarray:
+    """The loop's constants (len(CONSTANTS),) in CONSTANTS order."""
+    g, p = spec.g, PLANTS[spec.case]
+    c1 = g["c1"]
     ph1, ph2c = (0.0, 0.0) if spec.bounds == "printed" or spec.case == "a" else (1.0, 1.0)
-    k_omega1 = 1 / (2 * g["delta2"]) + c1 + (c1 + 1) ** 4 / 2 + 2
-    k_u = 0.5 + 1 / (g["eps3"] * tau4**2) + c4
     lo, hi = spec.theta_bounds if spec.theta_bounds is not None else (-np.inf, np.inf)
-    sin, cos = math.sin, math.cos
+    named = dict(c1=c1, c2=g["c2"], c3=g["c3"], delta1=g["delta1"], tau3=g["tau3"], tau4=g["tau4"], eps1=g["eps1"],
+                 eps2=g["eps2"], gamma=g["gamma"], sigma=g["sigma"], ph1=ph1, ph2c=ph2c,
+                 k_omega1=1 / (2 * g["delta2"]) + c1 + (c1 + 1) ** 4 / 2 + 2,
+                 k_u=0.5 + 1 / (g["eps3"] * g["tau4"] ** 2) + g["c4"], lo=lo, hi=hi, I=p["I"], Mgl=p["Mgl"], K=p["K"],
+                 J=p["J"], B=p["B"], dist=p["dist"])
+    return np.array([float(named[k]) for k in CONSTANTS])
 
-    def law(t, s):
-        q1, v1, q2, v2, x3b, x4b, th = s
-        qd, dqd = AMPLITUDE * sin(OMEGA * t), AMPLITUDE * OMEGA * cos(OMEGA * t)
-        z1 = q1 - qd
-        z2 = (v1 - dqd) + (c1 + 1) * z1
-        omega1 = (sin(q1) ** 2 + q1 * q1 + ph1) / delta1 + k_omega1
-        x3s = -(c2 + 0.5 + omega1 * th) * z2
-        dx3b = (x3s - x3b) / tau3
-        z3 = q2 - x3b
-        x4s = -(1.5 + c3) * z3 + dx3b
-        dx4b = (x4s - x4b) / tau4
-        z4 = v2 - x4b
-        omega2 = (q1 - q2) ** 2 / (2 * eps1) + (v2 * v2 + ph2c) / (2 * eps2)
-        u = -(k_u + omega2 * th) * z4
-        dth = gamma * (omega1 * z2 * z2 + omega2 * z4 * z4) - sigma * th
-        if (th >= hi and dth > 0) or (th <= lo and dth < 0):
-            dth = 0.0
-        return u, dx3b, dx4b, dth, x3s, x4s
 
-    return law
+def _law_of(t, s, k):
+    """(u, x3bar', x4bar', theta-hat', x3*, x4*) at time t [s] and state s (7,), constants k (CONSTANTS order).
+    Written once, run in plain Python floats or compiled (:data:`_law`): the same operations in the same order."""
+    c1 = k[_C1]
+    q1, v1, q2, v2, x3b, x4b, th = s[0], s[1], s[2], s[3], s[4], s[5], s[6]
+    qd, dqd = AMPLITUDE * math.sin(OMEGA * t), AMPLITUDE * OMEGA * math.cos(OMEGA * t)
+    z1 = q1 - qd
+    z2 = (v1 - dqd) + (c1 + 1) * z1
+    omega1 = (math.sin(q1) ** 2 + q1 * q1 + k[_PH1]) / k[_DELTA1] + k[_KOM1]
+    x3s = -(k[_C2] + 0.5 + omega1 * th) * z2
+    dx3b = (x3s - x3b) / k[_TAU3]
+    z3 = q2 - x3b
+    x4s = -(1.5 + k[_C3]) * z3 + dx3b
+    dx4b = (x4s - x4b) / k[_TAU4]
+    z4 = v2 - x4b
+    omega2 = (q1 - q2) ** 2 / (2 * k[_EPS1]) + (v2 * v2 + k[_PH2C]) / (2 * k[_EPS2])
+    u = -(k[_KU] + omega2 * th) * z4
+    dth = k[_GAMMA] * (omega1 * z2 * z2 + omega2 * z4 * z4) - k[_SIGMA] * th
+    if (th >= k[_HI] and dth > 0) or (th <= k[_LO] and dth < 0):
+        dth = 0.0
+    return u, dx3b, dx4b, dth, x3s, x4s
+
+
+_law = njit(cache=True)(_law_of)
+
+
+@njit(cache=True)
+def _rhs(t, s, k):
+    """ds/dt (7,) of the closed loop at time t [s], state s (7,), constants k."""
+    q1, v1, q2, v2 = s[0], s[1], s[2], s[3]
+    u, dx3b, dx4b, dth, _, _ = _law(t, s, k)
+    a = k[_DIST]
+    a1 = (-k[_MGL] * math.sin(q1) - k[_K] * (q1 - q2) - a * math.cos(q1)) / k[_I]
+    a2 = (u - k[_B] * v2 - k[_K] * (q2 - q1) - a * math.cos(q2)) / k[_J]
+    out = np.empty(7)
+    out[0], out[1], out[2], out[3], out[4], out[5], out[6] = v1, a1, v2, a2, dx3b, dx4b, dth
+    return out
+
+
+@njit(cache=True)
+def _torques(t, s, k):
+    """u (N,) [N m] at times t (N,) and states s (N, 7)."""
+    u = np.empty(t.size)
+    for i in range(t.size):
+        u[i] = _law(t[i], s[i], k)[0]
+    return u
+
+
+@njit(cache=True)
+def _escape(s):
+    return min(ANGLE_LIMIT - max(abs(s[0]), abs(s[2])), RATE_LIMIT - max(abs(s[1]), abs(s[3])))
+
+
+def _make_law(spec: LoopSpec):
+    """law(t, s) -> (u, x3bar', x4bar', theta-hat', x3*, x4*) at state s (7,), in plain Python floats."""
+    k = tuple(_constants(spec).tolist())
+    return lambda t, s: _law_of(t, s, k)
 
 
 def _make_rhs(spec: LoopSpec):
-    """rhs(t, s) -> ds/dt of the closed loop, (7,)."""
-    p = PLANTS[spec.case]
-    I, Mgl, K, J, B, a = p["I"], p["Mgl"], p["K"], p["J"], p["B"], p["dist"]
-    law = _make_law(spec)
-    sin, cos = math.sin, math.cos
-
-    def rhs(t, s):
-        q1, v1, q2, v2 = s[0], s[1], s[2], s[3]
-        u, dx3b, dx4b, dth, _, _ = law(t, s)
-        a1 = (-Mgl * sin(q1) - K * (q1 - q2) - a * cos(q1)) / I
-        a2 = (u - B * v2 - K * (q2 - q1) - a * cos(q2)) / J
-        return np.array([v1, a1, v2, a2, dx3b, dx4b, dth])
-
-    return rhs
+    """rhs(t, s) -> ds/dt of the closed loop, (7,) (compiled)."""
+    k = _constants(spec)
+    return lambda t, s: _rhs(t, s, k)
 
 
 def initial_vector(spec: LoopSpec) -> np.ndarray:
@@ -192,7 +230,7 @@ def integrate(spec: LoopSpec, t_end: float, *, t_eval: np.ndarray | None = None,
         t_eval = np.linspace(0.0, t_end, int(round(t_end / 1e-3)) + 1)
 
     def escape(t, s):
-        return min(ANGLE_LIMIT - max(abs(s[0]), abs(s[2])), RATE_LIMIT - max(abs(s[1]), abs(s[3])))
+        return _escape(s)
 
     escape.terminal = True
     t_eval = np.asarray(t_eval, dtype=float)
@@ -204,6 +242,5 @@ def integrate(spec: LoopSpec, t_end: float, *, t_eval: np.ndarray | None = None,
     elif sol.status == -1:  # step size underflow: the solution escapes in finite time (within one t_eval step)
         t_div = float(sol.t[-1]) if sol.t.size else 0.0
     t_eval, s = sol.t, sol.y.T
-    law = _make_law(spec)
-    u = np.array([law(t, x)[0] for t, x in zip(t_eval, s, strict=True)])
+    u = _torques(t_eval, np.ascontiguousarray(s), _constants(spec))
     return OdeRun(t_eval, s, u, t_div, str(sol.message))

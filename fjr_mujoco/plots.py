@@ -6,14 +6,30 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from fjr_mujoco.atomic import atomic_path
+from fjr_mujoco.result import Result
 
-from fjr_mujoco.atomic import atomic_path  # noqa: E402
-from fjr_mujoco.result import Result  # noqa: E402
+
+def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float] | None = None, **kw):
+    """(figure, axes) as ``matplotlib.pyplot.subplots`` makes them, on an Agg canvas of its own: the figures here
+    never need pyplot (its import costs a command about as much as the rest of matplotlib's)."""
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(nrows, ncols, **kw)
+
+
+def __getattr__(name: str):
+    if name == "plt":  # pyplot for the callers that draw their own figures, imported when first asked for
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        return plt
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _save(fig, path: str | os.PathLike[str]) -> Path:
@@ -22,7 +38,9 @@ def _save(fig, path: str | os.PathLike[str]) -> Path:
         with atomic_path(path, suffix=path.suffix) as tmp:
             fig.savefig(tmp, dpi=110, metadata={"Software": None})
     finally:
-        plt.close(fig)
+        if fig.canvas.manager is not None:  # a pyplot figure: pyplot holds it until closed
+            import matplotlib.pyplot as plt
+            plt.close(fig)
     return path
 
 
@@ -61,7 +79,7 @@ def plot_tracking(r: Result, path: str | os.PathLike[str], *, title: str = "") -
     it); theta-hat only for the controllers that have one. The title says what ran (:func:`run_title`)."""
     n = r["q1"].shape[1]
     has_theta = "theta_hat" in r.signals
-    fig, axes = plt.subplots(4 if has_theta else 3, 1, figsize=(8, 9 if has_theta else 7), sharex=True)
+    fig, axes = subplots(4 if has_theta else 3, 1, figsize=(8, 9 if has_theta else 7), sharex=True)
     t = r.time
     for j in range(n):
         name = (list(r.joint_names) or [f"joint{j + 1}"] * n)[j]
@@ -97,7 +115,7 @@ def plot_paper_figures(results: dict[str, Result], out_dir: str | os.PathLike[st
              ("fig2_theta_hat.png", "theta_hat", "parameter estimate theta-hat [-]", False),
              ("fig3_input.png", "u", "control input u [N m]", False)]
     for fname, sig, ylabel, with_ref in specs:
-        fig, ax = plt.subplots(figsize=(7, 4))
+        fig, ax = subplots(figsize=(7, 4))
         for case, r in results.items():
             y = r[sig]
             y = y[:, 0] if y.ndim == 2 else y
@@ -117,7 +135,7 @@ def plot_paper_figures(results: dict[str, Result], out_dir: str | os.PathLike[st
 
 def plot_errors(results: Sequence[tuple[str, Result]], path: str | os.PathLike[str]) -> Path:
     """Tracking error of several runs on one axis (log scale of |z1|); diverged runs end in an x."""
-    fig, ax = plt.subplots(figsize=(11, 4.5))
+    fig, ax = subplots(figsize=(11, 4.5))
     for label, r in results:
         e = np.maximum(np.max(np.abs(r["q1"] - r["qd"]), axis=1), 1e-12)
         if r.diverged:  # a diverged run is often a few ms long: mark where it stopped so it stays visible
@@ -141,7 +159,7 @@ def plot_error_grid(panels: Sequence[tuple[str, Result]], path: str | os.PathLik
     n = len(panels)
     ncols = max(1, min(ncols, n))
     nrows = (n + ncols - 1) // ncols
-    fig, axes = plt.subplots(nrows, ncols, figsize=(3.6 * ncols, 2.3 * nrows), squeeze=False)
+    fig, axes = subplots(nrows, ncols, figsize=(3.6 * ncols, 2.3 * nrows), squeeze=False)
     for ax in axes.ravel()[n:]:
         ax.axis("off")
     for ax, (label, r) in zip(axes.ravel(), panels, strict=False):

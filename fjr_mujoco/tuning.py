@@ -199,17 +199,16 @@ def feedforward_design(robot, design: BoundDesign) -> BoundDesign:
 
     With x3* = x1 - ..., the spring term K x1 of Assumption 3's (4) is cancelled by the law (docs/theory/derivations.md,
     "feedforward"), so phi0 bounds only C q1' + h. Same samples, seed, LP fit and margin as
-    :func:`fjr_mujoco.design.design_bounds`; the paper's theta is recomputed from the new theta0.
+    :func:`fjr_mujoco.design.design_bounds`; the paper's theta is recomputed from the new theta0. The fit is kept on
+    disk as the bound design is (:func:`fjr_mujoco.memo.memo`).
     """
-    from fjr_mujoco.design import _features, _normalise, fit_lp, paper_theta
-    from fjr_mujoco.dynamics import LinkDynamics
+    from fjr_mujoco.design import paper_theta
+    from fjr_mujoco.memo import memo, robot_ident
 
-    st = design.settings
-    rng = np.random.default_rng(st["seed"])
-    q1, dq1 = design.box.sample(st["n_samples"], rng)
-    dyn = LinkDynamics(robot)
-    g0 = np.array([float(r @ r) for r in (dyn.bias(q, v) for q, v in zip(q1, dq1, strict=True))])
-    t0, p0 = _normalise(fit_lp(_features(q1, dq1), g0))
+    st, box = design.settings, design.box
+    ident = {"robot": robot_ident(robot), "box": [list(box.q_lo), list(box.q_hi), list(box.v_max),
+                                                  list(box.rotor_v_max)], "settings": st}
+    t0, p0 = memo("feedforward_phi0", ident, lambda: _feedforward_phi0(robot, design))
     th0 = (1.0 + st["margin"]) * t0
     d = design
     _, theta = paper_theta(d.m1, d.m2, d.k1, d.k2, th0, d.theta1, d.theta2)
@@ -465,6 +464,20 @@ def suggest(design: BoundDesign, *, law: str = "feedforward_scaled", dt: float |
               "kappa": kappa, "lam": lam, "dt_ratio": dt_ratio, "theta_growth": theta_growth,
               "damping": damping, "fast_separation": fast_separation, "gains": asdict(g)}
     return LawSuggestion(law, g, options, dt_need, w_l, err, report, design)
+
+
+def _feedforward_phi0(robot, design: BoundDesign):
+    """(theta0 before the margin, phi0) of :func:`feedforward_design`: the LP fit of |C q1' + h|^2 on the design's
+    samples (what it reads of ``design``: its box and settings only, so the fit is kept on disk under those)."""
+    from fjr_mujoco.design import _features, _normalise, fit_lp
+    from fjr_mujoco.dynamics import LinkDynamics
+
+    st = design.settings
+    rng = np.random.default_rng(st["seed"])
+    q1, dq1 = design.box.sample(st["n_samples"], rng)
+    dyn = LinkDynamics(robot)
+    g0 = np.array([float(r @ r) for r in (dyn.bias(q, v) for q, v in zip(q1, dq1, strict=True))])
+    return _normalise(fit_lp(_features(q1, dq1), g0))
 
 
 ARM_LAW = "feedforward_scaled"  # the best paper-family variant on the arms (docs/theory/derivations.md, measured)

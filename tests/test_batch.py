@@ -19,7 +19,7 @@ from fjr_mujoco.errors import ConfigError
 from fjr_mujoco.paper import paper_bounds, paper_case
 from fjr_mujoco.perturb import apply_changes
 from fjr_mujoco.reference import Sinusoid
-from fjr_mujoco.simulate import simulate
+from fjr_mujoco.simulate import DivergenceLimits, simulate
 
 DURATION = 3.0  # [s]
 
@@ -65,11 +65,41 @@ def test_batch_equals_one_at_a_time(runs):
     assert batch[2].diverged and batch[2].time[-1] < 0.01
 
 
+def test_noisy_members_batch_as_they_run_alone():
+    """Members in the non-ideal sensing wrapper (sensor noise drawn in Python between chunks, from each member's own
+    seeded Generator, a period of delay) give in a batch what each gives alone, bit for bit: the batch draws every
+    member's noise before each of its chunks, as the lone loop does before each of its own (chunks of 3 steps here
+    against the lone loop's 500-step first chunk: the draws do not depend on where chunks end). With the divergence
+    limits off, the stiff member ends in MuJoCo's bad acceleration (at 7 ms, as in
+    test_fastpath.py::test_same_bad_acceleration_behaviour) in a chunk after the first, and is replayed over that
+    chunk with the noise it had. Another seed gives another run (the equality is not vacuous)."""
+    robots = _members()
+    spec = NonIdeal(noise_q1=2e-5, noise_dq2=2e-4, delay=1)
+
+    def make(seed: int):
+        return NonIdealController(_make(), spec, np.random.default_rng(seed))
+
+    ref = Sinusoid(1)
+    off = DivergenceLimits(angle=np.inf, rate=np.inf, torque=np.inf)
+    batch = simulate_batch(robots, [make(10 + i) for i in range(len(robots))], ref, duration=0.8, nthread=2,
+                           chunk=3, limits=off)
+    alone = [simulate(rb, make(10 + i), ref, duration=0.8, backend="compiled", limits=off)
+             for i, rb in enumerate(robots)]
+    for b, a in zip(batch, alone, strict=True):
+        np.testing.assert_array_equal(b.time, a.time)
+        assert b.signals.keys() == a.signals.keys()
+        for k in a.signals:
+            np.testing.assert_array_equal(b[k], a[k], err_msg=k)
+        assert b.divergence == a.divergence and b.meta["mujoco_warnings"] == a.meta["mujoco_warnings"]
+    stiff = batch[2]
+    assert stiff.divergence.signal == "qacc" and stiff.time.size > 3  # stopped after the first chunk
+    assert not any(r.diverged for r in batch[:2] + batch[3:])
+    other = simulate(robots[0], make(99), ref, duration=0.8, backend="compiled")
+    assert not np.array_equal(other["q1_meas"], batch[0]["q1_meas"])
+
+
 def test_batch_refuses_what_cannot_be_compiled():
     robots = _members()[:2]
-    c = NonIdealController(_make(), NonIdeal(quant_q1=1e-3))  # compiled, but one simulation at a time
-    with pytest.raises(ConfigError, match="member 1: 'nonideal\\(dsc\\)' runs compiled one simulation at a time"):
-        simulate_batch(robots, [_make(), c], Sinusoid(1), duration=0.1)
     with pytest.raises(ConfigError, match="dt"):
         simulate_batch([robots[0], robots[1].with_timestep(5e-4)], [_make(), _make()], Sinusoid(1), duration=0.1)
     with pytest.raises(ConfigError, match="one each"):

@@ -114,3 +114,29 @@ def test_convergence_check_fails_on_a_mutated_ode(gain, value):
     horizon, dts, _ = SETUPS[("a", "rest")]
     errs = errors_against(LoopSpec(case="a", initial="rest").with_gains(**{gain: value}), horizon, dts)
     assert not first_order(errs, dts), (errs, orders(errs, dts))
+
+
+@pytest.mark.parametrize("spec", [LoopSpec(case="a"),
+                                  LoopSpec(case="b", bounds="assumption3", theta_bounds=(1e-3, 0.2))],
+                         ids=["a", "b_assumption3_projected"])
+def test_compiled_right_hand_side_is_the_plain_law(spec):
+    """The ODE's right-hand side runs compiled (numba) from the same source as the plain-float law: at 200 random
+    states (theta-hat on both sides of the projection interval) every output agrees to 1e-13 relative (both compute
+    the same operations in the same order; the compiler may round x**2 as x*x, a last-bit difference), and a wrong
+    constant (c3 one index off into the constants array) is seen."""
+    from fjr_mujoco import ode_reference as ode
+    k = ode._constants(spec)
+    kt = tuple(k.tolist())
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        t = float(rng.uniform(0, 20))
+        s = rng.normal(size=7) * [1, 2, 1, 5, 1, 5, 0.1]
+        s[6] = rng.choice([5e-4, 0.1, 0.3])
+        np.testing.assert_allclose(ode._law(t, s, k), ode._law_of(t, s, kt), rtol=1e-13, atol=1e-300)
+    wrong = k.copy()
+    wrong[ode._C3] = k[ode._C3 - 1]
+    assert not np.allclose(ode._law(1.0, s, wrong), ode._law_of(1.0, s, kt), rtol=1e-6)
+    rhs = ode._make_rhs(spec)(1.0, s)
+    u = ode._law_of(1.0, s, kt)[0]
+    assert rhs[3] == pytest.approx((u - k[ode._B] * s[3] - k[ode._K] * (s[2] - s[0]) - k[ode._DIST] * np.cos(s[2]))
+                                   / k[ode._J], rel=1e-13)

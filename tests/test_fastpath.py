@@ -309,10 +309,11 @@ def test_interrupt_keeps_the_partial_result(single):
     r = simulate(single.robot, DSCController(1, paper_bounds("a")), Sinusoid(1), duration=60.0,
                  backend="compiled", progress=stop)
     assert r.interrupted and not r.diverged
-    assert r.time.size == compiled.CHUNK  # one chunk of steps, every step recorded (dt 1 ms, 1 kHz)
-    assert calls == [pytest.approx(compiled.CHUNK * 1e-3)]
+    assert r.time.size == compiled.FIRST_CHUNK  # the first chunk of steps, every step recorded (dt 1 ms, 1 kHz)
+    assert calls == [pytest.approx(compiled.FIRST_CHUNK * 1e-3)]
     assert mujoco.get_mjcb_control() is before
-    full = simulate(single.robot, DSCController(1, paper_bounds("a")), Sinusoid(1), duration=compiled.CHUNK * 1e-3,
+    full = simulate(single.robot, DSCController(1, paper_bounds("a")), Sinusoid(1),
+                    duration=compiled.FIRST_CHUNK * 1e-3,
                     backend="python")
     np.testing.assert_allclose(r["q1"], full["q1"], rtol=0, atol=TOL)
 
@@ -458,3 +459,20 @@ def test_estimate_step_cost_is_a_measured_speed(single):
     cost = estimate_step_cost(single.robot, c, Sinusoid(1), steps=2000, backend="compiled")
     assert 0 < cost < 1e-3
     assert np.isnan(estimate_step_cost(single.robot.with_timestep(0.02), c, Sinusoid(1), steps=2000))
+
+
+def test_chunks_double_from_the_first_to_the_largest():
+    """The compiled loop's chunks (steps between looks from Python): FIRST_CHUNK, then doubling up to CHUNK, the last
+    one cut at the run's end, adding up to the run. So a run that stops at step k has stepped at most
+    max(FIRST_CHUNK, k) steps past it (the plant goes on stepping to the chunk's end), and a run of CHUNK steps or
+    more makes log2(CHUNK / FIRST_CHUNK) + 1 extra looks."""
+    steps = 3 * compiled.CHUNK + 7
+    sizes, done = [], 0
+    while done < steps:
+        sizes.append(compiled.kernel.chunk_steps(done, steps))
+        done += sizes[-1]
+    assert done == steps and sizes[0] == compiled.FIRST_CHUNK and max(sizes) == compiled.CHUNK
+    starts = np.cumsum([0] + sizes[:-1])
+    assert all(n <= max(compiled.FIRST_CHUNK, k0) for k0, n in zip(starts, sizes, strict=True))
+    assert sizes[-1] == steps - starts[-1] and all(0 < n <= compiled.CHUNK for n in sizes)
+    assert compiled.kernel.chunk_steps(0, 10) == 10  # a short run: one chunk

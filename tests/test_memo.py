@@ -87,3 +87,24 @@ def test_unwritable_store_still_designs(tmp_path, monkeypatch):
     monkeypatch.setenv("FJR_CACHE_DIR", str(blocker / "cache"))  # under a regular file: nothing can be written
     d = design_bounds(load_robot("single_link"), n_samples=64)
     assert np.isfinite(d.theta) and blocker.read_text() == "x"
+
+
+def test_feedforward_fit_is_stored_and_is_the_computed_one(store, monkeypatch):
+    """feedforward_design's LP fit (memo kind feedforward_phi0) is read back on the second call, equals a fresh fit
+    bit for bit, and another design box is a new entry (a stale fit would give the wrong theta0 there)."""
+    from fjr_mujoco import tuning
+    robot = load_robot("two_link_planar")
+    des = design_bounds(robot, n_samples=64)
+    first = tuning.feedforward_design(robot, des)
+    assert len(_entries(store, "feedforward_phi0")) == 1
+    calls = []
+    real = tuning._feedforward_phi0
+    monkeypatch.setattr(tuning, "_feedforward_phi0", lambda *a: calls.append(1) or real(*a))
+    again = tuning.feedforward_design(robot, des)
+    assert calls == [] and _same(first, again)
+    t0, p0 = real(robot, des)
+    assert _equal(asdict(again.phi0), asdict(p0)) and again.theta0 == (1.0 + des.settings["margin"]) * t0
+    wider = design_bounds(robot, n_samples=64, v_max=2 * float(np.max(des.box.v_max)))
+    ffw = tuning.feedforward_design(robot, wider)
+    assert calls == [1] and len(_entries(store, "feedforward_phi0")) == 2  # fitted anew, not served the first box's
+    assert ffw.theta0 == (1.0 + des.settings["margin"]) * real(robot, wider)[0] != first.theta0

@@ -254,8 +254,9 @@ def test_table_independent_of_worker_count(tmp_path):
 def test_batched_sweep_gives_the_same_records(tmp_path, monkeypatch):
     """Samples stepped together by mujoco.batch (run_samples) give the records of one-at-a-time runs (the batch is
     bit-identical to lone compiled runs, tests/test_batch.py): drive and link parameters and a cosine disturbance
-    perturbed, so every member compiles and the batch is used (counted); and through run_sweep, table.csv is
-    byte-identical with and without --batch. Sensor noise has no compiled form: such samples run one at a time."""
+    perturbed, so every member compiles and the batch is used (counted, each member's kernel built once); and through
+    run_sweep, table.csv is byte-identical with and without --batch. Sensor noise has no compiled form: such samples
+    run one at a time."""
     import fjr_mujoco.compiled.batch as batch_mod  # the runner calls batch.simulate_batch, looked up when called
     from fjr_mujoco.sweep import nominal_plan, run_sample, run_samples
     spec = parse_spec({"parameters": {
@@ -268,8 +269,11 @@ def test_batched_sweep_gives_the_same_records(tmp_path, monkeypatch):
     calls = []
     real = batch_mod.simulate_batch
     monkeypatch.setattr(batch_mod, "simulate_batch", lambda *a, **k: calls.append(len(a[0])) or real(*a, **k))
+    import fjr_mujoco.compiled.kernel as kernel_mod  # compiled_kernel looks kernel_for up when called
+    built, real_kf = [], kernel_mod.kernel_for
+    monkeypatch.setattr(kernel_mod, "kernel_for", lambda c: built.append(1) or real_kf(c))
     together = run_samples(cfg, [0, 1, 2, 3])
-    assert calls == [4]
+    assert calls == [4] and len(built) == 4  # one batch; each member's kernel built once (for batchable and batch)
     alone = [run_sample(cfg, i) for i in range(4)]
     for a, b in zip(together, alone, strict=True):
         assert {k: v for k, v in a.items() if k != "wall_time_s"} == {k: v for k, v in b.items() if k != "wall_time_s"}

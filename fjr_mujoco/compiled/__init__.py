@@ -47,7 +47,7 @@ SimulationError), and disturbances given as
 case b), on motors with or without MuJoCo's actuator delay (the callback writes the command, MuJoCo applies the
 delayed one; the record's applied torque is read back from ``actuator_force``). The non-ideal sensing wrapper
 compiles around any of these (:mod:`fjr_mujoco.compiled.laws.nonideal`: its numpy noise is drawn in Python
-between chunks, ``Kernel.before_chunk``; one simulation at a time). A controller class
+between chunks, ``Kernel.before_chunk``, alone or in a batch). A controller class
 can be added with :func:`~fjr_mujoco.compiled.kernel.register_kernel` (a builder returning a
 :class:`~fjr_mujoco.compiled.kernel.Kernel`) or by giving the controller a ``fast_kernel()`` method.
 
@@ -71,7 +71,15 @@ from __future__ import annotations
 from fjr_mujoco.compiled.batch import simulate_batch
 from fjr_mujoco.compiled.buffer import STATUS_DIVERGED, STATUS_RUNNING, SimBuffer, make_buffer, outcome, reset_state
 from fjr_mujoco.compiled.codegen import cache_dir, cache_info, cached_module, clear_cache, compiled_callback
-from fjr_mujoco.compiled.kernel import CHUNK, Kernel, compiled_kernel, kernel_for, register_kernel, unsupported
+from fjr_mujoco.compiled.kernel import (
+    CHUNK,
+    FIRST_CHUNK,
+    Kernel,
+    compiled_kernel,
+    kernel_for,
+    register_kernel,
+    unsupported,
+)
 from fjr_mujoco.compiled.laws import register_builtin
 from fjr_mujoco.compiled.layout import (
     MAGIC,
@@ -88,8 +96,8 @@ from fjr_mujoco.compiled.loop import installed, replay_to_stop, run_loop
 
 register_builtin()
 
-__all__ = ["CHUNK", "MAGIC", "STATUS_DIVERGED", "STATUS_RUNNING", "DataLayout", "Kernel", "LayoutError", "SimBuffer",
-           "cache_dir", "cache_info", "cached_module", "clear_cache", "compiled_callback", "compiled_kernel",
-           "counts_by_name", "data_layout", "find_layout", "installed", "kernel_for", "make_buffer", "outcome",
-           "register_kernel", "replay_to_stop", "reset_state", "run_loop", "simulate_batch", "unsupported",
+__all__ = ["CHUNK", "FIRST_CHUNK", "MAGIC", "STATUS_DIVERGED", "STATUS_RUNNING", "DataLayout", "Kernel", "LayoutError",
+           "SimBuffer", "cache_dir", "cache_info", "cached_module", "clear_cache", "compiled_callback",
+           "compiled_kernel", "counts_by_name", "data_layout", "find_layout", "installed", "kernel_for", "make_buffer",
+           "outcome", "register_kernel", "replay_to_stop", "reset_state", "run_loop", "simulate_batch", "unsupported",
            "verify_layout", "warning_numbers", "with_userdata"]

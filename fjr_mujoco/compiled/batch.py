@@ -31,7 +31,7 @@ from fjr_mujoco.compiled.buffer import (
     settle_delayed,
 )
 from fjr_mujoco.compiled.codegen import compiled_callback, law_entry
-from fjr_mujoco.compiled.kernel import compiled_kernel
+from fjr_mujoco.compiled.kernel import Kernel, compiled_kernel
 from fjr_mujoco.compiled.layout import counts_by_name, data_layout, verify_layout, warning_numbers, with_userdata
 from fjr_mujoco.compiled.loop import installed, replay_to_stop
 from fjr_mujoco.controllers.base import Controller
@@ -67,6 +67,7 @@ def simulate_batch(
     metas: Sequence[dict] | None = None,
     chunk: int = 500,
     progress: Callable[[float], None] | None = None,
+    kernels: Sequence[Kernel] | None = None,
 ) -> list[Result]:
     """One :class:`Result` per member (robots[i], controllers[i]), as ``simulate(robots[i], controllers[i],
     reference, ..., backend="compiled")`` would return it.
@@ -78,7 +79,8 @@ def simulate_batch(
     between looks from Python; a member that stops is replayed alone over at most that many steps and the others go
     on without it (short chunks waste less on diverged members; each look copies each running member's MjData).
     Controllers that have no compiled form and Python-function disturbances are refused (ConfigError), as by
-    ``backend="compiled"``.
+    ``backend="compiled"``. ``kernels``: the members' Kernels where the caller already built them
+    (``compiled_kernel(robots[i], controllers[i], reference, disturbances[i])`` each), so they are not built twice.
     """
     N = len(robots)
     if N == 0 or len(controllers) != N:
@@ -86,10 +88,11 @@ def simulate_batch(
     inits = list(initial) if isinstance(initial, (list, tuple)) else [initial] * N
     metas = list(metas) if metas is not None else [{}] * N
     dists = list(disturbances) if disturbances is not None else [None] * N
-    if len(inits) != N or len(metas) != N or len(dists) != N:
-        raise ConfigError(f"simulate_batch: initial, metas and disturbances need one entry per member ({N})")
+    if len(inits) != N or len(metas) != N or len(dists) != N or (kernels is not None and len(kernels) != N):
+        raise ConfigError(f"simulate_batch: initial, metas, disturbances and kernels need one entry per member "
+                          f"({N})")
     dt = float(robots[0].model.opt.timestep)
-    kernels = []
+    built: list[Kernel] = []
     for i, (rb, c) in enumerate(zip(robots, controllers, strict=True)):
         if float(rb.model.opt.timestep) != dt:
             raise ConfigError(f"simulate_batch: member {i} has dt = {rb.model.opt.timestep} s, member 0 {dt} s")
@@ -97,12 +100,9 @@ def simulate_batch(
             raise ConfigError(f"simulate_batch: member {i}: model has {rb.n} joints, controller {c.n}, reference "
                               f"{reference.n}")
         try:
-            kernels.append(compiled_kernel(rb, c, reference, dists[i]))
+            built.append(compiled_kernel(rb, c, reference, dists[i]) if kernels is None else kernels[i])
         except ConfigError as exc:
             raise ConfigError(f"simulate_batch: member {i}: {exc}") from None
-        if not kernels[-1].batchable:
-            raise ConfigError(f"simulate_batch: member {i}: '{c.name}' runs compiled one simulation at a time (its "
-                              "numpy noise is drawn between chunks; a bad-acceleration replay here spans chunks)")
     control_every, record_every = loop_settings(dt, duration, control_every, record_every, record_rate)
     limits = limits or DivergenceLimits()
     steps = int(round(duration / dt))
@@ -121,7 +121,7 @@ def simulate_batch(
     d = mujoco.MjData(models[0])
     verify_layout(layout, d)  # one struct type: the members' MjData (in the batch) share the offsets
     buffers = []
-    for i, (rb, c, k, m, x0) in enumerate(zip(robots, controllers, kernels, models, x0s, strict=True)):
+    for i, (rb, c, k, m, x0) in enumerate(zip(robots, controllers, built, models, x0s, strict=True)):
         initial_data(rb, x0, m, data=d)
         state = reset_state(rb.with_model(m), c, reference, k, d, scratch)
         sb = make_buffer(rb, k, reference, state, steps=steps, control_every=control_every,
@@ -132,6 +132,11 @@ def simulate_batch(
             arr[i] = np.reshape(getattr(d, name), arr[i].shape)
         buffers.append(sb)
     start = [sb.buf.copy() for sb in buffers]  # for a bad-acceleration replay from the start
+    # members whose kernel draws between chunks (the non-ideal wrapper's noise, into its buffer's noise block, as the
+    # lone loop does before each chunk): a replay from the start would meet only the last chunk's noise, so their
+    # data and buffer at each chunk's start are kept (as the lone loop keeps them) and a replay covers that chunk
+    drawn = {i: (mujoco.MjData(models[i]), np.empty_like(buffers[i].buf), [0]) for i, k in enumerate(built)
+             if k.before_chunk is not None}  # (data, buffer, first step) at the chunk's start, written in place
 
     running = list(range(N))
     ended: dict[int, tuple[dict, bool]] = {}  # member -> (warning counts, bad acceleration)
@@ -141,6 +146,13 @@ def simulate_batch(
         try:
             while done < steps and running:
                 nstep = min(chunk, steps - done)
+                for i in running:
+                    if i in drawn:  # the lone loop's order: draw, then keep the chunk's start for a replay
+                        saved, buf0, k0 = drawn[i]
+                        built[i].before_chunk(buffers[i].buf, buffers[i].steps_done, nstep)
+                        batch.get_data(i, saved)
+                        np.copyto(buf0, buffers[i].buf)
+                        k0[0] = buffers[i].steps_done
                 batch.step(ids=np.asarray(running), nstep=nstep)
                 done += nstep
                 still = []
@@ -152,6 +164,11 @@ def simulate_batch(
                         raise SimulationError(f"simulate_batch: member {i}: " + STAGE_LOST.format(t=sb.last_t))
                     elif sb.status == STATUS_DIVERGED:  # the callback kept the stopping step's counters
                         ended[i] = (sb.stop_warnings, False)
+                    elif i in drawn:  # bad acceleration of a member that draws: replay its last chunk alone
+                        saved, buf0, k0 = drawn[i]
+                        replay = mujoco.MjData(models[i])
+                        replay_to_stop(models[i], replay, saved, sb, buf0, k0[0], 0)
+                        ended[i] = (warning_counts(replay), True)
                     else:
                         # MuJoCo's bad acceleration (it reset the data; the callback saw no more steps): replay the
                         # member alone from its start to the stopping step, for a lone run's warning counters

@@ -36,7 +36,7 @@ from fjr_mujoco.compiled.buffer import NWARNING
 from fjr_mujoco.compiled.kernel import Kernel
 from fjr_mujoco.compiled.layout import DataLayout, LayoutError, data_layout
 from fjr_mujoco.memo import SUBFOLDER as SETUP
-from fjr_mujoco.memo import cache_dir, sources_digest
+from fjr_mujoco.memo import cache_dir, installed_version, sources_digest
 
 #: The subfolders of the cache folder this package writes: generated modules (numba's own cache sits in their
 #: __pycache__) and the set-up values of :mod:`fjr_mujoco.memo` (the bound design, the link modes).
@@ -54,9 +54,8 @@ def source_digest() -> str:
     """SHA-256 over every source file of :mod:`fjr_mujoco.compiled` (path and bytes, in path order), the plain-layer
     files whose functions the compiled laws inline (:data:`INLINED`) and the versions of numba, MuJoCo and CasADi:
     what a generated module's compiled form may depend on."""
-    import casadi
     inlined = tuple(hashlib.sha256(f.read_bytes()).hexdigest() for f in INLINED)
-    return sources_digest(_PACKAGE, (numba.__version__, mujoco.__version__, casadi.__version__, *inlined))
+    return sources_digest(_PACKAGE, (numba.__version__, mujoco.__version__, installed_version("casadi"), *inlined))
 
 
 def _note(text: str) -> None:

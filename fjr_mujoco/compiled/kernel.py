@@ -17,8 +17,19 @@ from fjr_mujoco.reference import Reference
 from fjr_mujoco.robot import RobotModel
 from fjr_mujoco.stepping import TorqueTerms
 
-#: Physics steps per mj_step call between two looks from Python (Ctrl-C, progress, divergence).
+#: Physics steps per mj_step call between two looks from Python (Ctrl-C, progress, divergence), at most.
 CHUNK = 20_000
+#: The first chunk's steps: the chunks double from it to CHUNK, so a run that stops (diverges) at step k has
+#: stepped at most max(FIRST_CHUNK, k) steps more (MuJoCo goes on stepping the rest of a chunk after the callback
+#: stopped; a diverged plant steps slowly), and a long run costs a handful of extra looks.
+FIRST_CHUNK = 500
+
+
+def chunk_steps(done: int, steps: int, chunk: int = CHUNK) -> int:
+    """Steps of the next chunk of a run of ``steps`` steps after ``done``: doubling from FIRST_CHUNK, at most
+    ``chunk``. The callback's steps do not depend on where a chunk ends (a kernel's ``before_chunk`` draws the
+    periods of its chunk in order), so neither does the result."""
+    return min(chunk, steps - done, max(FIRST_CHUNK, done))
 
 
 @dataclass(frozen=True)
@@ -47,17 +58,12 @@ class Kernel:
     """Optional: params for a given control period [s] (constants the law would otherwise recompute every step)."""
     before_chunk: Callable[[np.ndarray, int, int], None] | None = None
     """Optional: called by the loop with the run's sim buffer, the first step and the number of steps before each
-    chunk of steps runs (the non-ideal wrapper draws its numpy noise there, :mod:`fjr_mujoco.compiled.laws.nonideal`). A
-    kernel with it runs one simulation at a time (``simulate_batch`` refuses it)."""
+    chunk of steps runs (the non-ideal wrapper draws its numpy noise there, :mod:`fjr_mujoco.compiled.laws.nonideal`);
+    ``simulate_batch`` calls it for each member before each of the batch's chunks, as the lone loop does."""
 
     @property
     def nsig(self) -> int:
         return sum(math.prod(s) for _, s in self.signals)
-
-    @property
-    def batchable(self) -> bool:
-        """Whether members of a ``simulate_batch`` may run this kernel (not one that draws between chunks)."""
-        return self.before_chunk is None
 
 
 _REGISTRY: dict[type, Callable[[Controller], Kernel]] = {}

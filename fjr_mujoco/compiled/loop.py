@@ -19,7 +19,7 @@ from fjr_mujoco.compiled.buffer import (
     settle_delayed,
 )
 from fjr_mujoco.compiled.codegen import compiled_callback, law_entry
-from fjr_mujoco.compiled.kernel import CHUNK, Kernel, kernel_for
+from fjr_mujoco.compiled.kernel import CHUNK, Kernel, chunk_steps, kernel_for
 from fjr_mujoco.compiled.layout import (
     badqacc,
     counts_by_name,
@@ -75,7 +75,7 @@ def run_loop(robot: RobotModel, controller: Controller, reference: Reference, x0
         try:
             done = 0
             while done < steps:
-                nstep = min(chunk, steps - done)
+                nstep = chunk_steps(done, steps, chunk)
                 if kernel.before_chunk is not None:  # before the copy: a replay of this chunk sees the same values
                     kernel.before_chunk(sb.buf, sb.steps_done, nstep)
                 mujoco.mj_copyData(saved, m, d)

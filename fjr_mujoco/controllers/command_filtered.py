@@ -46,7 +46,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
 from fjr_mujoco.controllers.base import Controller, ControlOutput, Measurement
 from fjr_mujoco.controllers.nominal import NominalModel, check_gains, per_joint
@@ -166,6 +165,8 @@ class CommandFilteredController(Controller):
 
     def _filter_map(self, dt: float) -> np.ndarray:
         if self._filter_dt != dt:
+            from scipy.linalg import expm  # here: importing scipy.linalg costs every command that loads the laws
+
             g = self.gains
             A = np.array([[0.0, 1.0, 0.0], [-g.wn**2, -2 * g.zeta * g.wn, g.wn**2], [0.0, 0.0, 0.0]])
             self._phi = expm(A * dt)  # exact zero-order-hold map of (xc, xc', x^0)

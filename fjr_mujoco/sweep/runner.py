@@ -292,20 +292,42 @@ def run_sample(cfg: SweepConfig, index: int) -> dict:
     return _record(cfg, index, values, r, None, time.perf_counter() - t0)
 
 
+_MALLOC_FIXED = False
+
+
+def fix_mmap_threshold() -> None:
+    """Hold glibc's mmap threshold at its default 128 KiB in this process (once; a no-op elsewhere). glibc raises the
+    threshold to the size of each large block freed, so the next sample's record and MjData arrays come from the heap
+    and fragment it: a sweep worker's resident memory grew by ~100 MiB over 35,000 samples. A fixed threshold (set
+    by ``mallopt``) stops that adjustment: large arrays are mapped and unmapped whole, as the first ones were."""
+    global _MALLOC_FIXED
+    if _MALLOC_FIXED or not sys.platform.startswith("linux"):
+        return
+    _MALLOC_FIXED = True
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None)
+        libc.mallopt(-3, 128 * 1024)  # -3 = M_MMAP_THRESHOLD
+    except (OSError, AttributeError):  # not glibc: its allocator is left as it is
+        pass
+
+
 def run_samples(cfg: SweepConfig, indices: list[int]) -> list[dict]:
     """Simulate several samples together (one executor task): each is built once, into this worker's reusable
-    models (:class:`ModelPool`); those whose run compiles (:func:`fjr_mujoco.compiled.compiled_kernel`, not the
-    non-ideal wrapper, which runs compiled one at a time) and share a control period are stepped as one
-    ``mujoco.batch`` (:func:`fjr_mujoco.compiled.batch.simulate_batch`, one thread: parallelism comes from the
-    executor's workers), the others one at a time. Each record equals :func:`run_sample`'s (the batch is
+    models (:class:`ModelPool`); those whose run compiles (:func:`fjr_mujoco.compiled.compiled_kernel`, the
+    non-ideal wrapper too: each sample's noise comes from its own seeded stream) and share a control period are
+    stepped as one ``mujoco.batch`` (:func:`fjr_mujoco.compiled.batch.simulate_batch`, one thread: parallelism comes
+    from the executor's workers), the others one at a time. Each record equals :func:`run_sample`'s (the batch is
     bit-identical to lone compiled runs, the reused models to fresh copies), except its wall time, which for a
     batch is the batch's divided by its members."""
     from fjr_mujoco import compiled
     from fjr_mujoco.compiled import batch
     from fjr_mujoco.errors import GainError
 
+    fix_mmap_threshold()
     recs: dict[int, dict] = {}
     runs: dict[int, tuple[dict, object, float]] = {}  # index -> (values, run, build time [s])
+    kernels: dict[int, object] = {}  # index -> its compiled Kernel, for the batch (built once)
     groups: dict[int | None, list[int]] = {}
     for slot, i in enumerate(indices):
         t0 = time.perf_counter()
@@ -318,7 +340,7 @@ def run_samples(cfg: SweepConfig, indices: list[int]) -> list[dict]:
         fits = run.plan.spec.loop.backend != "python"
         if fits:  # compiles, and may share a batch
             try:
-                fits = compiled.compiled_kernel(run.robot, run.controller, run.reference, run.disturbance).batchable
+                kernels[i] = compiled.compiled_kernel(run.robot, run.controller, run.reference, run.disturbance)
             except ConfigError:
                 fits = False
         runs[i] = (values, run, time.perf_counter() - t0)
@@ -346,7 +368,8 @@ def run_samples(cfg: SweepConfig, indices: list[int]) -> list[dict]:
             results = batch.simulate_batch([m.robot for m in members], [m.controller for m in members],
                                            plan.reference, duration=plan.spec.duration, initial=plan.initial,
                                            control_every=key, record_every=plan.record_every,
-                                           disturbances=[m.disturbance for m in members], nthread=1)
+                                           disturbances=[m.disturbance for m in members], nthread=1,
+                                           kernels=[kernels[i] for i in idx])
         except (ConfigError, GainError):  # e.g. an initial state that cannot be found for one member: one by one
             for i in idx:
                 alone(i)
