@@ -41,6 +41,9 @@ ULP = 4 * np.finfo(float).eps
 
 
 def _plan(backend="python", duration=DURATION, **kw):
+    # knobs "rule": the rule's 222 rad/s, at which the rated limits are active along the trajectory (the shipped
+    # search's 44 rad/s seldom reaches them, and the checks below need them active)
+    kw.setdefault("knobs", "rule")
     return plan_run(RunSpec.from_options(model=MODEL, controller="dsc", duration=duration, backend=backend,
                                          record_rate=1000.0, **kw))  # one row a control period
 

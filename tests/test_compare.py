@@ -121,8 +121,10 @@ def test_knowledge_column_comes_from_the_classes(compared):
     from fjr_mujoco.controllers.dsc import DSCOptions
     drive = DSCOptions(spring_feedforward=(1.0,), bias_gain=1.0, saturation_freeze=(1.0,)).reads()
     assert drive == "K (spring torque feed-forward), the torque rating"
+    # two_link_paper's default run takes the shipped nominal-model search's knobs (examples/designs/): said too
+    from fjr_mujoco.rule_search import READS
     assert table["dsc"] == (f"gain rule: {LawSuggestion.rule_reads}; bounds: {BoundDesign.model_reads}; "
-                            f"law: {drive}; its bounds phi0, phi1, phi2")
+                            f"knobs: {READS}; law: {drive}; its bounds phi0, phi1, phi2")
     # backstepping's rule variant carries the same elements there (docs/theory/derivations.md, "Real-drive elements
     # for backstepping"): its law reads K and the rating too (BacksteppingOptions.reads, the same words)
     from fjr_mujoco.controllers.backstepping import BacksteppingOptions
