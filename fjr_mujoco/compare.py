@@ -66,7 +66,7 @@ import numpy as np
 
 from fjr_mujoco.controllers.base import Measurement
 from fjr_mujoco.errors import ConfigError, FjrError
-from fjr_mujoco.result import Result, metrics, write_json, write_text
+from fjr_mujoco.result import Result, jsonable, metrics, write_json, write_text
 
 COLUMNS = ("model", "controller", "model_based", "knowledge", "gains", "dt", "control_period", "torque_limit",
            "status", "nominal_max_abs_error", "nominal_peak_torque_applied", "nominal_control_energy", "samples",
@@ -214,7 +214,7 @@ def pair_key(cfg: CompareConfig, model: str, controller: str) -> str:
     import hashlib
     path = gains_file_for(cfg, model, controller)
     try:
-        spec = _jsonable(pair_spec(cfg, model, controller).flat())
+        spec = jsonable(pair_spec(cfg, model, controller).flat())
     except FjrError as exc:  # a refused pair: its refusal is its identity
         spec = f"refused: {exc}"
     h = hashlib.sha256()
@@ -224,16 +224,6 @@ def pair_key(cfg: CompareConfig, model: str, controller: str) -> str:
         h.update(part if isinstance(part, bytes) else part.encode())
         h.update(b"\0")
     return h.hexdigest()[:16]
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return str(obj)
-    return obj
 
 
 def pair_spec(cfg: CompareConfig, model: str, controller: str):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import zipfile
 from dataclasses import asdict, dataclass, field
@@ -266,6 +267,18 @@ def _peak_torque(result: Result, u: np.ndarray) -> float:
     peaks = [float(np.max(np.abs(u)))] if u.size else []
     peaks += [float(p) for p in result.meta.get("peak_abs_u", [])]
     return max(peaks) if peaks else float("nan")
+
+
+def jsonable(obj):
+    """``obj`` (dicts, lists, tuples, numbers, strings) as JSON-able data: tuples as lists, keys as strings, a
+    non-finite float as its text ("inf", "nan"), so that a spec's flat dict hashes the same way everywhere."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return str(obj)
+    return obj
 
 
 def write_json(path: str | os.PathLike[str], obj) -> Path:

@@ -52,6 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from fjr_mujoco.errors import ConfigError, FjrError
+from fjr_mujoco.result import jsonable
 
 DIVERGENCE_PENALTY = 10.0  # [rad] added to a diverged run's score
 SURVIVAL_WEIGHT = 10.0  # [rad] times the fraction of the run NOT survived
@@ -197,23 +198,13 @@ class TuneConfig:
 
     def identity(self) -> dict:
         """What names the study (everything but the budget), JSON-able."""
-        return {"spec": _jsonable(self.spec.flat()), "seed": int(self.seed), "sampler": self.sampler,
+        return {"spec": jsonable(self.spec.flat()), "seed": int(self.seed), "sampler": self.sampler,
                 "spread": float(self.spread), "params": list(self.params) if self.params else None,
                 "n_startup_trials": int(self.n_startup_trials), "objective": OBJECTIVE}
 
     def study_name(self) -> str:
         digest = hashlib.sha256(json.dumps(self.identity(), sort_keys=True).encode()).hexdigest()[:12]
         return f"fjr-tune:{self.spec.model}:{self.spec.controller}:{self.sampler}:seed={self.seed}:{digest}"
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return str(obj)
-    return obj
 
 
 def storage_url(path: str | os.PathLike[str]) -> str:
@@ -469,7 +460,7 @@ def tune(cfg: TuneConfig, storage_path: str | os.PathLike[str], *, workers: int 
         "sampler": cfg.sampler, "trials": {"complete": len(complete),
                                            "failed": sum(t.state == TrialState.FAIL for t in trials)},
         "search_space": [asdict(p) for p in space],
-        "spec": _jsonable(spec.flat()), "dt": base.dt, "transient": base.transient, "study": cfg.study_name(),
+        "spec": jsonable(spec.flat()), "dt": base.dt, "transient": base.transient, "study": cfg.study_name(),
         "storage": str(storage_path),
     }
     return TuneOutcome(record, len(complete), record["trials"]["failed"], time.perf_counter() - t0, notes)
